@@ -1,0 +1,8 @@
+# The command line. Only this folder prints to the terminal or exits the process.
+add_executable(rapport
+    check.cpp
+    cli.cpp
+    fmt.cpp
+    main.cpp)
+target_compile_definitions(rapport PRIVATE RAPPORT_VERSION="${PROJECT_VERSION}")
+target_link_libraries(rapport PRIVATE rapport_grammar rapport_rules CLI11::CLI11)

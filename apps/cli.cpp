@@ -1,0 +1,60 @@
+#include "apps/cli.hpp"
+
+#include "grammar/reader.hpp"
+
+#include <cstdio>
+
+namespace rapport::cli {
+
+void print(const Diagnostics& diagnostics) {
+    for (const auto& d : diagnostics.items())
+        std::fputs(render(d).c_str(), stderr);
+}
+
+bool is_domain_path(const std::string& path) {
+    return path.ends_with(".domain");
+}
+
+std::optional<Domain> load_domain(const std::string& path, Diagnostics& diagnostics) {
+    const auto file = grammar::load_source(path, diagnostics);
+    if (!file) return std::nullopt;
+    return grammar::read_domain(*file, diagnostics);
+}
+
+std::optional<RuleBase> load_rules(const std::string& path, const Domain& domain,
+                                   Diagnostics& diagnostics) {
+    const auto file = grammar::load_source(path, diagnostics);
+    if (!file) return std::nullopt;
+    return grammar::read_rules(*file, domain, diagnostics);
+}
+
+std::optional<RuleBase> load_rule_base(const std::vector<std::string>& paths, const Domain& domain,
+                                       Diagnostics& diagnostics) {
+    std::optional<RuleBase> merged;
+    bool ok = true;
+    for (const auto& path : paths) {
+        auto rules = load_rules(path, domain, diagnostics);
+        if (!rules) {
+            ok = false;
+            continue;
+        }
+        if (!merged) {
+            merged = std::move(rules);
+            continue;
+        }
+        if (rules->activity != merged->activity) {
+            diagnostics.add_file(Severity::error, path,
+                                 "rules for activity '" + domain.activities[rules->activity].name +
+                                     "', but the first rule file is for '" +
+                                     domain.activities[merged->activity].name + "'");
+            ok = false;
+            continue;
+        }
+        for (auto& s : rules->statements)
+            merged->statements.push_back(std::move(s));
+    }
+    if (!ok) return std::nullopt;
+    return merged;
+}
+
+} // namespace rapport::cli

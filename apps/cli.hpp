@@ -1,0 +1,41 @@
+// What every command shares: exit codes, printing diagnostics, loading the inputs.
+#pragma once
+
+#include "rules/diagnostic.hpp"
+#include "rules/domain.hpp"
+#include "rules/rule_base.hpp"
+
+#include <CLI/CLI.hpp>
+
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace rapport::cli {
+
+// DESIGN §4.
+enum ExitCode : int { success = 0, input_error = 1, usage_error = 2, io_error = 3 };
+
+// Prints diagnostics to stderr in the GNU form.
+void print(const Diagnostics& diagnostics);
+
+// A domain file read and checked, or nullopt with its diagnostics already in `diagnostics`.
+std::optional<Domain> load_domain(const std::string& path, Diagnostics& diagnostics);
+std::optional<RuleBase> load_rules(const std::string& path, const Domain& domain,
+                                   Diagnostics& diagnostics);
+// Rule files that must all describe one activity: one rule base, or nullopt.
+std::optional<RuleBase> load_rule_base(const std::vector<std::string>& paths, const Domain& domain,
+                                       Diagnostics& diagnostics);
+
+bool is_domain_path(const std::string& path);
+
+// Thrown by a command for a wrong command line that CLI11 cannot see (exit 2).
+struct UsageError : std::runtime_error {
+    using std::runtime_error::runtime_error;
+};
+
+// Every command registers itself on the top-level app and sets `exit_code` when it runs.
+void add_check(CLI::App& app, int& exit_code);
+void add_fmt(CLI::App& app, int& exit_code);
+
+} // namespace rapport::cli

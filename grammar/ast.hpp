@@ -1,0 +1,100 @@
+// The syntax trees of domain files and rule files, as written. Every node knows its span
+// (x3::position_tagged); lowering turns these trees into the rules/ model.
+#pragma once
+
+#include <boost/optional.hpp>
+#include <boost/spirit/home/x3/support/ast/position_tagged.hpp>
+
+#include <string>
+#include <vector>
+
+namespace rapport::grammar::ast {
+
+namespace x3 = boost::spirit::x3;
+
+struct Identifier : x3::position_tagged {
+    Identifier(std::string n = {})
+        : name(std::move(n)) {}
+    std::string name;
+};
+
+struct Number : x3::position_tagged {
+    Number(std::string t = {})
+        : text(std::move(t)) {}
+    std::string text;
+};
+
+// ---- domain files ----
+
+struct Attribute : x3::position_tagged {
+    Identifier name;
+    std::vector<Identifier> values;
+};
+
+struct AttributeBlock : x3::position_tagged { // `profile { ... }` or `context { ... }`
+    AttributeBlock(std::vector<Attribute> a = {})
+        : attributes(std::move(a)) {}
+    std::vector<Attribute> attributes;
+};
+
+struct FeedbackEntry : x3::position_tagged {
+    Identifier name;
+    Number value;
+};
+
+struct FeedbackBlock : x3::position_tagged {
+    FeedbackBlock(std::vector<FeedbackEntry> e = {})
+        : entries(std::move(e)) {}
+    std::vector<FeedbackEntry> entries;
+};
+
+struct Phase : x3::position_tagged {
+    Identifier name;
+    std::vector<Identifier> actions;
+};
+
+struct Activity : x3::position_tagged {
+    Identifier name;
+    boost::optional<AttributeBlock> context;
+    std::vector<Phase> phases;
+};
+
+// ---- rule files ----
+
+enum class TestOp { equal, not_equal, in };
+
+struct TestValues {
+    TestOp op = TestOp::equal;
+    std::vector<Identifier> values;
+};
+
+struct Test : x3::position_tagged {
+    Identifier attribute;
+    TestValues rhs;
+};
+
+using Condition = std::vector<Test>;
+
+struct Header : x3::position_tagged { // `rules for ACTIVITY`
+    Header(Identifier a = {})
+        : activity(std::move(a)) {}
+    Identifier activity;
+};
+
+struct Important : x3::position_tagged {
+    Identifier action;
+    std::vector<Identifier> attributes;
+};
+
+struct Reward : x3::position_tagged {
+    Identifier action;
+    boost::optional<Condition> condition;
+    Number value;
+};
+
+struct Guarded : x3::position_tagged { // `forbid` and `like`: an action and a condition
+    Identifier action;
+    boost::optional<Condition> condition;
+};
+
+} // namespace rapport::grammar::ast

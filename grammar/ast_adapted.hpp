@@ -1,0 +1,15 @@
+#pragma once
+
+#include "grammar/ast.hpp"
+
+#include <boost/fusion/include/adapt_struct.hpp>
+
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Attribute, name, values)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::FeedbackEntry, name, value)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Phase, name, actions)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Activity, name, context, phases)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::TestValues, op, values)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Test, attribute, rhs)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Important, action, attributes)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Reward, action, condition, value)
+BOOST_FUSION_ADAPT_STRUCT(rapport::grammar::ast::Guarded, action, condition)

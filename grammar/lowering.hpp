@@ -1,0 +1,36 @@
+// Helpers shared by the domain and rule lowerings.
+#pragma once
+
+#include "grammar/ast.hpp"
+#include "grammar/config.hpp"
+#include "grammar/source_text.hpp"
+
+#include <optional>
+#include <string_view>
+
+namespace rapport::grammar {
+
+class Lowering {
+public:
+    Lowering(const SourceText& source, const Positions& positions, Diagnostics& diagnostics)
+        : source(source)
+        , positions(positions)
+        , diagnostics(diagnostics) {}
+
+    Span span(const x3::position_tagged& node) const { return positions.of(node); }
+    void error(const x3::position_tagged& node, std::string message) {
+        diagnostics.error(source.file(), span(node), std::move(message));
+        failed = true;
+    }
+    // Checks the length limit of a name; false (and an error) when it is too long.
+    bool check_name(const ast::Identifier& id);
+    // A number of the grammar as a double, or an error when it is outside [-1, 1].
+    std::optional<double> unit_value(const ast::Number& number, std::string_view what);
+
+    const SourceText& source;
+    const Positions& positions;
+    Diagnostics& diagnostics;
+    bool failed = false;
+};
+
+} // namespace rapport::grammar

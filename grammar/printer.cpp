@@ -1,0 +1,238 @@
+#include "grammar/printer.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <charconv>
+
+namespace rapport::grammar {
+
+namespace {
+
+constexpr std::size_t line_limit = 100;
+
+void put_before(std::string& out, const std::vector<std::string>& comments, std::size_t indent) {
+    for (const auto& c : comments)
+        out.append(indent, ' ').append(c).append("\n");
+}
+
+// Ends a line of code, with its trailing comment at the column it was written at when that
+// leaves two spaces, else two spaces after the code.
+void end_line(std::string& out, std::size_t line_begin, const Comments& comments) {
+    if (!comments.after.empty()) {
+        const std::size_t length = out.size() - line_begin;
+        const std::size_t wanted = comments.after_column > 0 ? comments.after_column - 1 : 0;
+        out.append(wanted >= length + 2 ? wanted - length : 2, ' ').append(comments.after);
+    }
+    out += '\n';
+}
+
+// `head` followed by `names` separated by " | ", wrapped before a " | " past the line limit
+// with the continuation's bar two columns left of the first value.
+void put_alternatives(std::string& out, const std::string& head,
+                      const std::vector<std::string>& names, const Comments& comments) {
+    std::size_t line_begin = out.size();
+    out += head;
+    const std::size_t value_column = head.size();
+    for (std::size_t i = 0; i < names.size(); ++i) {
+        if (i > 0) {
+            if (out.size() - line_begin + 3 + names[i].size() > line_limit) {
+                out += '\n';
+                line_begin = out.size();
+                out.append(value_column >= 2 ? value_column - 2 : 0, ' ');
+                out += "| ";
+            } else {
+                out += " | ";
+            }
+        }
+        out += names[i];
+    }
+    end_line(out, line_begin, comments);
+}
+
+std::size_t longest_name(const std::vector<Attribute>& attributes) {
+    std::size_t n = 0;
+    for (const auto& a : attributes)
+        n = std::max(n, a.name.size());
+    return n;
+}
+
+void put_attributes(std::string& out, const std::vector<Attribute>& attributes,
+                    std::size_t indent) {
+    const std::size_t width = longest_name(attributes) + 2;
+    for (const auto& a : attributes) {
+        put_before(out, a.comments.before, indent);
+        std::string head(indent, ' ');
+        head += a.name + ":";
+        head.append(indent + width - head.size(), ' ');
+        put_alternatives(out, head, a.values, a.comments);
+    }
+}
+
+void open_block(std::string& out, const std::string& opener, const BlockComments& c,
+                std::size_t indent) {
+    put_before(out, c.head.before, indent);
+    const std::size_t begin = out.size();
+    out.append(indent, ' ').append(opener).append(" {");
+    end_line(out, begin, c.head);
+}
+
+void close_block(std::string& out, const BlockComments& c, std::size_t indent) {
+    put_before(out, c.tail, indent + 4);
+    const std::size_t begin = out.size();
+    out.append(indent, ' ').append("}");
+    end_line(out, begin, c.close);
+}
+
+std::string put_test(const Attribute& attribute, ValueMask mask) {
+    const std::size_t n = attribute.values.size();
+    const int count = std::popcount(mask);
+    if (count == 1) return attribute.name + " = " + attribute.values[std::countr_zero(mask)];
+    if (n >= 3 && static_cast<std::size_t>(count) == n - 1)
+        return attribute.name + " != " + attribute.values[std::countr_zero(full_mask(n) & ~mask)];
+    std::string s = attribute.name + " in {";
+    bool first = true;
+    for (std::size_t v = 0; v < n; ++v) {
+        if (!((mask >> v) & 1U)) continue;
+        if (!first) s += ", ";
+        s += attribute.values[v];
+        first = false;
+    }
+    return s + "}";
+}
+
+} // namespace
+
+std::string format_number(double value) {
+    if (value == 0) return "+0";
+    char buffer[1100];
+    const auto r = std::to_chars(buffer, buffer + sizeof buffer, value, std::chars_format::fixed);
+    std::string s(buffer, r.ptr);
+    return value > 0 ? "+" + s : s;
+}
+
+std::string print_condition(const Condition& condition, const Schema& schema) {
+    std::string s;
+    for (std::size_t i = 0; i < schema.size(); ++i) {
+        if (condition.is_any(schema, i)) continue;
+        if (!s.empty()) s += " and ";
+        s += put_test(schema.attribute(i), condition.mask(i));
+    }
+    return s;
+}
+
+std::string print_statement(const Statement& statement, const Schema& schema) {
+    const Activity& activity = schema.activity();
+    const std::string& action = activity.actions[statement.action].name;
+    std::string s;
+    auto when = [&] {
+        const std::string c = print_condition(statement.condition, schema);
+        if (!c.empty()) s += " when " + c;
+    };
+    switch (statement.kind) {
+    case StatementKind::important:
+        s = "important " + action + ":";
+        for (std::size_t i = 0; i < statement.attributes.size(); ++i)
+            s += (i == 0 ? " " : ", ") + schema.attribute(statement.attributes[i]).name;
+        break;
+    case StatementKind::forbid:
+        s = "forbid " + action;
+        when();
+        break;
+    case StatementKind::reward:
+        s = "reward " + action;
+        when();
+        s += " => " + format_number(statement.value);
+        break;
+    case StatementKind::like:
+        s = "like " + action;
+        when();
+        break;
+    }
+    return s;
+}
+
+std::string print_rules(const RuleBase& rules, const Domain& domain) {
+    const Schema schema(domain, rules.activity);
+    std::vector<const Statement*> ordered;
+    for (const auto& s : rules.statements)
+        ordered.push_back(&s);
+    std::stable_sort(ordered.begin(), ordered.end(), [&](const Statement* a, const Statement* b) {
+        return canonical_less(schema, *a, *b);
+    });
+    std::string out;
+    put_before(out, rules.header_comments.before, 0);
+    std::size_t begin = out.size();
+    out += "rules for " + schema.activity().name;
+    end_line(out, begin, rules.header_comments);
+    const Statement* previous = nullptr;
+    for (const Statement* s : ordered) {
+        if (!previous || previous->kind != s->kind) out += '\n';
+        put_before(out, s->comments.before, 0);
+        begin = out.size();
+        out += print_statement(*s, schema);
+        end_line(out, begin, s->comments);
+        previous = s;
+    }
+    if (!rules.end_comments.empty()) {
+        out += '\n';
+        put_before(out, rules.end_comments, 0);
+    }
+    return out;
+}
+
+std::string print_domain(const Domain& domain) {
+    std::string out;
+    auto separate = [&] {
+        if (!out.empty()) out += '\n';
+    };
+    if (domain.has_profile_block) {
+        open_block(out, "profile", domain.profile_comments, 0);
+        put_attributes(out, domain.profile, 4);
+        close_block(out, domain.profile_comments, 0);
+    }
+    if (!domain.feedback.empty()) {
+        separate();
+        open_block(out, "feedback", domain.feedback_comments, 0);
+        std::size_t width = 0;
+        for (const auto& f : domain.feedback)
+            width = std::max(width, f.name.size());
+        for (const auto& f : domain.feedback) {
+            put_before(out, f.comments.before, 4);
+            const std::size_t begin = out.size();
+            out += "    " + f.name;
+            out.append(width - f.name.size(), ' ');
+            out += " = " + format_number(f.value);
+            end_line(out, begin, f.comments);
+        }
+        close_block(out, domain.feedback_comments, 0);
+    }
+    for (const auto& activity : domain.activities) {
+        separate();
+        open_block(out, "activity " + activity.name, activity.comments, 0);
+        if (activity.has_context_block) {
+            open_block(out, "context", activity.context_comments, 4);
+            put_attributes(out, activity.context, 8);
+            close_block(out, activity.context_comments, 4);
+        }
+        std::size_t width = 0;
+        for (const auto& p : activity.phases)
+            width = std::max(width, p.name.size());
+        for (const auto& p : activity.phases) {
+            put_before(out, p.comments.before, 4);
+            std::string head = "    phase " + p.name + ":";
+            head.append(10 + width + 2 - head.size(), ' ');
+            std::vector<std::string> names;
+            for (const std::size_t a : p.actions)
+                names.push_back(activity.actions[a].name);
+            put_alternatives(out, head, names, p.comments);
+        }
+        close_block(out, activity.comments, 0);
+    }
+    if (!domain.end_comments.empty()) {
+        separate();
+        put_before(out, domain.end_comments, 0);
+    }
+    return out;
+}
+
+} // namespace rapport::grammar

@@ -1,0 +1,22 @@
+// The canonical form of domain and rule files (DESIGN §2-3), comments included. Printing is
+// idempotent and read(print(x)) == x.
+#pragma once
+
+#include "rules/domain.hpp"
+#include "rules/rule_base.hpp"
+
+#include <string>
+
+namespace rapport::grammar {
+
+std::string print_domain(const Domain& domain);
+std::string print_rules(const RuleBase& rules, const Domain& domain);
+
+// One statement on one line, without comments: `reward a when x = v => +1`.
+std::string print_statement(const Statement& statement, const Schema& schema);
+// A condition as written after `when`, or "" for a condition that holds everywhere.
+std::string print_condition(const Condition& condition, const Schema& schema);
+// The fewest digits that read back as the same double, always signed: +1, -0.5, +0.
+std::string format_number(double value);
+
+} // namespace rapport::grammar

@@ -1,0 +1,29 @@
+// The grammar of rule files (DESIGN §3), one statement at a time.
+#pragma once
+
+#include "grammar/ast.hpp"
+#include "grammar/config.hpp"
+
+namespace rapport::grammar {
+
+namespace rules_rules {
+struct header_class;
+struct important_class;
+struct reward_class;
+struct forbid_class;
+struct like_class;
+using header_type = x3::rule<header_class, ast::Header>;
+using important_type = x3::rule<important_class, ast::Important>;
+using reward_type = x3::rule<reward_class, ast::Reward>;
+using forbid_type = x3::rule<forbid_class, ast::Guarded>;
+using like_type = x3::rule<like_class, ast::Guarded>;
+BOOST_SPIRIT_DECLARE(header_type, important_type, reward_type, forbid_type, like_type)
+} // namespace rules_rules
+
+const rules_rules::header_type& header_statement();
+const rules_rules::important_type& important_statement();
+const rules_rules::reward_type& reward_statement();
+const rules_rules::forbid_type& forbid_statement();
+const rules_rules::like_type& like_statement();
+
+} // namespace rapport::grammar

@@ -1,0 +1,113 @@
+#include "grammar/source_text.hpp"
+
+#include "grammar/limits.hpp"
+
+#include <algorithm>
+#include <cstdio>
+
+namespace rapport::grammar {
+
+namespace {
+bool is_name_char(char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_';
+}
+} // namespace
+
+SourceText::SourceText(const SourceFile& file)
+    : file_(&file) {
+    const std::string_view t = file.text;
+    if (t.starts_with("\xEF\xBB\xBF")) start_ = 3;
+    line_starts_.push_back(0);
+    for (std::uint32_t i = 0; i < t.size(); ++i) {
+        if (t[i] == '\n') {
+            line_starts_.push_back(i + 1);
+        } else if (t[i] == '#' && i >= start_) {
+            std::uint32_t end = i;
+            while (end < t.size() && t[end] != '\n')
+                ++end;
+            std::uint32_t last = end;
+            while (last > i && (t[last - 1] == '\r' || t[last - 1] == ' ' || t[last - 1] == '\t'))
+                --last;
+            comments_.push_back({i, std::string(t.substr(i, last - i))});
+            i = end - 1; // the loop's ++i lands on the '\n', which starts the next line
+        }
+    }
+}
+
+std::uint32_t SourceText::line_of(std::uint32_t offset) const {
+    auto it = std::upper_bound(line_starts_.begin(), line_starts_.end(), offset);
+    return static_cast<std::uint32_t>(it - line_starts_.begin() - 1);
+}
+
+std::uint32_t SourceText::column_of(std::uint32_t offset) const {
+    return offset - line_starts_[line_of(offset)] + 1;
+}
+
+bool SourceText::check(Diagnostics& diagnostics) const {
+    const std::string_view t = file_->text;
+    if (t.size() > max_file_bytes) {
+        diagnostics.add_file(Severity::error, file_->name,
+                             "file is larger than the limit of " +
+                                 std::to_string(max_file_bytes >> 20) + " MiB");
+        return false;
+    }
+    bool ok = true;
+    std::size_t next_comment = 0;
+    for (std::uint32_t i = start_; i < t.size(); ++i) {
+        if (next_comment < comments_.size() && comments_[next_comment].offset == i) {
+            // Comments may hold any UTF-8 text: skip to their end.
+            while (i < t.size() && t[i] != '\n')
+                ++i;
+            ++next_comment;
+            continue;
+        }
+        const auto c = static_cast<unsigned char>(t[i]);
+        if (c >= 0x80 || c == 0 || (c < 0x20 && c != '\n' && c != '\r' && c != '\t')) {
+            char hex[8];
+            std::snprintf(hex, sizeof hex, "0x%02X", c);
+            diagnostics.error(*file_, {i, i + 1},
+                              std::string("unexpected byte ") + hex +
+                                  (c >= 0x80 ? "; only comments may hold text beyond ASCII"
+                                             : "; this is not a text file"));
+            ok = false;
+            if (diagnostics.full()) break;
+            // One report per line is enough to show where the file is broken.
+            while (i < t.size() && t[i] != '\n')
+                ++i;
+        }
+    }
+    return ok;
+}
+
+std::uint32_t SourceText::skip_blank(std::uint32_t offset) const {
+    const std::string_view t = file_->text;
+    while (offset < t.size()) {
+        const char c = t[offset];
+        if (c == ' ' || c == '\t' || c == '\r' || c == '\n') {
+            ++offset;
+        } else if (c == '#') {
+            while (offset < t.size() && t[offset] != '\n')
+                ++offset;
+        } else {
+            break;
+        }
+    }
+    return offset;
+}
+
+Span SourceText::token_at(std::uint32_t offset) const {
+    const std::string_view t = file_->text;
+    if (offset >= t.size()) return {offset, offset};
+    std::uint32_t end = offset;
+    if (is_name_char(t[offset])) {
+        while (end < t.size() && is_name_char(t[end]))
+            ++end;
+    } else if (t.substr(offset, 2) == "=>" || t.substr(offset, 2) == "!=") {
+        end += 2;
+    } else {
+        ++end;
+    }
+    return {offset, end};
+}
+
+} // namespace rapport::grammar

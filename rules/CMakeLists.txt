@@ -1,0 +1,8 @@
+# The core model: depends on no other folder and no third-party library.
+rapport_library(rapport_rules
+    condition.cpp
+    coverage.cpp
+    diagnostic.cpp
+    domain.cpp
+    rule_base.cpp
+    suggest.cpp)
