@@ -38,7 +38,7 @@ const auto identifier_def = name;
 const auto digits = +x3::char_("0-9");
 // A number is digits with an optional fraction; `1e400` or `1.5x` is no number at all.
 const auto number_text_def =
-    x3::raw[x3::lexeme[-x3::char_("+-") >> digits >> -('.' >> digits) >> !ident_rest]];
+    x3::raw[x3::lexeme[-x3::char_("+-") >> digits >> -('.' >> digits) >> !(ident_rest | '.')]];
 const auto number_def = number_text;
 
 BOOST_SPIRIT_DEFINE(name, identifier, number_text, number)

@@ -19,15 +19,15 @@ std::optional<double> Lowering::unit_value(const ast::Number& number, std::strin
     const char* first = text.data() + (text.starts_with('+') ? 1 : 0);
     double value = 0;
     const auto result = std::from_chars(first, text.data() + text.size(), value);
-    bool out_of_range = result.ec == std::errc::result_out_of_range;
-    if (out_of_range && text.find_first_not_of("+-0.") != std::string::npos &&
-        text.find_first_not_of("+-0") == text.find('.')) {
-        value = 0; // an underflow such as 0.000...01: as close to zero as a double gets
-        out_of_range = false;
-    }
-    if ((result.ec != std::errc() && !out_of_range) || result.ptr != text.data() + text.size()) {
+    if ((result.ec != std::errc() && result.ec != std::errc::result_out_of_range) ||
+        result.ptr != text.data() + text.size()) {
         error(number, "malformed number '" + text + "'");
         return std::nullopt;
+    }
+    bool out_of_range = result.ec == std::errc::result_out_of_range;
+    if (out_of_range && text.find_first_not_of("+-0") == text.find('.')) {
+        value = 0; // an underflow such as 0.000...01: as close to zero as a double gets
+        out_of_range = false;
     }
     if (out_of_range || !std::isfinite(value) || value < -1.0 || value > 1.0) {
         const std::string shown = text.size() > 24 ? text.substr(0, 20) + "..." : text;

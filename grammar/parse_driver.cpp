@@ -25,7 +25,11 @@ void ParseDriver::expected(std::uint32_t offset, std::string_view what) {
     failed_at_ = at;
     const Span token = source_.token_at(at);
     std::string message = "expected ";
-    message += what;
+    // Every parser that can fail after '>' is a named rule or a literal; a type name here
+    // would be a grammar bug, and still must not reach the user.
+    std::string shown(what.find("boost") == std::string_view::npos ? what : "valid syntax");
+    std::replace(shown.begin(), shown.end(), '"', '\''); // X3 quotes strings "=>", chars ':'
+    message += shown;
     if (at >= source_.text().size()) {
         message += ", but the file ends here";
     } else {
@@ -39,9 +43,12 @@ void ParseDriver::expected(std::uint32_t offset, std::string_view what) {
 
 void ParseDriver::recover(std::initializer_list<std::string_view> starts) {
     const std::string_view text = source_.text();
-    // Skip at least the first token of the failed item, so that recovery always advances.
+    // Skip at least the first token of the failed item, so that recovery always advances; a
+    // keyword where the failed item went wrong starts the next item only on a later line
+    // (`like like` is one broken statement, not two).
     std::uint32_t at = std::max(offset_, failed_at_);
-    if (at == offset_) at = source_.token_at(source_.skip_blank(at)).end;
+    if (at == offset_ || source_.line_of(at) == source_.line_of(source_.skip_blank(offset_)))
+        at = source_.token_at(source_.skip_blank(at)).end;
     while (true) {
         at = source_.skip_blank(at);
         if (at >= text.size()) break;

@@ -16,12 +16,14 @@ void put_before(std::string& out, const std::vector<std::string>& comments, std:
 }
 
 // Ends a line of code, with its trailing comment at the column it was written at when that
-// leaves two spaces, else two spaces after the code.
+// leaves two spaces and stays within the line limit (so hand alignment survives), else two
+// spaces after the code.
 void end_line(std::string& out, std::size_t line_begin, const Comments& comments) {
     if (!comments.after.empty()) {
         const std::size_t length = out.size() - line_begin;
         const std::size_t wanted = comments.after_column > 0 ? comments.after_column - 1 : 0;
-        out.append(wanted >= length + 2 ? wanted - length : 2, ' ').append(comments.after);
+        const bool keep = wanted >= length + 2 && wanted + comments.after.size() <= line_limit;
+        out.append(keep ? wanted - length : 2, ' ').append(comments.after);
     }
     out += '\n';
 }

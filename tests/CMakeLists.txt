@@ -1,1 +1,14 @@
+find_package(doctest REQUIRED)
 
+# One doctest executable per folder of tests/.
+function(rapport_test name)
+    add_executable(${name} ${ARGN} ${PROJECT_SOURCE_DIR}/tests/support/doctest_main.cpp)
+    target_compile_definitions(${name} PRIVATE RAPPORT_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    target_include_directories(${name} PRIVATE ${PROJECT_SOURCE_DIR})
+    target_link_libraries(${name} PRIVATE doctest::doctest)
+    add_test(NAME ${name} COMMAND ${name})
+endfunction()
+
+add_subdirectory(rules)
+add_subdirectory(grammar)
+add_subdirectory(cli)
