@@ -29,6 +29,7 @@ endfunction()
 
 add_subdirectory(rules)
 add_subdirectory(grammar)
+add_subdirectory(kb)
 add_subdirectory(apps)
 
 if(RAPPORT_BUILD_TESTS)

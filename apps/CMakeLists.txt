@@ -3,6 +3,8 @@ add_executable(rapport
     check.cpp
     cli.cpp
     fmt.cpp
+    ingest.cpp
+    kb.cpp
     main.cpp)
 target_compile_definitions(rapport PRIVATE RAPPORT_VERSION="${PROJECT_VERSION}")
-target_link_libraries(rapport PRIVATE rapport_grammar rapport_rules CLI11::CLI11)
+target_link_libraries(rapport PRIVATE rapport_grammar rapport_kb rapport_rules CLI11::CLI11)

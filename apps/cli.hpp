@@ -37,5 +37,7 @@ struct UsageError : std::runtime_error {
 // Every command registers itself on the top-level app and sets `exit_code` when it runs.
 void add_check(CLI::App& app, int& exit_code);
 void add_fmt(CLI::App& app, int& exit_code);
+void add_ingest(CLI::App& app, int& exit_code);
+void add_kb(CLI::App& app, int& exit_code);
 
 } // namespace rapport::cli

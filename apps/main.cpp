@@ -17,6 +17,8 @@ int main(int argc, char** argv) {
     int exit_code = cli::success;
     cli::add_check(app, exit_code);
     cli::add_fmt(app, exit_code);
+    cli::add_ingest(app, exit_code);
+    cli::add_kb(app, exit_code);
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {

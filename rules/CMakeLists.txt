@@ -5,4 +5,5 @@ rapport_library(rapport_rules
     diagnostic.cpp
     domain.cpp
     rule_base.cpp
-    suggest.cpp)
+    suggest.cpp
+    trace.cpp)

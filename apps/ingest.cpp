@@ -1,0 +1,134 @@
+// `rapport ingest`: adds JSON Lines traces to a knowledge base, all of them or none.
+#include "apps/cli.hpp"
+#include "apps/progress.hpp"
+
+#include "kb/knowledge_base.hpp"
+#include "kb/trace_json.hpp"
+#include "rules/error.hpp"
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <fstream>
+#include <iostream>
+
+namespace rapport::cli {
+
+namespace {
+
+struct IngestCounts {
+    std::size_t added = 0;
+    std::size_t present = 0;
+    std::size_t skipped = 0;
+};
+
+int run_ingest(const std::string& kb_path, const std::string& domain_path,
+               std::vector<std::string> files, bool keep_going) {
+    Diagnostics diagnostics;
+    const auto domain = load_domain(domain_path, diagnostics);
+    if (!domain) {
+        print(diagnostics);
+        return input_error;
+    }
+    if (files.empty()) files.push_back("-");
+    kb::KnowledgeBase kb(kb_path, kb::OpenMode::create);
+    kb::Transaction transaction(kb.database());
+    IngestCounts counts;
+    Progress progress("ingest", "lines");
+    bool failed = false; // without --keep-going, the first error stops all writing
+    for (const auto& path : files) {
+        std::ifstream file;
+        std::istream* in = &std::cin;
+        const std::string name = path == "-" ? "<stdin>" : path;
+        if (path != "-") {
+            file.open(path, std::ios::binary);
+            if (!file) throw IoError(path + ": cannot open: " + std::strerror(errno));
+            in = &file;
+        }
+        std::string line;
+        std::uint32_t number = 0;
+        while (std::getline(*in, line)) {
+            ++number;
+            progress.tick();
+            if (!line.empty() && line.back() == '\r') line.pop_back();
+            if (line.find_first_not_of(" \t") == std::string::npos) continue;
+            auto report = [&](const TraceError& e) {
+                diagnostics.add_line(Severity::error, name, number,
+                                     e.field.empty() ? e.message : e.field + ": " + e.message);
+            };
+            auto parsed = kb::parse_trace_line(line);
+            if (auto* e = std::get_if<TraceError>(&parsed)) {
+                report(*e);
+                failed = true;
+                ++counts.skipped;
+                continue;
+            }
+            Trace& trace = std::get<Trace>(parsed);
+            const auto errors = validate_trace(trace, *domain);
+            for (const auto& e : errors)
+                report(e);
+            if (!errors.empty()) {
+                failed = true;
+                ++counts.skipped;
+                continue;
+            }
+            if (failed && !keep_going) continue; // keep validating, to report every error
+            kb::canonicalize(trace, *domain);
+            switch (kb.add_trace(trace, extract_feedback_rewards(trace, *domain), *domain)) {
+            case kb::AddOutcome::added:
+                ++counts.added;
+                break;
+            case kb::AddOutcome::already_present:
+                ++counts.present;
+                break;
+            case kb::AddOutcome::conflict:
+                report({"trace", "a different trace with id '" + trace.id +
+                                     "' is already in the knowledge base"});
+                failed = true;
+                ++counts.skipped;
+                break;
+            }
+        }
+        if (in->bad()) throw IoError(name + ": cannot read: " + std::strerror(errno));
+    }
+    progress.done();
+    print(diagnostics);
+    if (failed && !keep_going) {
+        std::fprintf(
+            stderr,
+            "ingest: nothing ingested: %zu line%s with errors (use --keep-going to skip them)\n",
+            counts.skipped, counts.skipped == 1 ? "" : "s");
+        return input_error; // the transaction rolls back
+    }
+    transaction.commit();
+    std::printf("ingest: %zu trace%s added, %zu already present", counts.added,
+                counts.added == 1 ? "" : "s", counts.present);
+    if (counts.skipped > 0) std::printf(", %zu skipped", counts.skipped);
+    std::printf("\n");
+    return failed ? input_error : success;
+}
+
+} // namespace
+
+void add_ingest(CLI::App& app, int& exit_code) {
+    auto* cmd =
+        app.add_subcommand("ingest", "Add interaction traces (JSON Lines) to a knowledge base");
+    auto kb = std::make_shared<std::string>();
+    auto domain = std::make_shared<std::string>();
+    auto files = std::make_shared<std::vector<std::string>>();
+    auto keep_going = std::make_shared<bool>(false);
+    cmd->add_option("--kb", *kb, "The knowledge base (an SQLite file; created if missing)")
+        ->required();
+    cmd->add_option("--domain", *domain, "The domain that traces are validated against")
+        ->required();
+    cmd->add_flag("--keep-going", *keep_going,
+                  "Skip bad lines, land the rest, list what was skipped (exit 1)");
+    cmd->add_option("files", *files,
+                    "JSON Lines files, one trace per line; - (the default) reads standard input");
+    cmd->footer("One invocation is one transaction: every trace lands or none does. A trace "
+                "already present "
+                "is skipped; a different trace under an existing id is an error.");
+    cmd->callback([=, &exit_code] { exit_code = run_ingest(*kb, *domain, *files, *keep_going); });
+}
+
+} // namespace rapport::cli

@@ -1,0 +1,289 @@
+#include "kb/knowledge_base.hpp"
+
+#include "kb/schema.hpp"
+#include "kb/trace_json.hpp"
+
+#include <ctime>
+
+namespace rapport::kb {
+
+namespace {
+
+std::string encode_pairs(const std::vector<std::pair<std::string, std::string>>& pairs) {
+    std::string s;
+    for (const auto& [k, v] : pairs) {
+        if (!s.empty()) s += ' ';
+        s += k + '=' + v;
+    }
+    return s;
+}
+
+std::vector<std::pair<std::string, std::string>> decode_pairs(const std::string& s) {
+    std::vector<std::pair<std::string, std::string>> out;
+    std::size_t at = 0;
+    while (at < s.size()) {
+        std::size_t end = s.find(' ', at);
+        if (end == std::string::npos) end = s.size();
+        const std::size_t eq = s.find('=', at);
+        if (eq != std::string::npos && eq < end)
+            out.emplace_back(s.substr(at, eq - at), s.substr(eq + 1, end - eq - 1));
+        at = end + 1;
+    }
+    return out;
+}
+
+const char* kind_name(ObselKind k) {
+    return k == ObselKind::env ? "env" : k == ObselKind::robot ? "robot" : "user";
+}
+
+std::string now_iso8601() {
+    const std::time_t t = std::time(nullptr);
+    std::tm tm{};
+    gmtime_r(&t, &tm);
+    char buffer[32];
+    std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%SZ", &tm);
+    return buffer;
+}
+
+std::optional<std::string> optional_text(const std::string& s) {
+    return s.empty() ? std::nullopt : std::optional<std::string>(s);
+}
+
+} // namespace
+
+std::string encode_situation(const Situation& situation, const Schema& schema) {
+    std::string s;
+    for (std::size_t i = 0; i < schema.size(); ++i) {
+        if (i > 0) s += ' ';
+        s += schema.attribute(i).name + '=' + schema.attribute(i).values[situation[i]];
+    }
+    return s;
+}
+
+KnowledgeBase::KnowledgeBase(const std::string& path, OpenMode mode)
+    : db_(path, mode) {
+    migrate(db_);
+}
+
+AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
+                                    const Domain& domain) {
+    const std::string content = to_json_line(trace);
+    {
+        auto existing = db_.prepare("SELECT content FROM traces WHERE name = ?");
+        existing.bind(1, trace.id);
+        if (existing.step())
+            return existing.text(0) == content ? AddOutcome::already_present : AddOutcome::conflict;
+    }
+    auto user = db_.prepare(
+        "INSERT INTO users (name) VALUES (?) ON CONFLICT (name) DO UPDATE SET name = name "
+        "RETURNING id");
+    user.bind(1, trace.user);
+    user.step();
+    const std::int64_t user_id = user.integer(0);
+    user.reset();
+    auto profile = db_.prepare(
+        "INSERT INTO profiles (user_id, attributes) VALUES (?, ?) "
+        "ON CONFLICT (user_id, attributes) DO UPDATE SET user_id = user_id RETURNING id");
+    profile.bind_all(user_id, encode_pairs(trace.profile));
+    profile.step();
+    const std::int64_t profile_id = profile.integer(0);
+    profile.reset();
+    db_.prepare("INSERT INTO traces (name, user_id, profile_id, activity, content) VALUES (?, ?, "
+                "?, ?, ?)")
+        .bind_all(trace.id, user_id, profile_id, trace.activity, content)
+        .run();
+    const std::int64_t trace_id = db_.last_insert_id();
+    auto obsel = db_.prepare(
+        "INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback, attrs) "
+        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
+    for (std::size_t k = 0; k < trace.obsels.size(); ++k) {
+        const Obsel& o = trace.obsels[k];
+        obsel.bind_all(trace_id, static_cast<std::int64_t>(k), kind_name(o.kind),
+                       optional_text(o.at), optional_text(o.subject), optional_text(o.action),
+                       optional_text(o.feedback),
+                       o.kind == ObselKind::env ? std::optional<std::string>(encode_pairs(o.attrs))
+                                                : std::nullopt);
+        obsel.run();
+    }
+    auto reward = db_.prepare(
+        "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value, "
+        "situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
+    // Feedback rewards come in obsel order; find each one's obsel to record where it came from.
+    std::size_t next = 0;
+    for (const auto& r : rewards) {
+        const Activity& activity = domain.activities[r.activity];
+        while (next < trace.obsels.size() &&
+               !(trace.obsels[next].kind == ObselKind::user && next > 0 &&
+                 trace.obsels[next - 1].kind == ObselKind::robot))
+            ++next;
+        const Schema schema(domain, r.activity);
+        reward.bind_all(trace_id, static_cast<std::int64_t>(next), activity.name,
+                        activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value,
+                        encode_situation(r.situation, schema));
+        reward.run();
+        ++next;
+    }
+    return AddOutcome::added;
+}
+
+namespace {
+Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
+                      const std::string& user, const std::string& activity,
+                      const std::string& profile) {
+    Trace t;
+    t.id = name;
+    t.user = user;
+    t.activity = activity;
+    t.profile = decode_pairs(profile);
+    auto obsels = db.prepare(
+        "SELECT kind, at, subject, action, feedback, attrs FROM obsels WHERE trace_id = ? "
+        "ORDER BY seq");
+    obsels.bind(1, id);
+    while (obsels.step()) {
+        Obsel o;
+        const std::string kind = obsels.text(0);
+        o.kind = kind == "env"     ? ObselKind::env
+                 : kind == "robot" ? ObselKind::robot
+                                   : ObselKind::user;
+        o.at = obsels.text(1);
+        o.subject = obsels.text(2);
+        o.action = obsels.text(3);
+        o.feedback = obsels.text(4);
+        o.attrs = decode_pairs(obsels.text(5));
+        t.obsels.push_back(std::move(o));
+    }
+    return t;
+}
+
+constexpr const char* trace_columns = "SELECT t.id, t.name, u.name, t.activity, p.attributes FROM "
+                                      "traces t JOIN users u ON u.id = t.user_id "
+                                      "JOIN profiles p ON p.id = t.profile_id ";
+} // namespace
+
+void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visit) {
+    auto s = db_.prepare(std::string(trace_columns) + "ORDER BY t.id");
+    while (s.step())
+        visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4)));
+}
+
+std::optional<Trace> KnowledgeBase::trace(const std::string& id) {
+    auto s = db_.prepare(std::string(trace_columns) + "WHERE t.name = ?");
+    s.bind(1, id);
+    if (!s.step()) return std::nullopt;
+    return trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4));
+}
+
+void KnowledgeBase::for_each_feedback_reward(
+    const Domain& domain, std::size_t activity, std::int64_t after, std::int64_t through,
+    const std::function<void(const FeedbackReward&)>& visit) {
+    const Schema schema(domain, activity);
+    const Activity& act = schema.activity();
+    auto s = db_.prepare(
+        "SELECT r.id, t.name, r.action, r.feedback, r.value, r.situation FROM feedback_rewards r "
+        "JOIN traces t ON t.id = r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? "
+        "ORDER BY r.id");
+    s.bind_all(act.name, after, through);
+    auto unknown = [&](const std::string& what, std::int64_t id) {
+        throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(id) + " names " +
+                                   what +
+                                   ", which the domain does not declare (was the domain changed?)");
+    };
+    FeedbackReward r;
+    r.activity = activity;
+    r.situation.assign(schema.size(), 0);
+    while (s.step()) {
+        r.id = s.integer(0);
+        r.trace = s.text(1);
+        const std::string action = s.text(2);
+        const auto a = act.action_index(action);
+        if (!a) unknown("action '" + action + "'", r.id);
+        r.action = *a;
+        const std::string feedback = s.text(3);
+        const auto f = domain.feedback_index(feedback);
+        if (!f) unknown("feedback '" + feedback + "'", r.id);
+        r.feedback = *f;
+        r.value = s.real(4);
+        std::vector<bool> seen(schema.size(), false);
+        for (const auto& [name, value] : decode_pairs(s.text(5))) {
+            const auto i = schema.find(name);
+            if (!i) unknown("attribute '" + name + "'", r.id);
+            const auto v = schema.attribute(*i).value_index(value);
+            if (!v) unknown("value '" + value + "' of attribute '" + name + "'", r.id);
+            r.situation[*i] = static_cast<std::uint8_t>(*v);
+            seen[*i] = true;
+        }
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            if (!seen[i])
+                unknown("no value for attribute '" + schema.attribute(i).name + "'", r.id);
+        visit(r);
+    }
+}
+
+std::int64_t KnowledgeBase::last_feedback_reward_id() {
+    auto s = db_.prepare("SELECT coalesce(max(id), 0) FROM feedback_rewards");
+    s.step();
+    return s.integer(0);
+}
+
+std::optional<RuleFileState> KnowledgeBase::rule_file(const std::string& path) {
+    auto s = db_.prepare("SELECT id, algorithm, consumed_through FROM rule_files WHERE path = ?");
+    s.bind(1, path);
+    if (!s.step()) return std::nullopt;
+    return RuleFileState{s.integer(0), s.text(1), s.integer(2)};
+}
+
+RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
+                                                const std::string& activity,
+                                                const std::string& algorithm) {
+    db_.prepare("INSERT INTO rule_files (path, activity, algorithm) VALUES (?, ?, ?) ON CONFLICT "
+                "(path) DO UPDATE "
+                "SET activity = excluded.activity, algorithm = excluded.algorithm")
+        .bind_all(path, activity, algorithm)
+        .run();
+    return *rule_file(path);
+}
+
+void KnowledgeBase::set_consumed(std::int64_t rule_file_id, std::int64_t through) {
+    db_.prepare("UPDATE rule_files SET consumed_through = ? WHERE id = ?")
+        .bind_all(through, rule_file_id)
+        .run();
+}
+
+void KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
+                                       const std::vector<NewContradiction>& found) {
+    auto s = db_.prepare(
+        "INSERT INTO contradictions (rule_file_id, action, rule, support, feedback_reward_id, "
+        "found_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (rule_file_id, feedback_reward_id) DO "
+        "NOTHING");
+    const std::string now = now_iso8601();
+    for (const auto& c : found) {
+        s.bind_all(rule_file_id, c.action, c.rule, c.support, c.feedback_reward_id, now);
+        s.run();
+    }
+}
+
+Stats KnowledgeBase::stats() {
+    Stats st;
+    auto count = [&](const char* sql) {
+        auto s = db_.prepare(sql);
+        s.step();
+        return s.integer(0);
+    };
+    st.users = count("SELECT count(*) FROM users");
+    st.traces = count("SELECT count(*) FROM traces");
+    st.obsels = count("SELECT count(*) FROM obsels");
+    st.feedback_rewards = count("SELECT count(*) FROM feedback_rewards");
+    st.positive = count("SELECT count(*) FROM feedback_rewards WHERE value >= 0");
+    st.negative = st.feedback_rewards - st.positive;
+    st.open_contradictions = count("SELECT count(*) FROM contradictions WHERE status = 'open'");
+    st.resolved_contradictions =
+        count("SELECT count(*) FROM contradictions WHERE status = 'resolved'");
+    auto per = db_.prepare(
+        "SELECT activity, action, sum(value >= 0), sum(value < 0) FROM feedback_rewards "
+        "GROUP BY activity, action ORDER BY activity, min(id)");
+    while (per.step())
+        st.per_action.push_back({per.text(0), per.text(1), per.integer(2), per.integer(3)});
+    return st;
+}
+
+} // namespace rapport::kb

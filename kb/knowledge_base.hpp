@@ -1,0 +1,90 @@
+// The robot's memory (paper §IV, DESIGN §5): users and their profiles, traces and obsels, the
+// feedback rewards taken from them, and what each rule file's learner made of them.
+#pragma once
+
+#include "kb/sqlite.hpp"
+#include "rules/domain.hpp"
+#include "rules/trace.hpp"
+
+#include <functional>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace rapport::kb {
+
+enum class AddOutcome { added, already_present, conflict };
+
+struct ActionCounts {
+    std::string activity;
+    std::string action;
+    std::int64_t positive = 0;
+    std::int64_t negative = 0;
+};
+
+struct Stats {
+    std::int64_t users = 0;
+    std::int64_t traces = 0;
+    std::int64_t obsels = 0;
+    std::int64_t feedback_rewards = 0;
+    std::int64_t positive = 0;
+    std::int64_t negative = 0;
+    std::vector<ActionCounts> per_action;
+    std::int64_t open_contradictions = 0;
+    std::int64_t resolved_contradictions = 0;
+};
+
+// What a rule file's learner has done so far.
+struct RuleFileState {
+    std::int64_t id = 0;
+    std::string algorithm;
+    std::int64_t consumed_through = 0; // the last feedback reward id it consumed
+};
+
+struct NewContradiction {
+    std::string action;
+    std::string rule; // the learned rule as it reads in a rule file
+    std::int64_t support = 0;
+    std::int64_t feedback_reward_id = 0;
+};
+
+class KnowledgeBase {
+public:
+    // Opens (read_only: an existing file, never written) or creates a knowledge base, and
+    // brings its schema up to date. Throws DatabaseError (exit 3).
+    KnowledgeBase(const std::string& path, OpenMode mode);
+
+    Database& database() { return db_; }
+
+    // Adds a validated trace and its feedback rewards; the same trace again is a no-op, a
+    // different one under the same id a conflict. Call inside a Transaction.
+    AddOutcome add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
+                         const Domain& domain);
+
+    // Every trace, in the order they were added.
+    void for_each_trace(const std::function<void(const Trace&)>& visit);
+    std::optional<Trace> trace(const std::string& id);
+
+    // The feedback rewards of an activity with id in (after, through], in order, mapped onto
+    // the domain. A stored name the domain does not know is a DatabaseError naming it.
+    void for_each_feedback_reward(const Domain& domain, std::size_t activity, std::int64_t after,
+                                  std::int64_t through,
+                                  const std::function<void(const FeedbackReward&)>& visit);
+    std::int64_t last_feedback_reward_id();
+
+    std::optional<RuleFileState> rule_file(const std::string& path);
+    RuleFileState register_rule_file(const std::string& path, const std::string& activity,
+                                     const std::string& algorithm);
+    void set_consumed(std::int64_t rule_file_id, std::int64_t through);
+    void add_contradictions(std::int64_t rule_file_id, const std::vector<NewContradiction>& found);
+
+    Stats stats();
+
+private:
+    Database db_;
+};
+
+// `age=child gender=female ...`: how a situation is stored.
+std::string encode_situation(const Situation& situation, const Schema& schema);
+
+} // namespace rapport::kb

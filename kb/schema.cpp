@@ -1,0 +1,115 @@
+#include "kb/schema.hpp"
+
+#include <array>
+#include <string>
+
+namespace rapport::kb {
+
+namespace {
+
+// Each step moves the schema from version i to i + 1 and ends by setting user_version (a
+// pragma takes no bound parameter, so the number is part of the step's text). Never edit a
+// released step: add one.
+constexpr std::array<const char*, 2> migrations = {
+    // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
+    // trace keeps the profile it was made with; a user's current profile is its latest trace's.
+    R"sql(
+    CREATE TABLE users (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL UNIQUE);
+    CREATE TABLE profiles (
+        id INTEGER PRIMARY KEY,
+        user_id INTEGER NOT NULL REFERENCES users(id),
+        attributes TEXT NOT NULL,
+        UNIQUE (user_id, attributes));
+    CREATE TABLE traces (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL UNIQUE,
+        user_id INTEGER NOT NULL REFERENCES users(id),
+        profile_id INTEGER NOT NULL REFERENCES profiles(id),
+        activity TEXT NOT NULL,
+        content TEXT NOT NULL);
+    CREATE TABLE obsels (
+        trace_id INTEGER NOT NULL REFERENCES traces(id),
+        seq INTEGER NOT NULL,
+        kind TEXT NOT NULL CHECK (kind IN ('env', 'robot', 'user')),
+        at TEXT,
+        subject TEXT,
+        action TEXT,
+        feedback TEXT,
+        attrs TEXT,
+        PRIMARY KEY (trace_id, seq)) WITHOUT ROWID;
+    CREATE TABLE feedback_rewards (
+        id INTEGER PRIMARY KEY,
+        trace_id INTEGER NOT NULL REFERENCES traces(id),
+        obsel_seq INTEGER NOT NULL,
+        activity TEXT NOT NULL,
+        action TEXT NOT NULL,
+        feedback TEXT NOT NULL,
+        value REAL NOT NULL,
+        situation TEXT NOT NULL);
+    CREATE INDEX feedback_rewards_by_activity ON feedback_rewards (activity, id);
+    PRAGMA user_version = 1;
+    )sql",
+    // 2: what the learners did with it: per rule file, how far it has consumed the feedback
+    // rewards, and the contradictions it found (the set EC) with their review.
+    R"sql(
+    CREATE TABLE rule_files (
+        id INTEGER PRIMARY KEY,
+        path TEXT NOT NULL UNIQUE,
+        activity TEXT NOT NULL,
+        algorithm TEXT NOT NULL,
+        consumed_through INTEGER NOT NULL DEFAULT 0);
+    CREATE TABLE contradictions (
+        id INTEGER PRIMARY KEY,
+        rule_file_id INTEGER NOT NULL REFERENCES rule_files(id),
+        action TEXT NOT NULL,
+        rule TEXT NOT NULL,
+        support INTEGER NOT NULL,
+        feedback_reward_id INTEGER NOT NULL REFERENCES feedback_rewards(id),
+        found_at TEXT NOT NULL,
+        status TEXT NOT NULL DEFAULT 'open' CHECK (status IN ('open', 'resolved')),
+        resolution TEXT,
+        argument TEXT,
+        reviewer TEXT,
+        resolved_at TEXT,
+        note TEXT,
+        UNIQUE (rule_file_id, feedback_reward_id));
+    CREATE INDEX contradictions_by_status ON contradictions (status, id);
+    PRAGMA user_version = 2;
+    )sql",
+};
+
+} // namespace
+
+int current_schema_version() {
+    return static_cast<int>(migrations.size());
+}
+
+int schema_version(Database& db) {
+    auto s = db.prepare("PRAGMA user_version");
+    s.step();
+    return static_cast<int>(s.integer(0));
+}
+
+void migrate(Database& db, int target) {
+    if (target < 0) target = current_schema_version();
+    int version = schema_version(db);
+    if (version > current_schema_version())
+        throw DatabaseError(0, db.path() + ": knowledge base has schema version " +
+                                   std::to_string(version) + "; this rapport knows up to " +
+                                   std::to_string(current_schema_version()));
+    if (version >= target) return;
+    if (db.read_only())
+        throw DatabaseError(
+            0, db.path() + ": knowledge base has schema version " + std::to_string(version) +
+                   " and must be upgraded: run a writing command (such as ingest) on it first");
+    while (version < target) {
+        Transaction t(db);
+        db.exec(migrations[static_cast<std::size_t>(version)]);
+        t.commit();
+        version = schema_version(db);
+    }
+}
+
+} // namespace rapport::kb

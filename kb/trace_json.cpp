@@ -1,0 +1,184 @@
+#include "kb/trace_json.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+
+namespace rapport::kb {
+
+namespace {
+
+using json = nlohmann::json;
+
+struct Bad {
+    TraceError error;
+};
+
+[[noreturn]] void bad(std::string field, std::string message) {
+    throw Bad{{std::move(field), std::move(message)}};
+}
+
+// nlohmann's parser keeps its own stack, but destroying a deeply nested value recurses:
+// refuse deep nesting before parsing.
+void check_depth(std::string_view line) {
+    std::size_t depth = 0;
+    bool in_string = false;
+    for (std::size_t i = 0; i < line.size(); ++i) {
+        const char c = line[i];
+        if (in_string) {
+            if (c == '\\')
+                ++i;
+            else if (c == '"')
+                in_string = false;
+        } else if (c == '"') {
+            in_string = true;
+        } else if (c == '{' || c == '[') {
+            if (++depth > max_json_depth)
+                bad("", "JSON nested deeper than " + std::to_string(max_json_depth) + " levels");
+        } else if (c == '}' || c == ']') {
+            if (depth > 0) --depth;
+        }
+    }
+}
+
+const json& member(const json& object, const std::string& key, const std::string& field) {
+    const auto it = object.find(key);
+    if (it == object.end()) bad(field.empty() ? key : field + "." + key, "missing");
+    return *it;
+}
+
+std::string string_of(const json& value, const std::string& field) {
+    if (!value.is_string())
+        bad(field, std::string("expected a string, found ") + value.type_name());
+    return value.get<std::string>();
+}
+
+void only_keys(const json& object, std::initializer_list<const char*> keys,
+               const std::string& field) {
+    for (const auto& [key, value] : object.items()) {
+        (void)value;
+        if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; }))
+            bad(field.empty() ? key : field + "." + key, "unknown field");
+    }
+}
+
+std::vector<std::pair<std::string, std::string>> pairs_of(const json& object,
+                                                          const std::string& field) {
+    if (!object.is_object())
+        bad(field, std::string("expected an object, found ") + object.type_name());
+    std::vector<std::pair<std::string, std::string>> out;
+    for (const auto& [key, value] : object.items())
+        out.emplace_back(key, string_of(value, field + "." + key));
+    return out;
+}
+
+Obsel obsel_of(const json& o, const std::string& field) {
+    if (!o.is_object()) bad(field, std::string("expected an object, found ") + o.type_name());
+    Obsel out;
+    const std::string kind = string_of(member(o, "kind", field), field + ".kind");
+    if (o.contains("at")) out.at = string_of(o["at"], field + ".at");
+    if (o.contains("subject")) out.subject = string_of(o["subject"], field + ".subject");
+    if (kind == "env") {
+        out.kind = ObselKind::env;
+        only_keys(o, {"kind", "at", "subject", "attrs"}, field);
+        out.attrs = pairs_of(member(o, "attrs", field), field + ".attrs");
+    } else if (kind == "robot") {
+        out.kind = ObselKind::robot;
+        only_keys(o, {"kind", "at", "subject", "action"}, field);
+        out.action = string_of(member(o, "action", field), field + ".action");
+    } else if (kind == "user") {
+        out.kind = ObselKind::user;
+        only_keys(o, {"kind", "at", "subject", "feedback"}, field);
+        out.feedback = string_of(member(o, "feedback", field), field + ".feedback");
+    } else {
+        bad(field + ".kind",
+            "unknown kind '" + kind.substr(0, 64) + "'; expected env, robot or user");
+    }
+    return out;
+}
+
+} // namespace
+
+std::variant<Trace, TraceError> parse_trace_line(std::string_view line) {
+    try {
+        if (line.size() > max_trace_line_bytes)
+            bad("", "line longer than " + std::to_string(max_trace_line_bytes >> 20) + " MiB");
+        check_depth(line);
+        const json j = json::parse(line.begin(), line.end());
+        if (!j.is_object()) bad("", std::string("expected a JSON object, found ") + j.type_name());
+        only_keys(j, {"trace", "user", "activity", "profile", "obsels"}, "");
+        Trace t;
+        t.id = string_of(member(j, "trace", ""), "trace");
+        t.user = string_of(member(j, "user", ""), "user");
+        t.activity = string_of(member(j, "activity", ""), "activity");
+        t.profile = pairs_of(member(j, "profile", ""), "profile");
+        const json& obsels = member(j, "obsels", "");
+        if (!obsels.is_array())
+            bad("obsels", std::string("expected an array, found ") + obsels.type_name());
+        for (std::size_t i = 0; i < obsels.size(); ++i)
+            t.obsels.push_back(obsel_of(obsels[i], "obsels[" + std::to_string(i) + "]"));
+        return t;
+    } catch (const Bad& b) {
+        return b.error;
+    } catch (const json::parse_error& e) {
+        // nlohmann says "[json.exception.parse_error.101] parse error at line 1, column 5: ...".
+        std::string what = e.what();
+        const auto colon = what.find("column ");
+        return TraceError{
+            "", "malformed JSON at byte " + std::to_string(e.byte) +
+                    (colon == std::string::npos ? "" : what.substr(what.find(':', colon)))};
+    } catch (const json::exception& e) {
+        return TraceError{"", std::string("malformed JSON: ") + e.what()};
+    }
+}
+
+std::string to_json_line(const Trace& t) {
+    using ordered = nlohmann::ordered_json;
+    ordered j;
+    j["trace"] = t.id;
+    j["user"] = t.user;
+    j["activity"] = t.activity;
+    j["profile"] = ordered::object();
+    for (const auto& [k, v] : t.profile)
+        j["profile"][k] = v;
+    j["obsels"] = ordered::array();
+    for (const auto& o : t.obsels) {
+        ordered x;
+        x["kind"] = o.kind == ObselKind::env     ? "env"
+                    : o.kind == ObselKind::robot ? "robot"
+                                                 : "user";
+        if (!o.at.empty()) x["at"] = o.at;
+        if (!o.subject.empty()) x["subject"] = o.subject;
+        if (o.kind == ObselKind::env) {
+            x["attrs"] = ordered::object();
+            for (const auto& [k, v] : o.attrs)
+                x["attrs"][k] = v;
+        } else if (o.kind == ObselKind::robot) {
+            x["action"] = o.action;
+        } else {
+            x["feedback"] = o.feedback;
+        }
+        j["obsels"].push_back(std::move(x));
+    }
+    return j.dump();
+}
+
+void canonicalize(Trace& trace, const Domain& domain) {
+    auto by_declaration = [](std::vector<std::pair<std::string, std::string>>& pairs,
+                             const std::vector<Attribute>& declared) {
+        auto rank = [&](const std::string& name) {
+            for (std::size_t i = 0; i < declared.size(); ++i)
+                if (declared[i].name == name) return i;
+            return declared.size();
+        };
+        std::stable_sort(pairs.begin(), pairs.end(), [&](const auto& a, const auto& b) {
+            return rank(a.first) < rank(b.first);
+        });
+    };
+    by_declaration(trace.profile, domain.profile);
+    if (const auto a = domain.activity_index(trace.activity))
+        for (auto& o : trace.obsels)
+            if (o.kind == ObselKind::env) by_declaration(o.attrs, domain.activities[*a].context);
+}
+
+} // namespace rapport::kb

@@ -1,0 +1,25 @@
+// Traces as JSON Lines (DESIGN §5).
+#pragma once
+
+#include "rules/trace.hpp"
+
+#include <string>
+#include <string_view>
+#include <variant>
+
+namespace rapport::kb {
+
+constexpr std::size_t max_trace_line_bytes = 16u << 20;
+constexpr std::size_t max_json_depth = 16;
+
+// A parsed trace, or what is wrong with the line (`obsels[2].kind: ...`).
+std::variant<Trace, TraceError> parse_trace_line(std::string_view line);
+
+// One line of JSON, keys in the order of DESIGN §5, no trailing newline.
+std::string to_json_line(const Trace& trace);
+
+// Orders profile and env attributes as the domain declares them, so that the same trace
+// written with keys in another order is recognised as the same.
+void canonicalize(Trace& trace, const Domain& domain);
+
+} // namespace rapport::kb
