@@ -11,6 +11,7 @@
 #include <cstring>
 #include <fstream>
 #include <iostream>
+#include <memory>
 
 namespace rapport::cli {
 
@@ -31,20 +32,25 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
         return input_error;
     }
     if (files.empty()) files.push_back("-");
+    // Open every input before touching the knowledge base, so a typo creates nothing.
+    std::vector<std::unique_ptr<std::ifstream>> streams;
+    for (const auto& path : files) {
+        if (path == "-") {
+            streams.push_back(nullptr);
+            continue;
+        }
+        streams.push_back(std::make_unique<std::ifstream>(path, std::ios::binary));
+        if (!*streams.back()) throw IoError(path + ": cannot open: " + std::strerror(errno));
+    }
     kb::KnowledgeBase kb(kb_path, kb::OpenMode::create);
     kb::Transaction transaction(kb.database());
     IngestCounts counts;
     Progress progress("ingest", "lines");
     bool failed = false; // without --keep-going, the first error stops all writing
-    for (const auto& path : files) {
-        std::ifstream file;
-        std::istream* in = &std::cin;
+    for (std::size_t f = 0; f < files.size(); ++f) {
+        const std::string& path = files[f];
+        std::istream* in = streams[f] ? streams[f].get() : &std::cin;
         const std::string name = path == "-" ? "<stdin>" : path;
-        if (path != "-") {
-            file.open(path, std::ios::binary);
-            if (!file) throw IoError(path + ": cannot open: " + std::strerror(errno));
-            in = &file;
-        }
         std::string line;
         std::uint32_t number = 0;
         while (std::getline(*in, line)) {

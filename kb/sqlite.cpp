@@ -2,7 +2,9 @@
 
 #include <sqlite3.h>
 
+#include <cstdio>
 #include <cstdlib>
+#include <unistd.h>
 
 namespace rapport::kb {
 
@@ -21,6 +23,10 @@ std::string describe(sqlite3* db, int code) {
     case SQLITE_FULL:
         message += " (the disk is full)";
         break;
+    case SQLITE_IOERR:
+        message += " (the disk may be full, or a file-size limit reached)";
+        break;
+
     case SQLITE_NOTADB:
     case SQLITE_CORRUPT:
         message += " (not a Rapport knowledge base, or damaged)";
@@ -35,6 +41,25 @@ std::string describe(sqlite3* db, int code) {
 int busy_timeout_ms() {
     if (const char* env = std::getenv("RAPPORT_BUSY_TIMEOUT_MS")) return std::atoi(env);
     return 5000;
+}
+
+std::string folder_of(const std::string& path) {
+    const auto slash = path.rfind('/');
+    return slash == std::string::npos ? "." : slash == 0 ? "/" : path.substr(0, slash);
+}
+
+std::string uri_escape(const std::string& path) {
+    std::string out;
+    for (const char c : path) {
+        if (c == '%' || c == '?' || c == '#') {
+            char hex[4];
+            std::snprintf(hex, sizeof hex, "%%%02X", static_cast<unsigned char>(c));
+            out += hex;
+        } else {
+            out += c;
+        }
+    }
+    return out;
 }
 
 } // namespace
@@ -116,12 +141,29 @@ std::string Statement::text(int column) const {
 Database::Database(const std::string& path, OpenMode mode)
     : path_(path)
     , read_only_(mode == OpenMode::read_only) {
-    const int flags = mode == OpenMode::read_only    ? SQLITE_OPEN_READONLY
-                      : mode == OpenMode::read_write ? SQLITE_OPEN_READWRITE
-                                                     : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE;
-    const int rc = sqlite3_open_v2(path.c_str(), &db_, flags | SQLITE_OPEN_NOMUTEX, nullptr);
+    const bool in_memory = path == ":memory:";
+    if (mode != OpenMode::create && !in_memory && ::access(path.c_str(), F_OK) != 0)
+        throw DatabaseError(SQLITE_CANTOPEN, path + ": no knowledge base there");
+    if (mode == OpenMode::create && !in_memory && ::access(folder_of(path).c_str(), F_OK) != 0)
+        throw DatabaseError(SQLITE_CANTOPEN,
+                            path + ": folder '" + folder_of(path) + "' does not exist");
+    int flags = mode == OpenMode::read_only    ? SQLITE_OPEN_READONLY
+                : mode == OpenMode::read_write ? SQLITE_OPEN_READWRITE
+                                               : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE;
+    const std::string folder = folder_of(path);
+    const bool writable_folder = in_memory || ::access(folder.c_str(), W_OK) == 0;
+    std::string name = path;
+    if (mode == OpenMode::read_only && !writable_folder) {
+        // On read-only media SQLite cannot make the WAL index beside the file; nobody can
+        // write it there either, so reading it as immutable is safe.
+        name = "file:" + uri_escape(path) + "?immutable=1";
+        flags |= SQLITE_OPEN_URI;
+    }
+    const int rc = sqlite3_open_v2(name.c_str(), &db_, flags | SQLITE_OPEN_NOMUTEX, nullptr);
     if (rc != SQLITE_OK) {
         std::string message = describe(db_, rc);
+        if (!writable_folder && mode != OpenMode::read_only)
+            message = "cannot write here: the folder '" + folder + "' is read-only";
         sqlite3_close(db_);
         db_ = nullptr;
         throw DatabaseError(rc, path + ": " + message);
@@ -137,9 +179,13 @@ Database::Database(const std::string& path, OpenMode mode)
         // Touch the file so that "not a database" shows at open, not at the first query.
         prepare("SELECT count(*) FROM sqlite_master").run();
     } catch (const DatabaseError& e) {
+        const std::string message = !writable_folder && mode != OpenMode::read_only
+                                        ? "cannot write here: the folder '" + folder + "' is read-only"
+                                        : describe(db_, e.code());
+
         sqlite3_close(db_);
         db_ = nullptr;
-        throw DatabaseError(e.code(), path + ": " + e.what());
+        throw DatabaseError(e.code(), path + ": " + message);
     }
 }
 

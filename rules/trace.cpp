@@ -133,12 +133,18 @@ private:
                 if (!robot_before) {
                     add(field, "feedback with no robot action before it");
                 } else if (k > 0 && trace_.obsels[k - 1].kind == ObselKind::robot) {
+                    std::string unknown;
+                    std::size_t count = 0;
                     for (std::size_t i = 0; i < context_known.size(); ++i)
                         if (!context_known[i])
-                            add(field, "feedback on " + quoted(trace_.obsels[k - 1].action) +
-                                           " while context attribute " +
-                                           quoted(activity.context[i].name) +
-                                           " is unknown: no env obsel set it before");
+                            unknown += (count++ ? ", " : "") + quoted(activity.context[i].name);
+                    if (count > 0)
+                        add(field, "feedback on " + quoted(trace_.obsels[k - 1].action) +
+                                       " while context " +
+                                       (count == 1 ? "attribute " : "attributes ") + unknown +
+                                       (count == 1 ? " is" : " are") +
+                                       " unknown: no env obsel set " +
+                                       (count == 1 ? "it" : "them") + " before");
                 }
                 break;
             }

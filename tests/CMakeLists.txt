@@ -11,4 +11,5 @@ endfunction()
 
 add_subdirectory(rules)
 add_subdirectory(grammar)
+add_subdirectory(kb)
 add_subdirectory(cli)

@@ -1,0 +1,79 @@
+// SIGKILL during `rapport ingest`, at random moments: the knowledge base stays intact, each
+// trace is wholly present or absent, and running the ingest again completes the set.
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "kb/trace_json.hpp"
+#include "tests/support/process.hpp"
+#include "tests/support/random_traces.hpp"
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <map>
+
+using namespace rapport;
+namespace fs = std::filesystem;
+
+TEST_CASE("ingest killed at random moments, 20 times") {
+    const fs::path dir =
+        fs::temp_directory_path() / ("rapport-crash-" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    const std::string domain_path = RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain";
+    Diagnostics d;
+    const auto domain = grammar::read_domain(*grammar::load_source(domain_path, d), d);
+    REQUIRE(domain);
+    // Four files of traces; each ingest is one transaction, so each file lands whole or not.
+    std::mt19937_64 rng(42);
+    std::map<std::string, std::size_t> obsels_of; // trace id -> obsel count
+    std::vector<std::string> files;
+    constexpr int per_file_traces = 1500;
+    for (int f = 0; f < 4; ++f) {
+        files.push_back((dir / ("part" + std::to_string(f) + ".jsonl")).string());
+        std::ofstream out(files.back());
+        for (int i = 0; i < per_file_traces; ++i) {
+            const Trace t = testing::random_trace(
+                *domain, rng, "f" + std::to_string(f) + "t" + std::to_string(i));
+            obsels_of[t.id] = t.obsels.size();
+            out << kb::to_json_line(t) << "\n";
+        }
+    }
+    const std::string kb_path = (dir / "kb.db").string();
+    auto ingest = [&](const std::string& file) {
+        return std::vector<std::string>{RAPPORT_BINARY, "ingest",    "--kb", kb_path,
+                                        "--domain",     domain_path, file};
+    };
+    // How long one ingest takes here, to spread the kills over it.
+    const auto start = std::chrono::steady_clock::now();
+    REQUIRE(testing::run({RAPPORT_BINARY, "ingest", "--kb", (dir / "timing.db").string(),
+                          "--domain", domain_path, files[0]}) == 0);
+    const auto duration = std::chrono::duration_cast<std::chrono::microseconds>(
+        std::chrono::steady_clock::now() - start);
+
+    int killed = 0;
+    for (int round = 0; round < 20; ++round) {
+        const std::string& file = files[static_cast<std::size_t>(round) % files.size()];
+        const auto delay = std::chrono::microseconds(
+            std::uniform_int_distribution<long>(0, duration.count() * 11 / 10)(rng));
+        const int code = testing::run_and_kill(ingest(file), delay);
+        killed += code == 128 + SIGKILL;
+        kb::KnowledgeBase kb(kb_path, kb::OpenMode::read_write);
+        auto check = kb.database().prepare("PRAGMA integrity_check");
+        REQUIRE(check.step());
+        CHECK(check.text(0) == "ok");
+        // Every trace present has all its obsels; every file is all in or all out.
+        std::map<char, std::size_t> per_file;
+        kb.for_each_trace([&](const Trace& t) {
+            CHECK(t.obsels.size() == obsels_of.at(t.id));
+            ++per_file[t.id[1]];
+        });
+        for (const auto& [f, n] : per_file)
+            CHECK(n == per_file_traces);
+    }
+    CHECK(killed >= 5); // the kills really interrupted ingests
+    for (const auto& f : files)
+        CHECK(testing::run(ingest(f)) == 0);
+    kb::KnowledgeBase kb(kb_path, kb::OpenMode::read_only);
+    CHECK(kb.stats().traces == 4 * per_file_traces);
+    fs::remove_all(dir);
+}

@@ -1,0 +1,309 @@
+// The knowledge base: extraction of feedback rewards, ingest rules, export round trip,
+// migrations, concurrent access.
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "kb/schema.hpp"
+#include "kb/trace_json.hpp"
+#include "tests/support/random_traces.hpp"
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+using namespace rapport;
+namespace fs = std::filesystem;
+
+namespace {
+
+const char* const world = R"(
+profile { age: child | adult }
+feedback { yes = +1  meh = +0.25  no = -1 }
+activity watch {
+    context { noise: low | high  light: dim | bright }
+    phase room: kitchen | lounge
+    phase film: comedy | drama
+}
+)";
+
+Domain the_domain() {
+    Diagnostics d;
+    auto domain = grammar::read_domain({"w.domain", world}, d);
+    REQUIRE(domain);
+    return *domain;
+}
+
+Trace parse(const std::string& line) {
+    auto parsed = kb::parse_trace_line(line);
+    if (auto* e = std::get_if<TraceError>(&parsed)) FAIL(e->field, ": ", e->message);
+    return std::get<Trace>(parsed);
+}
+
+std::string first_error(const std::string& line, const Domain& domain) {
+    auto parsed = kb::parse_trace_line(line);
+    if (auto* e = std::get_if<TraceError>(&parsed)) return e->field + ": " + e->message;
+    const auto errors = validate_trace(std::get<Trace>(parsed), domain);
+    return errors.empty() ? "" : errors.front().field + ": " + errors.front().message;
+}
+
+// A scratch folder removed at the end of the test.
+struct Scratch {
+    fs::path dir = fs::temp_directory_path() /
+                   ("rapport-kb-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
+    Scratch() { fs::create_directories(dir); }
+    ~Scratch() { fs::remove_all(dir); }
+    std::string file(const std::string& name) const { return (dir / name).string(); }
+    static inline int counter = 0;
+};
+
+} // namespace
+
+TEST_CASE("feedback rewards: context changes, double feedback, trailing action, feedback values") {
+    const Domain domain = the_domain();
+    const Trace t = parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"child"},
+        "obsels":[{"kind":"env","attrs":{"noise":"low","light":"dim"}},
+                  {"kind":"robot","action":"kitchen"},{"kind":"user","feedback":"no"},
+                  {"kind":"user","feedback":"yes"},
+                  {"kind":"env","attrs":{"noise":"high"}},
+                  {"kind":"robot","action":"lounge"},{"kind":"user","feedback":"meh"},
+                  {"kind":"robot","action":"comedy"},{"kind":"env","attrs":{"light":"bright"}},
+                  {"kind":"user","feedback":"yes"},
+                  {"kind":"robot","action":"drama"}]})");
+    REQUIRE(validate_trace(t, domain).empty());
+    const auto rewards = extract_feedback_rewards(t, domain);
+    // kitchen: only the first feedback counts; lounge: after the noise changed; comedy's
+    // feedback does not directly follow it; drama ends the trace unanswered.
+    REQUIRE(rewards.size() == 2);
+    CHECK(rewards[0].action == 0);
+    CHECK(rewards[0].value == -1);
+    CHECK(rewards[0].situation == Situation{0, 0, 0});
+    CHECK(rewards[1].action == 1);
+    CHECK(rewards[1].feedback == 1);
+    CHECK(rewards[1].value == 0.25);
+    CHECK(rewards[1].situation == Situation{0, 1, 0});
+    CHECK(rewards[1].trace == "t1");
+}
+
+TEST_CASE("trace validation names the field") {
+    const Domain domain = the_domain();
+    const std::string head =
+        R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"child"},"obsels":)";
+    const std::string env = R"({"kind":"env","attrs":{"noise":"low","light":"dim"}})";
+    CHECK(first_error(head + "[" + env + R"(,{"kind":"robot","action":"kitchn"}]})", domain) ==
+          "obsels[1].action: unknown action 'kitchn' of activity 'watch'; did you mean 'kitchen'?");
+    CHECK(first_error(head + R"([{"kind":"user","feedback":"yes"}]})", domain) ==
+          "obsels[0]: feedback with no robot action before it");
+    CHECK(first_error(
+              head + "[" + env +
+                  R"(,{"kind":"robot","action":"kitchen"},{"kind":"user","feedback":"yess"}]})",
+              domain) == "obsels[2].feedback: unknown feedback 'yess'; did you mean 'yes'?");
+    CHECK(first_error(head + R"([{"kind":"env","attrs":{"nois":"low"}}]})", domain) ==
+          "obsels[0].attrs: unknown context attribute 'nois'; did you mean 'noise'?");
+    CHECK(first_error(head + R"([{"kind":"env","attrs":{"noise":"loud"}}]})", domain) ==
+          "obsels[0].attrs.noise: unknown value 'loud' for attribute 'noise'");
+    CHECK(first_error(
+              head + R"([{"kind":"robot","action":"kitchen"},{"kind":"user","feedback":"yes"}]})",
+              domain) == "obsels[1]: feedback on 'kitchen' while context attributes 'noise', "
+                         "'light' are unknown: no env obsel set "
+                         "them before");
+    CHECK(first_error(head + R"([{"kind":"sensor"}]})", domain) ==
+          "obsels[0].kind: unknown kind 'sensor'; expected env, robot or user");
+    CHECK(first_error(head + R"([{"kind":"robot","action":"kitchen","at":"yesterday"}]})",
+                      domain) == "obsels[0].at: not an ISO 8601 time: 'yesterday'");
+    CHECK(first_error(R"({"trace":"t","user":"u","activity":"wach","profile":{},"obsels":[]})",
+                      domain) == "activity: unknown activity 'wach'; did you mean 'watch'?");
+    CHECK(first_error(R"({"trace":"t","user":"u","activity":"watch","profile":{},"obsels":[]})",
+                      domain) == "profile: missing profile attribute 'age'");
+    CHECK(first_error(
+              R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"old"},"obsels":[]})",
+              domain) == "profile.age: unknown value 'old' for attribute 'age'");
+    CHECK(
+        first_error(
+            R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"child","size":"s"},"obsels":[]})",
+            domain) == "profile: unknown profile attribute 'size'");
+    CHECK(first_error(R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"child"}})",
+                      domain) == "obsels: missing");
+    CHECK(first_error(
+              R"({"trace":7,"user":"u","activity":"watch","profile":{"age":"child"},"obsels":[]})",
+              domain) == "trace: expected a string, found number");
+    CHECK(
+        first_error(
+            R"({"trace":"t","extra":1,"user":"u","activity":"watch","profile":{"age":"child"},"obsels":[]})",
+            domain) == "extra: unknown field");
+    CHECK(first_error("[1, 2]", domain) == ": expected a JSON object, found array");
+    CHECK(first_error(R"({"trace": "t", )", domain).starts_with(": malformed JSON at byte"));
+    CHECK(first_error(std::string(100000, '[') + std::string(100000, ']'), domain) ==
+          ": JSON nested deeper than 16 levels");
+}
+
+TEST_CASE("the same trace twice is a no-op, a different one under its id a conflict") {
+    const Domain domain = the_domain();
+    kb::KnowledgeBase kb(":memory:", kb::OpenMode::create);
+    Trace t =
+        parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
+        {"kind":"env","attrs":{"light":"dim","noise":"low"}},{"kind":"robot","action":"kitchen"},
+        {"kind":"user","feedback":"yes"}]})");
+    kb::canonicalize(t, domain);
+    const auto rewards = extract_feedback_rewards(t, domain);
+    CHECK(kb.add_trace(t, rewards, domain) == kb::AddOutcome::added);
+    // The same trace with its keys in another order is the same trace.
+    Trace reordered =
+        parse(R"({"user":"u","trace":"t1","activity":"watch","profile":{"age":"adult"},"obsels":[
+        {"kind":"env","attrs":{"noise":"low","light":"dim"}},{"kind":"robot","action":"kitchen"},
+        {"kind":"user","feedback":"yes"}]})");
+    kb::canonicalize(reordered, domain);
+    CHECK(kb.add_trace(reordered, rewards, domain) == kb::AddOutcome::already_present);
+    Trace other = t;
+    other.obsels.back().feedback = "no";
+    CHECK(kb.add_trace(other, extract_feedback_rewards(other, domain), domain) ==
+          kb::AddOutcome::conflict);
+    const auto stats = kb.stats();
+    CHECK(stats.traces == 1);
+    CHECK(stats.feedback_rewards == 1);
+    CHECK(stats.positive == 1);
+}
+
+TEST_CASE("a trace keeps the profile it was made with; the stored feedback rewards read back") {
+    const Domain domain = the_domain();
+    kb::KnowledgeBase kb(":memory:", kb::OpenMode::create);
+    const std::string tail = R"(,"obsels":[{"kind":"env","attrs":{"noise":"high","light":"bright"}},
+        {"kind":"robot","action":"drama"},{"kind":"user","feedback":"no"}]})";
+    Trace young =
+        parse(R"({"trace":"a","user":"sam","activity":"watch","profile":{"age":"child"})" + tail);
+    Trace grown =
+        parse(R"({"trace":"b","user":"sam","activity":"watch","profile":{"age":"adult"})" + tail);
+    for (Trace* t : {&young, &grown})
+        kb.add_trace(*t, extract_feedback_rewards(*t, domain), domain);
+    std::vector<FeedbackReward> read;
+    kb.for_each_feedback_reward(domain, 0, 0, kb.last_feedback_reward_id(),
+                                [&](const FeedbackReward& r) { read.push_back(r); });
+    REQUIRE(read.size() == 2);
+    CHECK(read[0].situation == Situation{0, 1, 1});
+    CHECK(read[1].situation == Situation{1, 1, 1});
+    CHECK(read[0].trace == "a");
+    CHECK(read[1].id > read[0].id);
+    CHECK(kb.stats().users == 1);
+    CHECK(kb.trace("b")->profile ==
+          std::vector<std::pair<std::string, std::string>>{{"age", "adult"}});
+}
+
+TEST_CASE("export then ingest into a new knowledge base gives the same content, 3000 traces") {
+    const Domain domain = the_domain();
+    Scratch scratch;
+    std::mt19937_64 rng(3);
+    kb::KnowledgeBase first(scratch.file("a.db"), kb::OpenMode::create);
+    {
+        kb::Transaction t(first.database());
+        for (int i = 0; i < 3000; ++i) {
+            Trace trace = testing::random_trace(domain, rng, "t" + std::to_string(i));
+            REQUIRE(validate_trace(trace, domain).empty());
+            kb::canonicalize(trace, domain);
+            REQUIRE(first.add_trace(trace, extract_feedback_rewards(trace, domain), domain) ==
+                    kb::AddOutcome::added);
+        }
+        t.commit();
+    }
+    std::vector<std::string> exported;
+    first.for_each_trace([&](const Trace& t) { exported.push_back(kb::to_json_line(t)); });
+    REQUIRE(exported.size() == 3000);
+    kb::KnowledgeBase second(scratch.file("b.db"), kb::OpenMode::create);
+    {
+        kb::Transaction t(second.database());
+        for (const auto& line : exported) {
+            Trace trace = parse(line);
+            kb::canonicalize(trace, domain);
+            second.add_trace(trace, extract_feedback_rewards(trace, domain), domain);
+        }
+        t.commit();
+    }
+    std::vector<std::string> again;
+    second.for_each_trace([&](const Trace& t) { again.push_back(kb::to_json_line(t)); });
+    CHECK(again == exported);
+    const auto a = first.stats();
+    const auto b = second.stats();
+    CHECK(a.obsels == b.obsels);
+    CHECK(a.feedback_rewards == b.feedback_rewards);
+    CHECK(a.positive == b.positive);
+    CHECK(a.users == b.users);
+    std::vector<FeedbackReward> ra, rb;
+    first.for_each_feedback_reward(domain, 0, 0, first.last_feedback_reward_id(),
+                                   [&](auto& r) { ra.push_back(r); });
+    second.for_each_feedback_reward(domain, 0, 0, second.last_feedback_reward_id(),
+                                    [&](auto& r) { rb.push_back(r); });
+    CHECK(ra == rb);
+    CHECK(ra.size() > 3000);
+}
+
+TEST_CASE("a version 1 knowledge base is upgraded in place, its content kept") {
+    const Domain domain = the_domain();
+    Scratch scratch;
+    const std::string path = scratch.file("old.db");
+    {
+        kb::Database db(path, kb::OpenMode::create);
+        kb::migrate(db, 1);
+        CHECK(kb::schema_version(db) == 1);
+        db.prepare("INSERT INTO users (name) VALUES (?)").bind_all("old-user").run();
+    }
+    kb::KnowledgeBase kb(path, kb::OpenMode::read_write);
+    CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
+    CHECK(kb.stats().users == 1);
+    const auto state = kb.register_rule_file("/x/learned.rules", "watch", "direct");
+    CHECK(state.consumed_through == 0);
+}
+
+TEST_CASE("a read-only open of an old knowledge base asks for an upgrade; a newer one is refused") {
+    Scratch scratch;
+    const std::string path = scratch.file("v1.db");
+    {
+        kb::Database db(path, kb::OpenMode::create);
+        kb::migrate(db, 1);
+    }
+    CHECK_THROWS_WITH_AS(kb::KnowledgeBase(path, kb::OpenMode::read_only),
+                         doctest::Contains("must be upgraded"), kb::DatabaseError);
+    {
+        kb::Database db(path, kb::OpenMode::read_write);
+        db.exec("PRAGMA user_version = 99");
+    }
+    CHECK_THROWS_WITH_AS(kb::KnowledgeBase(path, kb::OpenMode::read_write),
+                         doctest::Contains("this rapport knows up to"), kb::DatabaseError);
+}
+
+TEST_CASE("corrupt files, missing folders and missing knowledge bases are clear errors") {
+    Scratch scratch;
+    const std::string junk = scratch.file("junk.db");
+    std::ofstream(junk) << std::string(4096, 'x');
+    CHECK_THROWS_WITH_AS(kb::KnowledgeBase(junk, kb::OpenMode::read_write),
+                         doctest::Contains("not a Rapport knowledge base, or damaged"),
+                         kb::DatabaseError);
+    CHECK_THROWS_AS(kb::KnowledgeBase(scratch.file("no/such/dir/kb.db"), kb::OpenMode::create),
+                    kb::DatabaseError);
+    CHECK_THROWS_AS(kb::KnowledgeBase(scratch.file("absent.db"), kb::OpenMode::read_only),
+                    kb::DatabaseError);
+    CHECK_FALSE(fs::exists(scratch.file("absent.db")));
+}
+
+TEST_CASE("a second writer waits, then fails clearly; a reader reads while a writer writes") {
+    const Domain domain = the_domain();
+    Scratch scratch;
+    const std::string path = scratch.file("shared.db");
+    ::setenv("RAPPORT_BUSY_TIMEOUT_MS", "200", 1);
+    kb::KnowledgeBase writer(path, kb::OpenMode::create);
+    {
+        kb::Transaction t(writer.database());
+        std::mt19937_64 rng(1);
+        Trace trace = testing::random_trace(domain, rng, "committed");
+        writer.add_trace(trace, extract_feedback_rewards(trace, domain), domain);
+        t.commit();
+    }
+    kb::Transaction holding(writer.database());
+    std::mt19937_64 rng(2);
+    Trace pending = testing::random_trace(domain, rng, "pending");
+    writer.add_trace(pending, extract_feedback_rewards(pending, domain), domain);
+    kb::KnowledgeBase reader(path, kb::OpenMode::read_only);
+    CHECK(reader.stats().traces == 1); // sees what was committed, not the pending trace
+    kb::KnowledgeBase second(path, kb::OpenMode::read_write);
+    CHECK_THROWS_WITH_AS(kb::Transaction(second.database()),
+                         doctest::Contains("another process holds"), kb::DatabaseError);
+    ::unsetenv("RAPPORT_BUSY_TIMEOUT_MS");
+}
