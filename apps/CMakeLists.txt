@@ -5,6 +5,7 @@ add_executable(rapport
     fmt.cpp
     ingest.cpp
     kb.cpp
+    learn.cpp
     main.cpp)
 target_compile_definitions(rapport PRIVATE RAPPORT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(rapport PRIVATE rapport_grammar rapport_kb rapport_rules CLI11::CLI11)

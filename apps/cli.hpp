@@ -39,5 +39,6 @@ void add_check(CLI::App& app, int& exit_code);
 void add_fmt(CLI::App& app, int& exit_code);
 void add_ingest(CLI::App& app, int& exit_code);
 void add_kb(CLI::App& app, int& exit_code);
+void add_learn(CLI::App& app, int& exit_code);
 
 } // namespace rapport::cli

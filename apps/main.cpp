@@ -19,6 +19,8 @@ int main(int argc, char** argv) {
     cli::add_fmt(app, exit_code);
     cli::add_ingest(app, exit_code);
     cli::add_kb(app, exit_code);
+    cli::add_learn(app, exit_code);
+
     try {
         app.parse(argc, argv);
     } catch (const CLI::CallForHelp& e) {

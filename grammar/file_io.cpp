@@ -3,6 +3,8 @@
 #include "rules/error.hpp"
 
 #include <cerrno>
+#include <cstdint>
+#include <cstdio>
 #include <cstring>
 #include <fcntl.h>
 #include <string>
@@ -62,6 +64,21 @@ void write_file_atomically(const std::string& path, std::string_view content) {
         ::fsync(dir);
         ::close(dir);
     }
+}
+
+} // namespace rapport::grammar
+
+namespace rapport::grammar {
+
+std::string content_hash(std::string_view content) {
+    std::uint64_t h = 14695981039346656037ULL;
+    for (const unsigned char c : content) {
+        h ^= c;
+        h *= 1099511628211ULL;
+    }
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(h));
+    return hex;
 }
 
 } // namespace rapport::grammar

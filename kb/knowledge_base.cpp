@@ -226,10 +226,12 @@ std::int64_t KnowledgeBase::last_feedback_reward_id() {
 }
 
 std::optional<RuleFileState> KnowledgeBase::rule_file(const std::string& path) {
-    auto s = db_.prepare("SELECT id, algorithm, consumed_through FROM rule_files WHERE path = ?");
+    auto s = db_.prepare(
+        "SELECT id, algorithm, consumed_through, coalesce(content_hash, ''), "
+        "coalesce(pending_hash, ''), coalesce(pending_through, 0) FROM rule_files WHERE path = ?");
     s.bind(1, path);
     if (!s.step()) return std::nullopt;
-    return RuleFileState{s.integer(0), s.text(1), s.integer(2)};
+    return RuleFileState{s.integer(0), s.text(1), s.integer(2), s.text(3), s.text(4), s.integer(5)};
 }
 
 RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
@@ -243,9 +245,39 @@ RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
     return *rule_file(path);
 }
 
-void KnowledgeBase::set_consumed(std::int64_t rule_file_id, std::int64_t through) {
-    db_.prepare("UPDATE rule_files SET consumed_through = ? WHERE id = ?")
-        .bind_all(through, rule_file_id)
+void KnowledgeBase::set_pending(std::int64_t rule_file_id, const std::string& hash,
+                                std::int64_t through) {
+    db_.prepare("UPDATE rule_files SET pending_hash = ?, pending_through = ? WHERE id = ?")
+        .bind_all(hash, through, rule_file_id)
+        .run();
+}
+
+void KnowledgeBase::make_pending_current(std::int64_t rule_file_id) {
+    db_.prepare(
+           "UPDATE rule_files SET consumed_through = pending_through, content_hash = pending_hash, "
+           "pending_hash = NULL, pending_through = NULL WHERE id = ? AND pending_hash IS NOT NULL")
+        .bind(1, rule_file_id)
+        .run();
+}
+
+void KnowledgeBase::resolve_pending(std::int64_t rule_file_id, const std::string& file_hash) {
+    auto s = db_.prepare(
+        "SELECT pending_hash FROM rule_files WHERE id = ? AND pending_hash IS NOT NULL");
+    s.bind(1, rule_file_id);
+    if (!s.step()) return;
+    if (s.text(0) == file_hash) {
+        make_pending_current(rule_file_id);
+    } else {
+        db_.prepare(
+               "UPDATE rule_files SET pending_hash = NULL, pending_through = NULL WHERE id = ?")
+            .bind(1, rule_file_id)
+            .run();
+    }
+}
+
+void KnowledgeBase::forget_rule_file_state(std::int64_t rule_file_id) {
+    db_.prepare("UPDATE rule_files SET consumed_through = 0, content_hash = NULL WHERE id = ?")
+        .bind(1, rule_file_id)
         .run();
 }
 

@@ -39,6 +39,9 @@ struct RuleFileState {
     std::int64_t id = 0;
     std::string algorithm;
     std::int64_t consumed_through = 0; // the last feedback reward id it consumed
+    std::string content_hash;          // of the rule file this state belongs to
+    std::string pending_hash;          // set while a new file is being put in place
+    std::int64_t pending_through = 0;
 };
 
 struct NewContradiction {
@@ -75,7 +78,14 @@ public:
     std::optional<RuleFileState> rule_file(const std::string& path);
     RuleFileState register_rule_file(const std::string& path, const std::string& activity,
                                      const std::string& algorithm);
-    void set_consumed(std::int64_t rule_file_id, std::int64_t through);
+    // Writing a rule file and its state without a transaction across both: first the new
+    // state is recorded as pending, then the file is replaced, then the state is made current.
+    void set_pending(std::int64_t rule_file_id, const std::string& hash, std::int64_t through);
+    void make_pending_current(std::int64_t rule_file_id);
+    // After a crash between the steps: the file that is there decides which state holds.
+    void resolve_pending(std::int64_t rule_file_id, const std::string& file_hash);
+    void forget_rule_file_state(std::int64_t rule_file_id); // for --rebuild
+
     void add_contradictions(std::int64_t rule_file_id, const std::vector<NewContradiction>& found);
 
     Stats stats();

@@ -52,14 +52,20 @@ constexpr std::array<const char*, 2> migrations = {
     PRAGMA user_version = 1;
     )sql",
     // 2: what the learners did with it: per rule file, how far it has consumed the feedback
-    // rewards, and the contradictions it found (the set EC) with their review.
+    // rewards and the hash of the file that state belongs to (with a pending state while the
+    // file is being replaced), and the contradictions it found (the set EC) with their review.
+
     R"sql(
     CREATE TABLE rule_files (
         id INTEGER PRIMARY KEY,
         path TEXT NOT NULL UNIQUE,
         activity TEXT NOT NULL,
         algorithm TEXT NOT NULL,
-        consumed_through INTEGER NOT NULL DEFAULT 0);
+        consumed_through INTEGER NOT NULL DEFAULT 0,
+        content_hash TEXT,
+        pending_hash TEXT,
+        pending_through INTEGER);
+
     CREATE TABLE contradictions (
         id INTEGER PRIMARY KEY,
         rule_file_id INTEGER NOT NULL REFERENCES rule_files(id),

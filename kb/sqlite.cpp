@@ -179,9 +179,10 @@ Database::Database(const std::string& path, OpenMode mode)
         // Touch the file so that "not a database" shows at open, not at the first query.
         prepare("SELECT count(*) FROM sqlite_master").run();
     } catch (const DatabaseError& e) {
-        const std::string message = !writable_folder && mode != OpenMode::read_only
-                                        ? "cannot write here: the folder '" + folder + "' is read-only"
-                                        : describe(db_, e.code());
+        const std::string message =
+            !writable_folder && mode != OpenMode::read_only
+                ? "cannot write here: the folder '" + folder + "' is read-only"
+                : describe(db_, e.code());
 
         sqlite3_close(db_);
         db_ = nullptr;

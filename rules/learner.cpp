@@ -1,0 +1,365 @@
+#include "rules/learner.hpp"
+
+#include "rules/cells.hpp"
+
+#include <algorithm>
+#include <unordered_map>
+
+namespace rapport {
+
+std::optional<Algorithm> algorithm_named(std::string_view name) {
+    if (name == "direct") return Algorithm::direct;
+    if (name == "generalised") return Algorithm::generalised;
+    if (name == "oracle") return Algorithm::oracle;
+    return std::nullopt;
+}
+
+const char* algorithm_name(Algorithm a) {
+    switch (a) {
+    case Algorithm::direct:
+        return "direct";
+    case Algorithm::generalised:
+        return "generalised";
+    case Algorithm::oracle:
+        return "oracle";
+    }
+    return "";
+}
+
+namespace {
+
+std::string situation_key(const Situation& s) {
+    return std::string(s.begin(), s.end());
+}
+
+Statement reward(std::size_t action, Condition condition, double value) {
+    Statement s;
+    s.kind = StatementKind::reward;
+    s.action = action;
+    s.condition = std::move(condition);
+    s.value = value;
+    return s;
+}
+
+// ---------------------------------------------------------------------------------------
+// Algorithm 1, exactly: a feedback reward inside a learned reward of the same action either
+// agrees with it (the values are averaged) or contradicts it (both go to EC, nothing is
+// added); a situation no learned reward covers becomes a new learned reward.
+
+class DirectLearner final : public Learner {
+public:
+    DirectLearner(const Schema& schema, const RuleBase& initial)
+        : schema_(schema)
+        , exact_(actions()) {
+        for (const auto& s : initial.statements) {
+            if (s.kind != StatementKind::reward) continue;
+            // Rules the learner wrote cover one situation each and are found by hash; rules an
+            // expert generalised by hand are matched one by one.
+            if (s.condition.coverage() == 1) {
+                Situation situation(schema.size());
+                for (std::size_t i = 0; i < schema.size(); ++i)
+                    situation[i] = static_cast<std::uint8_t>(std::countr_zero(s.condition.mask(i)));
+                exact_[s.action].emplace(situation_key(situation), rules_.size());
+            } else {
+                general_.push_back(rules_.size());
+            }
+            rules_.push_back({s.action, s.condition, s.value});
+        }
+    }
+
+    void restore(const FeedbackReward&) override {} // its whole state is in its rules
+
+    void consume(const FeedbackReward& fr) override {
+        bool added = false;
+        bool attention = false;
+        auto visit = [&](Learned& lr) {
+            if (positive(lr.value) == positive(fr.value)) {
+                lr.value = (lr.value + fr.value) / 2; // fct: the average of both
+                added = true;
+            } else {
+                contradictions_.push_back({fr.action, lr.condition, lr.value, fr});
+                attention = true;
+            }
+        };
+        for (const std::size_t i : general_)
+            if (rules_[i].action == fr.action && rules_[i].condition.matches(fr.situation))
+                visit(rules_[i]);
+        const auto it = exact_[fr.action].find(situation_key(fr.situation));
+        if (it != exact_[fr.action].end()) visit(rules_[it->second]);
+        if (!added && !attention) {
+            exact_[fr.action].emplace(situation_key(fr.situation), rules_.size());
+            rules_.push_back({fr.action, Condition::exactly(schema_, fr.situation), fr.value});
+        }
+    }
+
+    RuleBase rule_base() const override {
+        RuleBase base;
+        base.activity = schema_.activity_index();
+        for (const auto& r : rules_)
+            base.statements.push_back(reward(r.action, r.condition, r.value));
+        base.normalize(schema_);
+        return base;
+    }
+
+private:
+    struct Learned {
+        std::size_t action;
+        Condition condition;
+        double value;
+    };
+    std::size_t actions() const { return schema_.activity().actions.size(); }
+
+    const Schema& schema_;
+    std::vector<Learned> rules_;
+    std::vector<std::unordered_map<std::string, std::size_t>> exact_; // per action
+    std::vector<std::size_t> general_;
+};
+
+// ---------------------------------------------------------------------------------------
+// What the generalised and oracle learners share: every feedback reward is backed up, and an
+// action's learned rewards are the cells of its backups under its important attributes, each
+// valued by the running average of Algorithm 1. With no important attribute an action has one
+// reward over `*` on every attribute, as Algorithm 2 has after its first feedback reward.
+
+class CellLearner : public Learner {
+public:
+    CellLearner(const Schema& schema, const RuleBase& initial)
+        : schema_(schema) {
+        const std::size_t n = schema.activity().actions.size();
+        actions_.reserve(n);
+        for (std::size_t a = 0; a < n; ++a)
+            actions_.emplace_back(schema.size());
+        for (const auto& s : initial.statements)
+            if (s.kind == StatementKind::important) set_important(actions_[s.action], s.attributes);
+    }
+
+    void restore(const FeedbackReward& fr) override { add_backup(actions_[fr.action], fr); }
+
+    RuleBase rule_base() const override {
+        RuleBase base;
+        base.activity = schema_.activity_index();
+        for (std::size_t a = 0; a < actions_.size(); ++a) {
+            const ActionState& st = actions_[a];
+            if (!st.important.empty()) {
+                Statement imp;
+                imp.kind = StatementKind::important;
+                imp.action = a;
+                imp.attributes = st.important;
+                base.statements.push_back(std::move(imp));
+            }
+            for (const auto& [key, cell] : st.cells.cells()) {
+                Condition c = Condition::any(schema_);
+                for (std::size_t k = 0; k < st.important.size(); ++k)
+                    c.set_mask(st.important[k], ValueMask{1} << static_cast<std::uint8_t>(key[k]));
+                base.statements.push_back(reward(a, std::move(c), cell.value));
+            }
+        }
+        base.normalize(schema_);
+        return base;
+    }
+
+protected:
+    struct ActionState {
+        explicit ActionState(std::size_t attributes)
+            : backups(attributes) {}
+        Backups backups;
+        std::vector<std::size_t> important; // ascending
+        Partition cells;                    // the learned rewards
+        std::vector<Partition> without;     // per important attribute: cells without it
+    };
+
+    // Re-partitions the backups after the important attributes changed.
+    void set_important(ActionState& st, std::vector<std::size_t> important) {
+        std::sort(important.begin(), important.end());
+        st.important = std::move(important);
+        st.cells = Partition(st.important);
+        st.cells.rebuild(st.backups);
+        st.without.clear();
+        if (!track_without_) return;
+        for (const std::size_t x : st.important) {
+            std::vector<std::size_t> rest;
+            for (const std::size_t y : st.important)
+                if (y != x) rest.push_back(y);
+            st.without.emplace_back(std::move(rest), x);
+            st.without.back().rebuild(st.backups);
+        }
+    }
+
+    void add_backup(ActionState& st, const FeedbackReward& fr) {
+        st.backups.add(fr.situation, fr.value);
+        const auto i = static_cast<std::uint32_t>(st.backups.size() - 1);
+        st.cells.add(st.backups, i);
+        for (auto& p : st.without)
+            p.add(st.backups, i);
+    }
+
+    Condition cell_condition(const ActionState& st, const Situation& s) const {
+        Condition c = Condition::any(schema_);
+        for (const std::size_t x : st.important)
+            c.set_mask(x, ValueMask{1} << s[x]);
+        return c;
+    }
+
+    const Schema& schema_;
+    std::vector<ActionState> actions_;
+    bool track_without_ = false;
+};
+
+// The oracle: told the true important attributes, it only fills in the cells.
+class OracleLearner final : public CellLearner {
+public:
+    using CellLearner::CellLearner;
+    void consume(const FeedbackReward& fr) override { add_backup(actions_[fr.action], fr); }
+};
+
+// ---------------------------------------------------------------------------------------
+// Algorithm 2. The paper leaves its details open; the readings chosen here keep its promise
+// (no information lost, generalise as far as the evidence allows):
+// - The learned reward a feedback reward is compared with is its own cell (the most specific
+//   learned reward covering it, the one the compiler lets decide).
+// - On a contradiction, the related backups are that cell's backups with the cell's direction;
+//   the attributes marked important are a smallest set that tells the feedback reward apart
+//   from every one of them (greedy set cover), so that no more is specialised than needed.
+// - A feedback reward identical on every attribute to an opposite backup cannot be explained
+//   by any attribute (an exception, or an attribute missing from the domain, footnote 3): it
+//   goes to EC for an expert and nothing is marked.
+// - An attribute is falsely important when the backups stay consistent without it (no cell
+//   of the others holds both directions) and the feedback reward's cell without it holds
+//   backups of at least two of its values: the paper's "same feedback direction with only one
+//   different attribute value", checked against all the backups.
+
+class GeneralisedLearner final : public CellLearner {
+public:
+    GeneralisedLearner(const Schema& schema, const RuleBase& initial)
+        : CellLearner(schema, initial) {
+        track_without_ = true;
+        for (auto& st : actions_)
+            set_important(st, st.important);
+    }
+
+    void consume(const FeedbackReward& fr) override {
+        ActionState& st = actions_[fr.action];
+        const std::uint8_t* s = fr.situation.data();
+        if (const Cell* cell = st.cells.find(s);
+            cell && positive(cell->value) != positive(fr.value)) {
+            std::vector<std::uint32_t> related;
+            for (const std::uint32_t i : cell->members)
+                if (positive(st.backups.value(i)) == positive(cell->value)) related.push_back(i);
+            const auto marked = explanation(st, fr, related);
+            if (marked.empty()) {
+                contradictions_.push_back(
+                    {fr.action, cell_condition(st, fr.situation), cell->value, fr});
+            } else {
+                std::vector<std::size_t> important = st.important;
+                important.insert(important.end(), marked.begin(), marked.end());
+                add_backup(st, fr);
+                set_important(st, std::move(important));
+                unmark_false_important(st, fr);
+                return;
+            }
+        }
+        add_backup(st, fr);
+        unmark_false_important(st, fr);
+    }
+
+private:
+    // A smallest set of attributes (greedy) on which every related backup differs from `fr`;
+    // empty when some related backup is the same situation.
+    std::vector<std::size_t> explanation(const ActionState& st, const FeedbackReward& fr,
+                                         std::vector<std::uint32_t> uncovered) const {
+        const std::uint8_t* f = fr.situation.data();
+        for (const std::uint32_t i : uncovered)
+            if (std::equal(f, f + st.backups.stride(), st.backups.situation(i))) return {};
+        std::vector<std::size_t> chosen;
+        while (!uncovered.empty()) {
+            std::size_t best = SIZE_MAX;
+            std::size_t best_hits = 0;
+            std::size_t best_mixed = SIZE_MAX;
+            for (std::size_t x = 0; x < schema_.size(); ++x) {
+                if (std::binary_search(st.important.begin(), st.important.end(), x) ||
+                    std::find(chosen.begin(), chosen.end(), x) != chosen.end())
+                    continue;
+                std::size_t hits = 0;
+                for (const std::uint32_t i : uncovered)
+                    hits += st.backups.situation(i)[x] != f[x];
+                if (hits == 0 || hits < best_hits) continue;
+                // Among attributes that explain as much, the one that leaves the fewest mixed
+                // cells over all the backups; then declaration order.
+                const std::size_t mixed = mixed_cells_with(st, chosen, x, fr);
+                if (hits > best_hits || mixed < best_mixed) {
+                    best = x;
+                    best_hits = hits;
+                    best_mixed = mixed;
+                }
+            }
+            chosen.push_back(best);
+            std::erase_if(uncovered, [&](std::uint32_t i) {
+                return st.backups.situation(i)[best] != f[best];
+            });
+        }
+        return chosen;
+    }
+
+    std::size_t mixed_cells_with(const ActionState& st, const std::vector<std::size_t>& chosen,
+                                 std::size_t x, const FeedbackReward& fr) const {
+        std::vector<std::size_t> attributes = st.important;
+        attributes.insert(attributes.end(), chosen.begin(), chosen.end());
+        attributes.push_back(x);
+        Partition p(std::move(attributes));
+        p.rebuild(st.backups);
+        const Cell* c = p.find(fr.situation.data());
+        const bool fr_mixes = c && !c->mixed() && positive(c->value) != positive(fr.value);
+        return p.mixed_cells() + (fr_mixes ? 1 : 0);
+    }
+
+    void unmark_false_important(ActionState& st, const FeedbackReward& fr) {
+        for (std::size_t k = 0; k < st.without.size(); ++k) {
+            const Partition& p = st.without[k];
+            if (p.mixed_cells() != 0) continue;
+            const Cell* c = p.find(fr.situation.data());
+            if (!c || std::popcount(c->tracked_values) < 2) continue;
+            std::vector<std::size_t> rest = p.attributes();
+            set_important(st, std::move(rest));
+            k = SIZE_MAX; // the partitions were rebuilt: check the remaining attributes again
+        }
+    }
+};
+
+} // namespace
+
+std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
+                                      const RuleBase& initial) {
+    switch (algorithm) {
+    case Algorithm::direct:
+        return std::make_unique<DirectLearner>(schema, initial);
+    case Algorithm::generalised:
+        return std::make_unique<GeneralisedLearner>(schema, initial);
+    case Algorithm::oracle:
+        return std::make_unique<OracleLearner>(schema, initial);
+    }
+    return nullptr;
+}
+
+RuleBase true_important_attributes(const RuleBase& users, const Schema& schema) {
+    RuleBase out;
+    out.activity = schema.activity_index();
+    std::vector<std::vector<bool>> tested(schema.activity().actions.size(),
+                                          std::vector<bool>(schema.size(), false));
+    for (const auto& s : users.statements) {
+        if (s.kind != StatementKind::like) continue;
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            if (!s.condition.is_any(schema, i)) tested[s.action][i] = true;
+    }
+    for (std::size_t a = 0; a < tested.size(); ++a) {
+        Statement imp;
+        imp.kind = StatementKind::important;
+        imp.action = a;
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            if (tested[a][i]) imp.attributes.push_back(i);
+        if (!imp.attributes.empty()) out.statements.push_back(std::move(imp));
+    }
+    out.normalize(schema);
+    return out;
+}
+
+} // namespace rapport

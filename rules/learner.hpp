@@ -1,0 +1,58 @@
+// The learners of paper §VI: each consumes feedback rewards one at a time, in trace order, and
+// rewrites a rule base of `important` statements and `reward` rules.
+#pragma once
+
+#include "rules/rule_base.hpp"
+#include "rules/trace.hpp"
+
+#include <memory>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace rapport {
+
+enum class Algorithm { direct, generalised, oracle };
+
+std::optional<Algorithm> algorithm_named(std::string_view name);
+const char* algorithm_name(Algorithm algorithm);
+
+// A feedback reward that contradicts a learned reward (the set EC of Algorithm 1).
+struct Contradiction {
+    std::size_t action = 0;
+    Condition rule;        // the learned reward's condition
+    double rule_value = 0; // and its value when the feedback arrived
+    FeedbackReward feedback;
+};
+
+class Learner {
+public:
+    virtual ~Learner() = default;
+
+    // Replays a feedback reward that the rule base already reflects (the backups BR of
+    // Algorithm 2), to restore the learner's state without learning from it again.
+    virtual void restore(const FeedbackReward& feedback) = 0;
+    // Learns from one feedback reward.
+    virtual void consume(const FeedbackReward& feedback) = 0;
+    // The learned rule base, in canonical order.
+    virtual RuleBase rule_base() const = 0;
+
+    // The contradictions found since the last call.
+    std::vector<Contradiction> take_contradictions() { return std::move(contradictions_); }
+
+protected:
+    std::vector<Contradiction> contradictions_;
+};
+
+// A learner over one activity, starting from `initial` (a learned rule file read back: its
+// `reward` rules for direct, its `important` statements for generalised). The oracle is given
+// the true important attributes of each action instead, as `important` statements.
+std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
+                                      const RuleBase& initial);
+
+// The true important attributes of a simulated-user model: for each action, the attributes
+// its `like` rules test. As `important` statements, the input of the oracle.
+RuleBase true_important_attributes(const RuleBase& users, const Schema& schema);
+
+} // namespace rapport

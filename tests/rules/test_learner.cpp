@@ -1,0 +1,297 @@
+// The learners of paper §VI on hand-made sequences (expected rule files written out), on the
+// example world, and incremental runs against rebuilds.
+#include "grammar/printer.hpp"
+#include "grammar/reader.hpp"
+#include "rules/learner.hpp"
+
+#include <doctest/doctest.h>
+
+#include <fstream>
+#include <random>
+#include <sstream>
+
+using namespace rapport;
+
+namespace {
+
+Domain read_domain(const std::string& text) {
+    Diagnostics d;
+    auto domain = grammar::read_domain({"t.domain", text}, d);
+    for (const auto& item : d.items())
+        MESSAGE(render(item));
+    REQUIRE(domain);
+
+    return *domain;
+}
+
+RuleBase read_rules(const std::string& text, const Domain& domain) {
+    Diagnostics d;
+    auto rules = grammar::read_rules({"t.rules", text}, domain, d);
+    for (const auto& item : d.items())
+        MESSAGE(render(item));
+    REQUIRE(rules);
+    return *rules;
+}
+
+// A feedback reward written as "action a=v b=w ... => value".
+FeedbackReward fr(const Schema& schema, const std::string& action, std::vector<std::string> values,
+                  double value) {
+    FeedbackReward r;
+    r.activity = schema.activity_index();
+    r.action = *schema.activity().action_index(action);
+    for (std::size_t i = 0; i < schema.size(); ++i)
+        r.situation.push_back(
+            static_cast<std::uint8_t>(*schema.attribute(i).value_index(values.at(i))));
+    r.value = value;
+    r.feedback = value >= 0 ? 0 : 1;
+    return r;
+}
+
+std::string learn(Algorithm algorithm, const Domain& domain, const std::vector<FeedbackReward>& frs,
+                  std::vector<Contradiction>* found = nullptr) {
+    const Schema schema(domain, 0);
+    auto learner = make_learner(algorithm, schema, RuleBase{});
+    for (const auto& f : frs)
+        learner->consume(f);
+    if (found) *found = learner->take_contradictions();
+    return grammar::print_rules(learner->rule_base(), domain);
+}
+
+const char* const shapes = R"(
+profile { pentagon: yes | no  colour: red | blue  star: yes | no }
+feedback { good = +1  bad = -1 }
+activity show { phase pick: draw }
+)";
+
+} // namespace
+
+TEST_CASE("direct: new situations, averaging, contradictions") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    std::vector<Contradiction> found;
+    const std::string out = learn(Algorithm::direct, domain,
+                                  {fr(schema, "draw", {"yes", "red", "yes"}, +1),
+                                   fr(schema, "draw", {"yes", "red", "yes"}, +0.5),
+                                   fr(schema, "draw", {"no", "red", "yes"}, -1),
+                                   fr(schema, "draw", {"yes", "red", "yes"}, -1)},
+                                  &found);
+    // The second feedback averages into the first (+1, +0.5 -> +0.75); the last contradicts it.
+    CHECK(out == "rules for show\n\n"
+                 "reward draw when pentagon = yes and colour = red and star = yes => +0.75\n"
+                 "reward draw when pentagon = no and colour = red and star = yes => -1\n");
+    REQUIRE(found.size() == 1);
+    CHECK(found[0].rule_value == 0.75);
+    CHECK(found[0].feedback.value == -1);
+}
+
+TEST_CASE("direct: a hand-generalised rule is matched as a whole") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    const RuleBase initial = read_rules("rules for show reward draw when star = yes => +1", domain);
+    auto learner = make_learner(Algorithm::direct, schema, initial);
+    learner->consume(fr(schema, "draw", {"no", "blue", "yes"}, +1));
+    learner->consume(fr(schema, "draw", {"no", "blue", "no"}, -1));
+    learner->consume(fr(schema, "draw", {"yes", "red", "yes"}, -1));
+    CHECK(grammar::print_rules(learner->rule_base(), domain) ==
+          "rules for show\n\n"
+          "reward draw when star = yes => +1\n"
+          "reward draw when pentagon = no and colour = blue and star = no => -1\n");
+    CHECK(learner->take_contradictions().size() == 1);
+}
+
+TEST_CASE("generalised: the paper's Fig. 3, a contradiction reveals a second important attribute") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    std::vector<FeedbackReward> frs = {fr(schema, "draw", {"yes", "red", "yes"}, +1)};
+    // After the first feedback reward: one reward, generalised to * everywhere.
+    CHECK(learn(Algorithm::generalised, domain, frs) == "rules for show\n\nreward draw => +1\n");
+    // A pentagon-less drawing is disliked: the pentagon is what differs.
+    frs.push_back(fr(schema, "draw", {"no", "red", "yes"}, -1));
+    CHECK(learn(Algorithm::generalised, domain, frs) ==
+          "rules for show\n\nimportant draw: pentagon\n\n"
+          "reward draw when pentagon = yes => +1\nreward draw when pentagon = no => -1\n");
+    // A pentagon without a star, another colour, is disliked: the related backup (the liked
+    // pentagon with a star) differs from it in colour and star. Either alone explains it; the
+    // colour would leave a mixed cell behind (red pentagons liked and disliked), so: the star.
+    frs.push_back(fr(schema, "draw", {"yes", "red", "no"}, -1));
+    frs.push_back(fr(schema, "draw", {"yes", "blue", "no"}, -1));
+    CHECK(learn(Algorithm::generalised, domain, frs) ==
+          "rules for show\n\nimportant draw: pentagon, star\n\n"
+          "reward draw when pentagon = yes and star = yes => +1\n"
+          "reward draw when pentagon = yes and star = no => -1\n"
+          "reward draw when pentagon = no and star = yes => -1\n");
+}
+
+TEST_CASE("generalised: a falsely marked attribute is unmarked") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    std::vector<FeedbackReward> frs = {fr(schema, "draw", {"yes", "red", "yes"}, +1),
+                                       fr(schema, "draw", {"no", "red", "yes"}, -1),
+                                       // colour and star both tell these apart; colour comes first
+                                       fr(schema, "draw", {"yes", "blue", "no"}, -1)};
+    CHECK(learn(Algorithm::generalised, domain, frs) ==
+          "rules for show\n\nimportant draw: pentagon, colour\n\n"
+          "reward draw when pentagon = yes and colour = red => +1\n"
+          "reward draw when pentagon = yes and colour = blue => -1\n"
+          "reward draw when pentagon = no and colour = red => -1\n");
+    // A blue pentagon with a star is liked: the star is marked; then the two liked pentagons
+    // with a star, one red and one blue, show the colour does not matter.
+    frs.push_back(fr(schema, "draw", {"yes", "blue", "yes"}, +1));
+    CHECK(learn(Algorithm::generalised, domain, frs) ==
+          "rules for show\n\nimportant draw: pentagon, star\n\n"
+          "reward draw when pentagon = yes and star = yes => +1\n"
+          "reward draw when pentagon = yes and star = no => -1\n"
+          "reward draw when pentagon = no and star = yes => -1\n");
+}
+
+TEST_CASE("generalised: the same situation answered both ways goes to EC") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    std::vector<Contradiction> found;
+    const std::string out = learn(Algorithm::generalised, domain,
+                                  {fr(schema, "draw", {"yes", "red", "yes"}, +1),
+                                   fr(schema, "draw", {"yes", "red", "yes"}, -1)},
+                                  &found);
+    CHECK(out == "rules for show\n\nreward draw => +1\n");
+    REQUIRE(found.size() == 1);
+    CHECK(found[0].rule == Condition::any(schema));
+}
+
+namespace {
+
+struct ExampleWorld {
+    Domain domain;
+    RuleBase users;
+    explicit ExampleWorld() {
+        auto slurp = [](const char* name) {
+            std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
+                             name);
+            std::stringstream s;
+            s << in.rdbuf();
+            return s.str();
+        };
+        domain = read_domain(slurp("video.domain"));
+        users = read_rules(slurp("users.rules"), domain);
+    }
+    bool liked(std::size_t action, const Situation& s) const {
+        for (const auto& st : users.statements)
+            if (st.kind == StatementKind::like && st.action == action && st.condition.matches(s))
+                return true;
+        return false;
+    }
+    std::vector<FeedbackReward> random_feedback(std::size_t n, std::uint64_t seed) const {
+        const Schema schema(domain, 0);
+        std::mt19937_64 rng(seed);
+        std::vector<FeedbackReward> out;
+        for (std::size_t k = 0; k < n; ++k) {
+            FeedbackReward r;
+            r.activity = 0;
+            for (std::size_t i = 0; i < schema.size(); ++i)
+                r.situation.push_back(static_cast<std::uint8_t>(rng() % schema.cardinality(i)));
+            r.action = rng() % schema.activity().actions.size();
+            r.value = liked(r.action, r.situation) ? 1 : -1;
+            r.feedback = r.value > 0 ? 0 : 1;
+            r.trace = "t" + std::to_string(k);
+            out.push_back(r);
+        }
+        return out;
+    }
+};
+
+// The most specific matching reward's value, as the compiler decides it; 0 when none matches.
+double decided(const RuleBase& rules, std::size_t action, const Situation& s) {
+    const Statement* best = nullptr;
+    for (const auto& st : rules.statements)
+        if (st.kind == StatementKind::reward && st.action == action && st.condition.matches(s) &&
+            (!best || st.condition.coverage() < best->condition.coverage()))
+            best = &st;
+    return best ? best->value : 0;
+}
+
+} // namespace
+
+TEST_CASE("generalised on the example world finds exactly the true important attributes") {
+    const ExampleWorld world;
+    const Schema schema(world.domain, 0);
+    const RuleBase truth = true_important_attributes(world.users, schema);
+    for (const std::uint64_t seed : {1, 2, 3}) {
+        auto learner = make_learner(Algorithm::generalised, schema, RuleBase{});
+        const auto frs = world.random_feedback(4000, seed);
+        for (const auto& f : frs)
+            learner->consume(f);
+        const RuleBase learned = learner->rule_base();
+        std::vector<Statement> important;
+        for (const auto& s : learned.statements)
+            if (s.kind == StatementKind::important) important.push_back(s);
+        // Actions never liked (propose_show, propose_historic) and always liked
+        // (start_projecting) have no important attribute; all others exactly the true ones.
+        std::vector<Statement> expected;
+        for (const auto& s : truth.statements) {
+            const std::string& name = schema.activity().actions[s.action].name;
+            if (name != "start_projecting") expected.push_back(s);
+        }
+        INFO("seed ", seed, "\n", grammar::print_rules(learned, world.domain));
+        CHECK(important == expected);
+        for (const auto& f : frs)
+            CHECK((decided(learned, f.action, f.situation) >= 0) == (f.value >= 0));
+        // And every situation, seen or not, is predicted.
+        std::size_t wrong = 0;
+        for (int k = 0; k < 2000; ++k) {
+            const auto probe = world.random_feedback(1, 1000 + seed * 10000 + k)[0];
+            wrong += (decided(learned, probe.action, probe.situation) > 0) !=
+                     world.liked(probe.action, probe.situation);
+        }
+        CHECK(wrong == 0);
+    }
+}
+
+TEST_CASE("incremental learning equals a rebuild, for every learner") {
+    const ExampleWorld world;
+    const Schema schema(world.domain, 0);
+    const auto frs = world.random_feedback(3000, 9);
+    for (const Algorithm algorithm :
+         {Algorithm::direct, Algorithm::generalised, Algorithm::oracle}) {
+        const RuleBase start = algorithm == Algorithm::oracle
+                                   ? true_important_attributes(world.users, schema)
+                                   : RuleBase{};
+        auto whole = make_learner(algorithm, schema, start);
+        for (const auto& f : frs)
+            whole->consume(f);
+        const std::string rebuilt = grammar::print_rules(whole->rule_base(), world.domain);
+        // Three sittings, each starting from the rule file the previous one wrote.
+        std::string file = grammar::print_rules(start, world.domain);
+        std::size_t done = 0;
+        for (const std::size_t until : {std::size_t{700}, std::size_t{1900}, frs.size()}) {
+            const RuleBase read = read_rules(file, world.domain);
+            auto part = make_learner(algorithm, schema, read);
+            for (std::size_t i = 0; i < done; ++i)
+                part->restore(frs[i]);
+            for (std::size_t i = done; i < until; ++i)
+                part->consume(frs[i]);
+            file = grammar::print_rules(part->rule_base(), world.domain);
+            done = until;
+        }
+        INFO(algorithm_name(algorithm));
+        CHECK(file == rebuilt);
+        // A learned file is in canonical form: formatting leaves it unchanged.
+        CHECK(grammar::print_rules(read_rules(file, world.domain), world.domain) == file);
+    }
+}
+
+TEST_CASE("the oracle learns one reward per combination of the true important attributes") {
+    const ExampleWorld world;
+    const Schema schema(world.domain, 0);
+    const RuleBase truth = true_important_attributes(world.users, schema);
+    const std::string written = grammar::print_rules(truth, world.domain);
+    CHECK(written.find("important move_living_room: age, daytime\n") != std::string::npos);
+    CHECK(written.find("important set_volume_low: noise\n") != std::string::npos);
+    CHECK(written.find("start_projecting") == std::string::npos);
+    auto oracle = make_learner(Algorithm::oracle, schema, truth);
+    for (const auto& f : world.random_feedback(3000, 4))
+        oracle->consume(f);
+    std::size_t rewards_of_volume_low = 0;
+    for (const auto& s : oracle->rule_base().statements)
+        rewards_of_volume_low += s.kind == StatementKind::reward &&
+                                 schema.activity().actions[s.action].name == "set_volume_low";
+    CHECK(rewards_of_volume_low == 3); // one per noise level
+}
