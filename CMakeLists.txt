@@ -14,25 +14,51 @@ find_package(fmt REQUIRED)
 find_package(SQLite3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
+find_package(Threads REQUIRED)
 
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 # Every folder is one library; the build enforces that dependencies point one way:
 # rules <- grammar <- {kb, engine} <- apps.
+include(GNUInstallDirs)
 function(rapport_library name)
     add_library(${name} ${ARGN})
     add_library(Rapport::${name} ALIAS ${name})
     target_include_directories(${name} PUBLIC
         $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
-        $<INSTALL_INTERFACE:include/rapport>)
+        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/rapport>)
 endfunction()
 
 add_subdirectory(rules)
 add_subdirectory(grammar)
 add_subdirectory(kb)
+add_subdirectory(engine)
 add_subdirectory(apps)
 
+# Installation: the command, the libraries with their headers, and a CMake package so that
+# find_package(Rapport) gives Rapport::rules, Rapport::grammar, Rapport::kb, Rapport::engine.
+include(GNUInstallDirs)
+include(CMakePackageConfigHelpers)
+set(rapport_libraries rapport_rules rapport_grammar rapport_kb rapport_engine)
+foreach(lib ${rapport_libraries})
+    string(REPLACE "rapport_" "" export_name ${lib})
+    set_target_properties(${lib} PROPERTIES EXPORT_NAME ${export_name})
+endforeach()
+install(TARGETS ${rapport_libraries} EXPORT RapportTargets
+        ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
+        LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(TARGETS rapport RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(DIRECTORY rules grammar kb engine DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/rapport
+        FILES_MATCHING PATTERN "*.hpp")
+install(EXPORT RapportTargets NAMESPACE Rapport:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
+configure_package_config_file(cmake/RapportConfig.cmake.in ${PROJECT_BINARY_DIR}/RapportConfig.cmake
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
+write_basic_package_version_file(${PROJECT_BINARY_DIR}/RapportConfigVersion.cmake COMPATIBILITY SameMajorVersion)
+install(FILES ${PROJECT_BINARY_DIR}/RapportConfig.cmake ${PROJECT_BINARY_DIR}/RapportConfigVersion.cmake
+        DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
+
 if(RAPPORT_BUILD_TESTS)
+
     enable_testing()
     add_subdirectory(tests)
 endif()

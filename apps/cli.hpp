@@ -40,5 +40,7 @@ void add_fmt(CLI::App& app, int& exit_code);
 void add_ingest(CLI::App& app, int& exit_code);
 void add_kb(CLI::App& app, int& exit_code);
 void add_learn(CLI::App& app, int& exit_code);
+void add_compile(CLI::App& app, int& exit_code);
+void add_policy(CLI::App& app, int& exit_code); // and explain
 
 } // namespace rapport::cli

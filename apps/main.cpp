@@ -20,6 +20,8 @@ int main(int argc, char** argv) {
     cli::add_ingest(app, exit_code);
     cli::add_kb(app, exit_code);
     cli::add_learn(app, exit_code);
+    cli::add_compile(app, exit_code);
+    cli::add_policy(app, exit_code);
 
     try {
         app.parse(argc, argv);

@@ -12,4 +12,8 @@ endfunction()
 add_subdirectory(rules)
 add_subdirectory(grammar)
 add_subdirectory(kb)
+add_subdirectory(engine)
 add_subdirectory(cli)
+
+add_test(NAME install_and_consume
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})

@@ -1,0 +1,11 @@
+# The planner: state space, reward compiler, MDP solvers, the per-situation planner, and the
+# short public API (robot.hpp) that loads files through grammar/.
+rapport_library(rapport_engine
+    compiler.cpp
+    mdp.cpp
+    npy.cpp
+    planner.cpp
+    robot.cpp
+    solver.cpp
+    state_space.cpp)
+target_link_libraries(rapport_engine PUBLIC rapport_rules Eigen3::Eigen PRIVATE rapport_grammar)

@@ -1,0 +1,161 @@
+#include "engine/compiler.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <limits>
+
+namespace rapport::engine {
+
+namespace {
+
+// Calls visit(situation index) for every situation a condition covers, as an odometer over
+// the allowed values of each attribute.
+template <typename Visit>
+void for_each_covered(const StateSpace& space, const Condition& c, Visit visit) {
+    const Schema& schema = space.schema();
+    const std::size_t n = schema.size();
+    std::vector<std::vector<std::uint8_t>> allowed(n);
+    std::vector<std::uint64_t> stride(n, 1);
+    for (std::size_t i = n; i-- > 0;) {
+        for (std::size_t v = 0; v < schema.cardinality(i); ++v)
+            if (c.allows(i, v)) allowed[i].push_back(static_cast<std::uint8_t>(v));
+        if (allowed[i].empty()) return;
+        if (i + 1 < n) stride[i] = stride[i + 1] * schema.cardinality(i + 1);
+    }
+    std::vector<std::size_t> at(n, 0);
+    std::uint64_t index = 0;
+    for (std::size_t i = 0; i < n; ++i)
+        index += allowed[i][0] * stride[i];
+    while (true) {
+        visit(index);
+        std::size_t i = n;
+        while (i-- > 0) {
+            index -= allowed[i][at[i]] * stride[i];
+            if (++at[i] < allowed[i].size()) {
+                index += allowed[i][at[i]] * stride[i];
+                break;
+            }
+            at[i] = 0;
+            index += allowed[i][0] * stride[i];
+        }
+        if (i == static_cast<std::size_t>(-1)) return;
+    }
+}
+
+} // namespace
+
+std::uint64_t table_bytes(const StateSpace& space) {
+    if (!space.countable()) return std::numeric_limits<std::uint64_t>::max();
+    const std::uint64_t cells = space.states();
+    const std::uint64_t actions = space.schema().activity().actions.size();
+    if (cells > std::numeric_limits<std::uint64_t>::max() / (actions * 5))
+        return std::numeric_limits<std::uint64_t>::max();
+    return cells * actions * (sizeof(float) + sizeof(bool));
+}
+
+CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine) {
+    const Activity& activity = space.schema().activity();
+    const auto states = static_cast<Eigen::Index>(space.states());
+    const auto actions = static_cast<Eigen::Index>(activity.actions.size());
+    CompiledRewards out{RewardTable::Zero(states, actions),
+                        ValidMask::Constant(states, actions, false)};
+    for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
+        for (std::size_t p = 0; p < activity.phases.size(); ++p)
+            for (const std::size_t a : activity.phases[p].actions)
+                out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
+                          static_cast<Eigen::Index>(a)) = true;
+
+    std::vector<std::vector<const Statement*>> rewards(activity.actions.size());
+    for (const auto& s : rules.statements) {
+        if (s.kind == StatementKind::forbid) {
+            const std::size_t p = activity.actions[s.action].phase;
+            for_each_covered(space, s.condition, [&](std::uint64_t sit) {
+                out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
+                          static_cast<Eigen::Index>(s.action)) = false;
+            });
+        } else if (s.kind == StatementKind::reward) {
+            rewards[s.action].push_back(&s);
+        }
+    }
+    // Per action, rules from the most specific: the first coverage that reaches a situation
+    // decides it, and only rules of that same coverage are averaged in.
+    std::vector<std::uint64_t> decided_at;
+    std::vector<double> sum;
+    std::vector<std::uint32_t> count;
+    for (std::size_t a = 0; a < rewards.size(); ++a) {
+        if (rewards[a].empty()) continue;
+        const std::size_t p = activity.actions[a].phase;
+        const auto column = static_cast<Eigen::Index>(a);
+        if (combine == Combine::sum) {
+            for (const Statement* s : rewards[a])
+                for_each_covered(space, s->condition, [&](std::uint64_t sit) {
+                    out.rewards(static_cast<Eigen::Index>(space.state(sit, p)), column) +=
+                        static_cast<float>(s->value);
+                });
+            continue;
+        }
+        std::stable_sort(rewards[a].begin(), rewards[a].end(),
+                         [](const Statement* x, const Statement* y) {
+                             return x->condition.coverage() < y->condition.coverage();
+                         });
+        decided_at.assign(space.situations(), std::numeric_limits<std::uint64_t>::max());
+        sum.assign(space.situations(), 0.0);
+        count.assign(space.situations(), 0);
+        for (const Statement* s : rewards[a]) {
+            const std::uint64_t coverage = s->condition.coverage();
+            for_each_covered(space, s->condition, [&](std::uint64_t sit) {
+                if (decided_at[sit] < coverage) return;
+                decided_at[sit] = coverage;
+                sum[sit] += s->value;
+                ++count[sit];
+            });
+        }
+        for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
+            if (count[sit] > 0)
+                out.rewards(static_cast<Eigen::Index>(space.state(sit, p)), column) =
+                    static_cast<float>(sum[sit] / count[sit]);
+    }
+    // Forbidden actions carry no reward, so the table reads the same whatever the mask.
+    out.rewards = out.valid.select(out.rewards, 0.0f);
+    return out;
+}
+
+std::vector<ActionReward> evaluate_phase(const Schema& schema, const RuleBase& rules,
+                                         const Situation& situation, std::size_t phase,
+                                         Combine combine) {
+    const Activity& activity = schema.activity();
+    std::vector<ActionReward> out;
+    for (const std::size_t a : activity.phases[phase].actions) {
+        ActionReward r;
+        r.action = a;
+        for (const auto& s : rules.statements) {
+            if (s.action != a || !s.condition.matches(situation)) continue;
+            if (s.kind == StatementKind::forbid) r.forbidden_by.push_back(&s);
+            if (s.kind == StatementKind::reward) r.matched.push_back(&s);
+        }
+        r.valid = r.forbidden_by.empty();
+        if (combine == Combine::sum) {
+            r.decided = r.matched;
+            float total = 0; // summed in float, in rule order, as the table is
+            for (const Statement* s : r.matched)
+                total += static_cast<float>(s->value);
+            r.reward = total;
+        } else if (!r.matched.empty()) {
+            std::uint64_t best = std::numeric_limits<std::uint64_t>::max();
+            for (const Statement* s : r.matched)
+                best = std::min<std::uint64_t>(best, s->condition.coverage());
+            double total = 0;
+            for (const Statement* s : r.matched)
+                if (s->condition.coverage() == best) {
+                    r.decided.push_back(s);
+                    total += s->value;
+                }
+            r.reward = static_cast<float>(total / static_cast<double>(r.decided.size()));
+        }
+        if (!r.valid) r.reward = 0;
+        out.push_back(std::move(r));
+    }
+    return out;
+}
+
+} // namespace rapport::engine

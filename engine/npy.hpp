@@ -1,0 +1,13 @@
+// NumPy .npy files (format version 1.0), so that tables load with numpy.load.
+#pragma once
+
+#include "engine/types.hpp"
+
+#include <string>
+
+namespace rapport::engine {
+
+std::string npy_bytes(const RewardTable& table); // '<f4', C order
+std::string npy_bytes(const ValidMask& mask);    // '|b1', C order
+
+} // namespace rapport::engine

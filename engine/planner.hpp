@@ -1,0 +1,29 @@
+// Planning one situation at a time. The context is fixed during an activity, so a situation's
+// phases form a chain that no other situation's reaches: solving that chain alone is exact,
+// and answers for domains far too large to tabulate.
+#pragma once
+
+#include "engine/compiler.hpp"
+
+#include <vector>
+
+namespace rapport::engine {
+
+struct PhasePlan {
+    std::size_t phase = 0;
+    std::vector<ActionReward> actions; // in the phase's declaration order
+    std::vector<double> q;             // per entry of `actions`; meaningless when invalid
+    std::vector<std::size_t> best;     // the best valid actions (ties), ascending; empty if none
+    double value = 0;                  // V of this phase state
+};
+
+struct SituationPlan {
+    Situation situation;
+    std::vector<PhasePlan> phases;
+};
+
+SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
+                             const Situation& situation, Combine combine, double discount,
+                             double tie_tolerance = 1e-9);
+
+} // namespace rapport::engine

@@ -1,0 +1,43 @@
+// MDP solvers: small function objects' worth of work each, returning what they computed.
+#pragma once
+
+#include "engine/mdp.hpp"
+
+#include <optional>
+#include <vector>
+
+namespace rapport::engine {
+
+struct SolverOptions {
+    double discount = 0.95;
+    double tolerance = 1e-9; // on the largest change of a value in a sweep
+    std::size_t max_iterations = 100000;
+};
+
+struct Solution {
+    Values values;                    // V per state
+    ChoiceValues q;                   // Q per choice
+    std::vector<std::int64_t> policy; // the chosen choice per state; -1 where there is none
+    std::size_t sweeps = 0;           // passes over all states (evaluation sweeps included)
+    std::size_t iterations = 0;       // improvement steps (policy iteration) or sweeps
+    double residual = 0;
+    bool converged = true;
+};
+
+// States in an order where every successor comes after its state; nullopt if there is a cycle.
+std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& mdp);
+
+// Exact in one backward pass over a topological order (the paper's phase chain).
+Solution solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount);
+Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
+Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);
+
+// One backward pass when the MDP is acyclic, value iteration otherwise.
+Solution solve(const Mdp& mdp, const SolverOptions& options);
+
+// The actions whose Q is within `tolerance` of the best in a state, in declaration order:
+// ties, which the simulator breaks at random.
+std::vector<std::size_t> best_actions(const Mdp& mdp, const Solution& solution, std::uint64_t state,
+                                      double tolerance = 1e-9);
+
+} // namespace rapport::engine

@@ -1,0 +1,296 @@
+// The engine: tiny MDPs solved by hand, solvers against each other, the compiler against a
+// brute-force evaluation of the rules, and the table files.
+#include "engine/compiler.hpp"
+#include "engine/mdp.hpp"
+#include "engine/npy.hpp"
+#include "engine/planner.hpp"
+#include "engine/robot.hpp"
+#include "engine/solver.hpp"
+#include "grammar/reader.hpp"
+#include "tests/support/random_models.hpp"
+
+#include <doctest/doctest.h>
+
+#include <cstring>
+#include <fstream>
+#include <random>
+
+using namespace rapport;
+using namespace rapport::engine;
+
+namespace {
+
+Domain read_domain(const std::string& text) {
+    Diagnostics d;
+    auto domain = grammar::read_domain({"t.domain", text}, d);
+    REQUIRE(domain);
+    return *domain;
+}
+
+RuleBase read_rules(const std::string& text, const Domain& domain) {
+    Diagnostics d;
+    auto rules = grammar::read_rules({"t.rules", text}, domain, d);
+    for (const auto& item : d.items())
+        MESSAGE(render(item));
+    REQUIRE(rules);
+    return *rules;
+}
+
+Mdp random_mdp(std::uint64_t states, std::size_t actions, std::size_t successors,
+               std::mt19937_64& rng) {
+    MdpBuilder b(states, actions);
+    std::uniform_real_distribution<double> reward(-1, 1);
+    for (std::uint64_t s = 0; s < states; ++s)
+        for (std::size_t a = 0; a < actions; ++a) {
+            std::vector<std::pair<std::uint64_t, double>> next;
+            double left = 1;
+            for (std::size_t k = 0; k < successors; ++k) {
+                const double p = k + 1 == successors ? left : left * 0.5;
+                next.emplace_back(rng() % states, p);
+                left -= p;
+            }
+            b.add_choice(s, a, reward(rng), next);
+        }
+    return b.build();
+}
+
+} // namespace
+
+TEST_CASE("a tiny chain solved by hand") {
+    //   s0 --a(+1)--> s1 --c(+2)--> s2 (terminal)
+    //      --b(+3)------------------^
+    // With discount 0.5: V(s1) = 2, Q(s0,a) = 1 + 0.5 * 2 = 2, Q(s0,b) = 3: b is chosen.
+    MdpBuilder b(3, 3);
+    b.add_choice(0, 0, 1, {{1, 1.0}});
+    b.add_choice(0, 1, 3, {{2, 1.0}});
+    b.add_choice(1, 2, 2, {{2, 1.0}});
+    const Mdp m = b.build();
+    SolverOptions o;
+    o.discount = 0.5;
+    for (const Solution& s : {solve(m, o), value_iteration(m, o), policy_iteration(m, o)}) {
+        CHECK(s.values[0] == doctest::Approx(3));
+        CHECK(s.values[1] == doctest::Approx(2));
+        CHECK(s.values[2] == 0);
+        CHECK(m.choice_action[static_cast<std::size_t>(s.policy[0])] == 1);
+        CHECK(s.policy[2] == -1);
+    }
+    CHECK(solve(m, o).sweeps == 1); // acyclic: one backward pass
+}
+
+TEST_CASE("a cycle solved by hand") {
+    //   stay (+1) loops on s0; go (+0) moves to s1, where loop (+2) loops.
+    //   V(s1) = 2 / (1 - 0.9) = 20; Q(s0, go) = 0.9 * 20 = 18 > Q(s0, stay) = 1 / 0.1 = 10.
+    MdpBuilder b(2, 3);
+    b.add_choice(0, 0, 1, {{0, 1.0}});
+    b.add_choice(0, 1, 0, {{1, 1.0}});
+    b.add_choice(1, 2, 2, {{1, 1.0}});
+    const Mdp m = b.build();
+    CHECK_FALSE(topological_order(m));
+    SolverOptions o;
+    o.discount = 0.9;
+    o.tolerance = 1e-10;
+    for (const Solution& s : {value_iteration(m, o), policy_iteration(m, o)}) {
+        CHECK(s.converged);
+        CHECK(s.values[1] == doctest::Approx(20).epsilon(1e-6));
+        CHECK(s.values[0] == doctest::Approx(18).epsilon(1e-6));
+        CHECK(m.choice_action[static_cast<std::size_t>(s.policy[0])] == 1);
+    }
+}
+
+TEST_CASE("ties are reported as ties") {
+    MdpBuilder b(2, 3);
+    b.add_choice(0, 0, 1, {{1, 1.0}});
+    b.add_choice(0, 1, 0, {{1, 1.0}});
+    b.add_choice(0, 2, 1, {{1, 1.0}});
+    const Mdp m = b.build();
+    const Solution s = solve(m, {});
+    CHECK(best_actions(m, s, 0) == std::vector<std::size_t>{0, 2});
+}
+
+TEST_CASE("value and policy iteration agree on random MDPs") {
+    std::mt19937_64 rng(11);
+    for (int round = 0; round < 30; ++round) {
+        const Mdp m = random_mdp(50 + rng() % 100, 1 + rng() % 5, 1 + rng() % 4, rng);
+        SolverOptions o;
+        o.discount = 0.9;
+        o.tolerance = 1e-11;
+        const Solution vi = value_iteration(m, o);
+        const Solution pi = policy_iteration(m, o);
+        REQUIRE(vi.converged);
+        REQUIRE(pi.converged);
+        CHECK((vi.values - pi.values).cwiseAbs().maxCoeff() < 1e-8);
+        for (std::uint64_t s = 0; s < m.states; ++s) {
+            // The same action, or one tied with it.
+            const auto tied = best_actions(m, vi, s, 1e-7);
+            const auto chosen = m.choice_action[static_cast<std::size_t>(pi.policy[s])];
+            CHECK(std::find(tied.begin(), tied.end(), chosen) != tied.end());
+        }
+    }
+}
+
+TEST_CASE("compiled rewards agree with a brute-force evaluation, random domains and rule bases") {
+    testing::RandomModels random(2024);
+    std::size_t compared = 0, rewarded = 0, forbidden = 0;
+    for (int round = 0; round < 300; ++round) {
+        const Domain domain = random.domain();
+        const Schema schema(domain, random.uniform(0, domain.activities.size() - 1));
+        const StateSpace space(schema);
+        if (space.states() > 5000) continue;
+        const RuleBase rules = random.rule_base(schema);
+        for (const Combine combine : {Combine::most_specific, Combine::sum}) {
+            const CompiledRewards table = compile_rewards(space, rules, combine);
+            for (std::uint64_t sit = 0; sit < space.situations(); ++sit) {
+                const Situation s = space.situation(sit);
+                for (std::size_t p = 0; p < space.phases(); ++p) {
+                    const auto row = static_cast<Eigen::Index>(space.state(sit, p));
+                    for (const auto& a : evaluate_phase(schema, rules, s, p, combine)) {
+                        const auto col = static_cast<Eigen::Index>(a.action);
+                        CHECK(table.valid(row, col) == a.valid);
+                        CHECK(table.rewards(row, col) == static_cast<float>(a.reward));
+                        ++compared;
+                        rewarded += a.reward != 0;
+                        forbidden += !a.valid;
+                    }
+                    // Actions of other phases are never valid here.
+                    for (std::size_t a = 0; a < schema.activity().actions.size(); ++a)
+                        if (schema.activity().actions[a].phase != p)
+                            CHECK_FALSE(table.valid(row, static_cast<Eigen::Index>(a)));
+                }
+            }
+            CHECK_FALSE(table.valid.row(static_cast<Eigen::Index>(space.final_state())).any());
+        }
+    }
+    CHECK(compared > 10000);
+    CHECK(rewarded > compared / 20);
+    CHECK(forbidden > compared / 50);
+}
+
+TEST_CASE("forbid always wins; the most specific reward decides; equal ones are averaged") {
+    const Domain domain =
+        read_domain("profile { age: child | adult  mood: calm | lively | tired }\n"
+                    "feedback { yes = +1 }\nactivity a { phase p: go | stay }");
+    const Schema schema(domain, 0);
+    const RuleBase rules =
+        read_rules("rules for a\n"
+                   "forbid stay when age = child\n"
+                   "reward stay => +1\n"
+                   "reward go => -1\n"
+                   "reward go when age = adult => +0.5\n"
+                   "reward go when mood = calm => +1\n" // 2 situations, as specific as...
+                   "reward go when age = child and mood != calm => +0.25\n" // ...this one
+                   ,
+                   domain);
+    auto at = [&](const char* age, const char* mood, Combine combine = Combine::most_specific) {
+        Situation s{static_cast<std::uint8_t>(*schema.attribute(0).value_index(age)),
+                    static_cast<std::uint8_t>(*schema.attribute(1).value_index(mood))};
+        return evaluate_phase(schema, rules, s, 0, combine);
+    };
+    CHECK_FALSE(at("child", "calm")[1].valid); // forbid beats the +1 reward
+    CHECK(at("adult", "calm")[1].reward == 1);
+    CHECK(at("adult", "tired")[0].reward == doctest::Approx(0.5));   // age = adult (3) beats * (6)
+    CHECK(at("child", "lively")[0].reward == doctest::Approx(0.25)); // 2 situations beats 6
+    CHECK(at("adult", "calm")[0].reward == doctest::Approx(1)); // mood = calm (2) beats age (3)
+    CHECK(at("child", "calm")[0].reward == doctest::Approx(1));
+    CHECK(at("adult", "calm", Combine::sum)[0].reward == doctest::Approx(-1 + 0.5 + 1));
+    // Equally specific rules are averaged.
+    const RuleBase pair =
+        read_rules("rules for a\nreward go when age = child and mood = calm => +1\n"
+                   "reward go when mood = calm => -0.5\nreward go when age = adult => +1\n",
+                   domain);
+    Situation child_calm{0, 0};
+    CHECK(evaluate_phase(schema, pair, child_calm, 0, Combine::most_specific)[0].reward == 1);
+    const Domain flat = read_domain(
+        "profile { x: a | b  y: c | d }\nfeedback { yes = +1 }\nactivity t { phase p: go }");
+    const Schema fs(flat, 0);
+    const RuleBase even =
+        read_rules("rules for t\nreward go when x = a => +1\nreward go when y = c => -0.5\n", flat);
+    const auto r = evaluate_phase(fs, even, Situation{0, 0}, 0, Combine::most_specific)[0];
+    CHECK(r.reward == doctest::Approx(0.25));
+    CHECK(r.decided.size() == 2);
+    const StateSpace space(fs);
+    CHECK(compile_rewards(space, even, Combine::most_specific).rewards(0, 0) ==
+          doctest::Approx(0.25));
+}
+
+TEST_CASE(".npy files have the NumPy header and the table's bytes") {
+    RewardTable t(2, 3);
+    t << 1, -0.5f, 0, 0.25f, 2, -1;
+    const std::string bytes = npy_bytes(t);
+    REQUIRE(bytes.size() > 10);
+    CHECK(bytes.substr(0, 8) == std::string("\x93NUMPY\x01\x00", 8));
+    const std::size_t header_length =
+        static_cast<unsigned char>(bytes[8]) | (static_cast<unsigned char>(bytes[9]) << 8);
+    CHECK((10 + header_length) % 64 == 0);
+    const std::string header = bytes.substr(10, header_length);
+    CHECK(header.starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }"));
+    CHECK(header.back() == '\n');
+    CHECK(bytes.size() == 10 + header_length + 6 * sizeof(float));
+    float values[6];
+    std::memcpy(values, bytes.data() + 10 + header_length, sizeof values);
+    CHECK(values[1] == -0.5f);
+    CHECK(values[3] == 0.25f);
+    CHECK(values[5] == -1);
+    ValidMask m(1, 3);
+    m << true, false, true;
+    const std::string mb = npy_bytes(m);
+    const std::size_t mh =
+        static_cast<unsigned char>(mb[8]) | (static_cast<unsigned char>(mb[9]) << 8);
+    CHECK(mb.substr(10, mh).starts_with(
+        "{'descr': '|b1', 'fortran_order': False, 'shape': (1, 3), }"));
+    CHECK(mb.substr(10 + mh) == std::string("\x01\x00\x01", 3));
+}
+
+TEST_CASE("the table solver and the per-situation planner agree on the example world") {
+    auto slurp = [](const char* name) {
+        std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" + name);
+        return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    const Domain domain = read_domain(slurp("video.domain"));
+    // The users' likes as rewards, plus noise: a rule base with many ties and some forbids.
+    std::string text = "rules for video_projection\nforbid propose_drama when age = child\n"
+                       "reward move_kitchen => -0.5\nreward propose_sports when age = adult and "
+                       "gender = male => +1\n"
+                       "reward propose_sports when age in {child, teenage} => -1\n";
+    const RuleBase rules = read_rules(text, domain);
+    const Schema schema(domain, 0);
+    const StateSpace space(schema);
+    CHECK(space.states() == 1621);
+    const auto compiled = compile_rewards(space, rules, Combine::most_specific);
+    const Mdp mdp = build_phase_mdp(space, compiled);
+    const Solution s = solve(mdp, {});
+    CHECK(s.sweeps == 1);
+    SolverOptions o;
+    o.tolerance = 1e-12;
+    const Solution vi = value_iteration(mdp, o);
+    CHECK((vi.values - s.values).cwiseAbs().maxCoeff() < 1e-9);
+    for (std::uint64_t sit = 0; sit < space.situations(); ++sit) {
+        const auto plan =
+            plan_situation(schema, rules, space.situation(sit), Combine::most_specific, 0.95);
+        for (std::size_t p = 0; p < space.phases(); ++p) {
+            CHECK(best_actions(mdp, s, space.state(sit, p)) == plan.phases[p].best);
+            CHECK(s.values[static_cast<Eigen::Index>(space.state(sit, p))] ==
+                  doctest::Approx(plan.phases[p].value));
+        }
+    }
+}
+
+TEST_CASE("the public API answers which action now, and why") {
+    Diagnostics d;
+    const std::string dir = std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/";
+    const auto robot = Robot::load(dir + "video.domain", {dir + "users.rules"}, d);
+    REQUIRE(robot);
+    std::map<std::string, std::string> situation{{"age", "adult"},
+                                                 {"gender", "male"},
+                                                 {"noise", "high"},
+                                                 {"daytime", "night"},
+                                                 {"brightness", "low"}};
+    // users.rules has only `like` rules: every action ties at the default reward.
+    const Decision d1 = robot->decide(situation, "volume");
+    CHECK(d1.ties.size() == 3);
+    CHECK(d1.action == "set_volume_low");
+    CHECK_THROWS_AS(robot->decide({{"age", "adult"}}, "volume"), std::invalid_argument);
+    CHECK_THROWS_WITH(robot->decide(situation, "sound"), "unknown phase 'sound'");
+    Diagnostics bad;
+    CHECK_FALSE(Robot::load(dir + "video.domain", {dir + "video.domain"}, bad));
+    CHECK(bad.has_errors());
+}
