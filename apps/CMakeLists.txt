@@ -9,6 +9,7 @@ add_executable(rapport
     learn.cpp
     main.cpp
     policy.cpp
+    simulate.cpp
     situations.cpp)
 target_compile_definitions(rapport PRIVATE RAPPORT_VERSION="${PROJECT_VERSION}")
 target_link_libraries(rapport PRIVATE rapport_engine rapport_grammar rapport_kb rapport_rules CLI11::CLI11

@@ -41,6 +41,8 @@ void add_ingest(CLI::App& app, int& exit_code);
 void add_kb(CLI::App& app, int& exit_code);
 void add_learn(CLI::App& app, int& exit_code);
 void add_compile(CLI::App& app, int& exit_code);
+void add_simulate(CLI::App& app, int& exit_code);
+
 void add_policy(CLI::App& app, int& exit_code); // and explain
 
 } // namespace rapport::cli

@@ -22,6 +22,7 @@ int main(int argc, char** argv) {
     cli::add_learn(app, exit_code);
     cli::add_compile(app, exit_code);
     cli::add_policy(app, exit_code);
+    cli::add_simulate(app, exit_code);
 
     try {
         app.parse(argc, argv);

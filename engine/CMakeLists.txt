@@ -6,6 +6,7 @@ rapport_library(rapport_engine
     npy.cpp
     planner.cpp
     robot.cpp
+    simulator.cpp
     solver.cpp
     state_space.cpp)
 target_link_libraries(rapport_engine PUBLIC rapport_rules Eigen3::Eigen PRIVATE rapport_grammar)

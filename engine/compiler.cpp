@@ -9,38 +9,57 @@ namespace rapport::engine {
 namespace {
 
 // Calls visit(situation index) for every situation a condition covers, as an odometer over
-// the allowed values of each attribute.
-template <typename Visit>
-void for_each_covered(const StateSpace& space, const Condition& c, Visit visit) {
-    const Schema& schema = space.schema();
-    const std::size_t n = schema.size();
-    std::vector<std::vector<std::uint8_t>> allowed(n);
-    std::vector<std::uint64_t> stride(n, 1);
-    for (std::size_t i = n; i-- > 0;) {
-        for (std::size_t v = 0; v < schema.cardinality(i); ++v)
-            if (c.allows(i, v)) allowed[i].push_back(static_cast<std::uint8_t>(v));
-        if (allowed[i].empty()) return;
-        if (i + 1 < n) stride[i] = stride[i + 1] * schema.cardinality(i + 1);
+// the allowed values of each attribute; its buffers are reused from rule to rule.
+class Walker {
+public:
+    explicit Walker(const StateSpace& space)
+        : schema_(space.schema())
+        , stride_(schema_.size(), 1) {
+        const std::size_t n = schema_.size();
+        for (std::size_t i = n; i-- > 1;)
+            stride_[i - 1] = stride_[i] * schema_.cardinality(i);
+        allowed_.resize(n);
+        at_.resize(n);
     }
-    std::vector<std::size_t> at(n, 0);
-    std::uint64_t index = 0;
-    for (std::size_t i = 0; i < n; ++i)
-        index += allowed[i][0] * stride[i];
-    while (true) {
-        visit(index);
-        std::size_t i = n;
-        while (i-- > 0) {
-            index -= allowed[i][at[i]] * stride[i];
-            if (++at[i] < allowed[i].size()) {
-                index += allowed[i][at[i]] * stride[i];
-                break;
-            }
-            at[i] = 0;
-            index += allowed[i][0] * stride[i];
+
+    template <typename Visit>
+    void operator()(const Condition& c, Visit visit) {
+        const std::size_t n = schema_.size();
+        std::uint64_t index = 0;
+        bool single = true;
+        for (std::size_t i = 0; i < n; ++i) {
+            allowed_[i].clear();
+            for (ValueMask m = c.mask(i); m != 0; m &= m - 1)
+                allowed_[i].push_back(static_cast<std::uint8_t>(std::countr_zero(m)));
+            if (allowed_[i].empty()) return;
+            single = single && allowed_[i].size() == 1;
+            index += allowed_[i][0] * stride_[i];
+            at_[i] = 0;
         }
-        if (i == static_cast<std::size_t>(-1)) return;
+        visit(index);
+        if (single) return; // a learner's rule for one situation: nothing more to walk
+        while (true) {
+            std::size_t i = n;
+            while (i-- > 0) {
+                index -= allowed_[i][at_[i]] * stride_[i];
+                if (++at_[i] < allowed_[i].size()) {
+                    index += allowed_[i][at_[i]] * stride_[i];
+                    break;
+                }
+                at_[i] = 0;
+                index += allowed_[i][0] * stride_[i];
+            }
+            if (i == static_cast<std::size_t>(-1)) return;
+            visit(index);
+        }
     }
-}
+
+private:
+    const Schema& schema_;
+    std::vector<std::uint64_t> stride_;
+    std::vector<std::vector<std::uint8_t>> allowed_;
+    std::vector<std::size_t> at_;
+};
 
 } // namespace
 
@@ -65,16 +84,21 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
                 out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
                           static_cast<Eigen::Index>(a)) = true;
 
-    std::vector<std::vector<const Statement*>> rewards(activity.actions.size());
+    struct Rule {
+        std::uint64_t coverage;
+        const Statement* statement;
+    };
+    std::vector<std::vector<Rule>> rewards(activity.actions.size());
+    Walker walk(space);
     for (const auto& s : rules.statements) {
         if (s.kind == StatementKind::forbid) {
             const std::size_t p = activity.actions[s.action].phase;
-            for_each_covered(space, s.condition, [&](std::uint64_t sit) {
+            walk(s.condition, [&](std::uint64_t sit) {
                 out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
                           static_cast<Eigen::Index>(s.action)) = false;
             });
         } else if (s.kind == StatementKind::reward) {
-            rewards[s.action].push_back(&s);
+            rewards[s.action].push_back({s.condition.coverage(), &s});
         }
     }
     // Per action, rules from the most specific: the first coverage that reaches a situation
@@ -87,26 +111,23 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
         const std::size_t p = activity.actions[a].phase;
         const auto column = static_cast<Eigen::Index>(a);
         if (combine == Combine::sum) {
-            for (const Statement* s : rewards[a])
-                for_each_covered(space, s->condition, [&](std::uint64_t sit) {
+            for (const Rule& r : rewards[a])
+                walk(r.statement->condition, [&](std::uint64_t sit) {
                     out.rewards(static_cast<Eigen::Index>(space.state(sit, p)), column) +=
-                        static_cast<float>(s->value);
+                        static_cast<float>(r.statement->value);
                 });
             continue;
         }
         std::stable_sort(rewards[a].begin(), rewards[a].end(),
-                         [](const Statement* x, const Statement* y) {
-                             return x->condition.coverage() < y->condition.coverage();
-                         });
+                         [](const Rule& x, const Rule& y) { return x.coverage < y.coverage; });
         decided_at.assign(space.situations(), std::numeric_limits<std::uint64_t>::max());
         sum.assign(space.situations(), 0.0);
         count.assign(space.situations(), 0);
-        for (const Statement* s : rewards[a]) {
-            const std::uint64_t coverage = s->condition.coverage();
-            for_each_covered(space, s->condition, [&](std::uint64_t sit) {
-                if (decided_at[sit] < coverage) return;
-                decided_at[sit] = coverage;
-                sum[sit] += s->value;
+        for (const Rule& r : rewards[a]) {
+            walk(r.statement->condition, [&](std::uint64_t sit) {
+                if (decided_at[sit] < r.coverage) return;
+                decided_at[sit] = r.coverage;
+                sum[sit] += r.statement->value;
                 ++count[sit];
             });
         }

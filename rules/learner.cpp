@@ -92,12 +92,12 @@ public:
         }
     }
 
-    RuleBase rule_base() const override {
+    RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();
         for (const auto& r : rules_)
             base.statements.push_back(reward(r.action, r.condition, r.value));
-        base.normalize(schema_);
+        if (order == Order::canonical) base.normalize(schema_);
         return base;
     }
 
@@ -135,7 +135,7 @@ public:
 
     void restore(const FeedbackReward& fr) override { add_backup(actions_[fr.action], fr); }
 
-    RuleBase rule_base() const override {
+    RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();
         for (std::size_t a = 0; a < actions_.size(); ++a) {
@@ -154,7 +154,7 @@ public:
                 base.statements.push_back(reward(a, std::move(c), cell.value));
             }
         }
-        base.normalize(schema_);
+        if (order == Order::canonical) base.normalize(schema_);
         return base;
     }
 

@@ -35,8 +35,10 @@ public:
     virtual void restore(const FeedbackReward& feedback) = 0;
     // Learns from one feedback reward.
     virtual void consume(const FeedbackReward& feedback) = 0;
-    // The learned rule base, in canonical order.
-    virtual RuleBase rule_base() const = 0;
+    // The learned rule base, in canonical order (Order::any skips the sorting, for a caller
+    // such as the simulator's compiler that does not depend on the order).
+    enum class Order { canonical, any };
+    virtual RuleBase rule_base(Order order = Order::canonical) const = 0;
 
     // The contradictions found since the last call.
     std::vector<Contradiction> take_contradictions() { return std::move(contradictions_); }

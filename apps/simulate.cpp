@@ -1,0 +1,357 @@
+// `rapport simulate`: the paper's experiment (§VII, DESIGN §6) as a command anyone can rerun.
+#include "apps/cli.hpp"
+#include "apps/progress.hpp"
+
+#include "engine/simulator.hpp"
+#include "grammar/file_io.hpp"
+#include "grammar/printer.hpp"
+#include "kb/knowledge_base.hpp"
+#include "kb/trace_json.hpp"
+#include "rules/error.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <memory>
+
+namespace rapport::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Options {
+    std::string domain, users, algorithm = "all", csv, plot, kb, rules_out;
+    engine::SimulationOptions sim;
+    std::size_t seeds = 1;
+};
+
+std::vector<Algorithm> algorithms_of(const std::string& name) {
+    if (name == "all") return {Algorithm::direct, Algorithm::generalised, Algorithm::oracle};
+    const auto a = algorithm_named(name);
+    if (!a)
+        throw UsageError("--algorithm: expected direct, generalised, oracle or all, found '" +
+                         name + "'");
+    return {*a};
+}
+
+double percent(std::size_t part, std::size_t whole) {
+    return whole == 0 ? 0 : 100.0 * part / whole;
+}
+
+std::string fixed1(double x) {
+    char b[32];
+    std::snprintf(b, sizeof b, "%.1f", x);
+    return b;
+}
+
+std::string converged_text(const std::optional<std::size_t>& c) {
+    if (!c) return "not yet";
+    return *c == 0 ? "from the start" : "after " + std::to_string(*c);
+}
+
+void print_table(const std::vector<engine::SimulationResult>& results) {
+    auto line = [](std::string s) {
+        while (!s.empty() && s.back() == ' ')
+            s.pop_back();
+        std::printf("%s\n", s.c_str());
+    };
+    char cell[96];
+    std::string head = "        ", sub = "  traces";
+    for (const auto& r : results) {
+        std::snprintf(cell, sizeof cell, "  %-23s", algorithm_name(r.algorithm));
+        head += cell;
+        sub += "   negative    positive";
+    }
+    line(head);
+    line(sub);
+    for (std::size_t b = 0; b < results.front().blocks.size(); ++b) {
+        std::snprintf(cell, sizeof cell, "%8zu", results.front().blocks[b].block_end);
+        std::string row = cell;
+        for (const auto& r : results) {
+            const auto& f = r.blocks[b];
+            std::snprintf(cell, sizeof cell, "  %8s%% %5zu / %-4zu",
+                          fixed1(percent(f.negative_actions, f.actions)).c_str(), f.positive_traces,
+                          f.traces);
+            row += cell;
+        }
+        line(row);
+    }
+    std::string last = " no neg.";
+    for (const auto& r : results) {
+        std::snprintf(cell, sizeof cell, "  %-23s", converged_text(r.converged_after).c_str());
+        last += cell;
+    }
+    line(last);
+}
+
+std::string csv_of(const std::vector<engine::SimulationResult>& results) {
+    std::string out =
+        "algorithm,block_end,traces,actions,negative_actions,negative_pct,positive_traces\n";
+    for (const auto& r : results)
+        for (const auto& f : r.blocks) {
+            char pct[32];
+            std::snprintf(pct, sizeof pct, "%.2f", percent(f.negative_actions, f.actions));
+            out += std::string(algorithm_name(r.algorithm)) + "," + std::to_string(f.block_end) +
+                   "," + std::to_string(f.traces) + "," + std::to_string(f.actions) + "," +
+                   std::to_string(f.negative_actions) + "," + pct + "," +
+                   std::to_string(f.positive_traces) + "\n";
+        }
+    return out;
+}
+
+// The two curves of the paper's Fig. 4, drawn by gnuplot.
+void plot(const std::vector<engine::SimulationResult>& results, const std::string& path,
+          const std::string& title) {
+    const bool png = path.ends_with(".png");
+    if (!png && !path.ends_with(".svg"))
+        throw UsageError("--plot: the file must end in .svg or .png");
+    std::string script = png ? "set terminal pngcairo size 900,700 font ',10' noenhanced\n"
+                             : "set terminal svg size 900,700 font 'sans,11' noenhanced\n";
+    script += "set output '" + path + "'\nset multiplot layout 2,1 title '" + title +
+              "'\nset grid\nset key outside right\n";
+    for (const auto& r : results) {
+        script += std::string("$") + algorithm_name(r.algorithm) + " << EOD\n";
+        for (const auto& f : r.blocks)
+            script += std::to_string(f.block_end) + " " +
+                      fixed1(percent(f.negative_actions, f.actions)) + " " +
+                      std::to_string(f.positive_traces) + "\n";
+        script += "EOD\n";
+    }
+    auto curves = [&](int column) {
+        std::string s = "plot ";
+        for (std::size_t i = 0; i < results.size(); ++i)
+            s += std::string(i ? ", " : "") + "$" + algorithm_name(results[i].algorithm) +
+                 " using 1:" + std::to_string(column) + " with linespoints title '" +
+                 algorithm_name(results[i].algorithm) + "'";
+        return s + "\n";
+    };
+    script += "set ylabel 'negative actions (%)'\nset yrange [0:*]\n" + curves(2);
+    script += "set xlabel 'traces'\nset ylabel 'positive traces per block'\n" + curves(3);
+    script += "unset multiplot\n";
+    const fs::path script_path =
+        fs::temp_directory_path() / ("rapport-plot-" + std::to_string(::getpid()) + ".gp");
+    grammar::write_file_atomically(script_path.string(), script);
+    const int rc = std::system(("gnuplot '" + script_path.string() + "' 2>&1").c_str());
+    fs::remove(script_path);
+    if (rc != 0)
+        throw IoError(path + ": gnuplot failed (is it installed? scripts/setup installs it)");
+}
+
+struct SeedSummary {
+    double first_negative_pct = 0;
+    double first_positive = 0;
+    std::optional<std::size_t> converged;
+};
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
+
+// The important attributes learned versus the true ones, action by action.
+std::string important_report(const RuleBase& learned, const RuleBase& truth, const Schema& schema) {
+    std::string out;
+    const auto& actions = schema.activity().actions;
+    auto of = [](const RuleBase& r, std::size_t a) {
+        for (const auto& s : r.statements)
+            if (s.kind == StatementKind::important && s.action == a) return s.attributes;
+        return std::vector<std::size_t>{};
+    };
+    auto names = [&](const std::vector<std::size_t>& xs) {
+        std::string s;
+        for (const auto x : xs)
+            s += (s.empty() ? "" : ", ") + schema.attribute(x).name;
+        return s.empty() ? std::string("-") : s;
+    };
+    std::size_t exact = 0;
+    for (std::size_t a = 0; a < actions.size(); ++a) {
+        const auto l = of(learned, a), t = of(truth, a);
+        exact += l == t;
+        char line[256];
+        std::snprintf(line, sizeof line, "  %-28s %-22s %s%s\n", actions[a].name.c_str(),
+                      names(l).c_str(), names(t).c_str(), l == t ? "" : "  (differs)");
+        out += line;
+    }
+    return "important attributes (" + std::to_string(exact) + " of " +
+           std::to_string(actions.size()) +
+           " actions exact):\n  action                       learned                true\n" + out;
+}
+
+int run_simulate(const Options& o) {
+    Diagnostics diagnostics;
+    const auto domain = load_domain(o.domain, diagnostics);
+    const auto users = domain ? load_rules(o.users, *domain, diagnostics) : std::nullopt;
+    print(diagnostics);
+    if (!users) return input_error;
+    const auto algorithms = algorithms_of(o.algorithm);
+    if (o.sim.block == 0 || o.sim.traces == 0 || o.sim.replan_every == 0)
+        throw UsageError("--traces, --block and --replan-every must be at least 1");
+    if (o.sim.noise < 0 || o.sim.noise > 1) throw UsageError("--noise: a probability in [0, 1]");
+    if (!o.kb.empty() && algorithms.size() != 1)
+        throw UsageError("--kb records the traces of one algorithm: give --algorithm too");
+    if (o.seeds == 0) throw UsageError("--seeds: at least 1");
+    if (o.seeds > 1 && (!o.kb.empty() || !o.csv.empty() || !o.plot.empty() || !o.rules_out.empty()))
+        throw UsageError("--seeds summarises several runs; --csv, --plot, --kb and --rules-out "
+                         "take one (drop --seeds)");
+    const Schema schema(*domain, users->activity);
+    const bool has_likes =
+        std::any_of(users->statements.begin(), users->statements.end(),
+                    [](const Statement& s) { return s.kind == StatementKind::like; });
+    if (!has_likes) throw UsageError(o.users + ": a simulated-user model needs `like` rules");
+
+    const auto started = std::chrono::steady_clock::now();
+    Progress progress("simulate", "traces", o.sim.traces * algorithms.size() * o.seeds);
+    std::printf(
+        "simulate: %s, %zu traces, blocks of %zu, re-plan every %zu, noise %g, seed %llu%s\n\n",
+        schema.activity().name.c_str(), o.sim.traces, o.sim.block, o.sim.replan_every, o.sim.noise,
+        static_cast<unsigned long long>(o.sim.seed),
+        o.seeds > 1 ? (" to " + std::to_string(o.sim.seed + o.seeds - 1)).c_str() : "");
+
+    if (o.seeds > 1) {
+        std::printf("medians over %zu seeds  %-18s %-18s %-18s\n", o.seeds, "negative, block 1",
+                    "positive, block 1", "no negative after");
+        const RuleBase truth = true_important_attributes(*users, schema);
+        for (const Algorithm a : algorithms) {
+            std::vector<double> neg, pos, conv;
+            std::size_t unconverged = 0, exact_sets = 0;
+            for (std::size_t k = 0; k < o.seeds; ++k) {
+                engine::SimulationOptions sim = o.sim;
+                sim.seed = o.sim.seed + k;
+                std::size_t done = 0;
+                const auto r = engine::simulate(schema, *users, a, sim, {}, [&](std::size_t t) {
+                    progress.tick(t - done);
+                    done = t;
+                });
+                const auto& b = r.blocks.front();
+                neg.push_back(percent(b.negative_actions, b.actions));
+                pos.push_back(static_cast<double>(b.positive_traces));
+                conv.push_back(r.converged_after ? static_cast<double>(*r.converged_after)
+                                                 : INFINITY);
+                unconverged += !r.converged_after;
+                std::vector<Statement> learned_imp, true_imp;
+                for (const auto& s : r.learned.statements)
+                    if (s.kind == StatementKind::important) learned_imp.push_back(s);
+                for (const auto& s : truth.statements)
+                    if (s.kind == StatementKind::important) true_imp.push_back(s);
+                exact_sets += learned_imp == true_imp;
+            }
+            const double c = median(conv);
+            // The direct learner marks no attribute important: there is nothing to compare.
+            const std::string attributes = a == Algorithm::direct
+                                               ? ""
+                                               : "; the true important attributes, exactly, in " +
+                                                     std::to_string(exact_sets) + " of " +
+                                                     std::to_string(o.seeds);
+            std::printf("%-22s %17s%% %18s  %-18s (%zu of %zu converged%s)\n", algorithm_name(a),
+                        fixed1(median(neg)).c_str(), fixed1(median(pos)).c_str(),
+                        std::isinf(c) ? "not yet"
+                                      : std::to_string(static_cast<std::size_t>(c)).c_str(),
+                        o.seeds - unconverged, o.seeds, attributes.c_str());
+        }
+        progress.done();
+        std::fprintf(
+            stderr, "simulate: %zu runs in %.2f s\n", algorithms.size() * o.seeds,
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+        return success;
+    }
+
+    std::unique_ptr<kb::KnowledgeBase> kb;
+    std::unique_ptr<kb::Transaction> transaction;
+    if (!o.kb.empty()) {
+        kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create);
+        transaction = std::make_unique<kb::Transaction>(kb->database());
+    }
+    std::vector<engine::SimulationResult> results;
+    std::size_t offset = 0;
+    for (const Algorithm a : algorithms) {
+        std::size_t done = 0;
+        results.push_back(engine::simulate(
+            schema, *users, a, o.sim,
+            kb ? std::function<void(const Trace&)>([&](const Trace& t) {
+                Trace copy = t;
+                kb::canonicalize(copy, *domain);
+                if (kb->add_trace(copy, extract_feedback_rewards(copy, *domain), *domain) ==
+                    kb::AddOutcome::conflict)
+                    throw UsageError(o.kb + ": already holds a different trace '" + t.id +
+                                     "'; simulate into a new knowledge base");
+            })
+               : std::function<void(const Trace&)>(),
+            [&](std::size_t t) {
+                progress.tick(t - done);
+                done = t;
+            }));
+        offset += o.sim.traces;
+    }
+    progress.done();
+    const double seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
+    if (transaction) transaction->commit();
+    print_table(results);
+    // What the learner that had to find them learned: the generalised one, if it ran.
+    const auto reported =
+        std::find_if(results.begin(), results.end(), [](const engine::SimulationResult& r) {
+            return r.algorithm == Algorithm::generalised;
+        });
+    const auto& shown = reported != results.end() ? *reported : results.front();
+    std::printf(
+        "\n%s: %s", algorithm_name(shown.algorithm),
+        important_report(shown.learned, true_important_attributes(*users, schema), schema).c_str());
+    std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
+                 algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
+    if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv_of(results));
+    if (!o.rules_out.empty()) {
+        fs::create_directories(o.rules_out);
+        for (const auto& r : results)
+            grammar::write_file_atomically(
+                (fs::path(o.rules_out) / (std::string(algorithm_name(r.algorithm)) + ".rules"))
+                    .string(),
+                grammar::print_rules(r.learned, *domain));
+    }
+    if (!o.plot.empty())
+        plot(results, o.plot,
+             "Rapport: " + schema.activity().name + ", seed " + std::to_string(o.sim.seed));
+    return success;
+}
+
+} // namespace
+
+void add_simulate(CLI::App& app, int& exit_code) {
+    auto* cmd = app.add_subcommand("simulate", "Run the paper's experiment with simulated users");
+    auto o = std::make_shared<Options>();
+    cmd->add_option("--domain", o->domain, "The domain file")->required();
+    cmd->add_option("--users", o->users, "The simulated users: a rule file of like statements")
+        ->required();
+    cmd->add_option("--algorithm", o->algorithm, "direct, generalised, oracle or all")
+        ->capture_default_str();
+    cmd->add_option("--traces", o->sim.traces, "Traces per algorithm")->capture_default_str();
+    cmd->add_option("--block", o->sim.block, "Traces per block of figures")->capture_default_str();
+    cmd->add_option("--seed", o->sim.seed, "Seed of the users, contexts, ties and noise")
+        ->capture_default_str();
+    cmd->add_option("--replan-every", o->sim.replan_every,
+                    "Recompile and re-solve every K traces (the paper: 100)")
+        ->capture_default_str();
+    cmd->add_option("--noise", o->sim.noise, "Chance that a simulated answer is flipped")
+        ->capture_default_str();
+    cmd->add_option("--csv", o->csv, "Write the figures per block and algorithm as CSV");
+    cmd->add_option("--plot", o->plot,
+                    "Draw the two curves of the paper's Fig. 4 (FILE.svg or FILE.png)");
+    cmd->add_option("--kb", o->kb,
+                    "Record the simulated traces in a knowledge base (one algorithm)");
+    cmd->add_option("--rules-out", o->rules_out,
+                    "Write each algorithm's final learned rule file into DIR");
+    cmd->add_option("--seeds", o->seeds, "Run N seeds from --seed on and print the medians")
+        ->capture_default_str();
+    cmd->footer(
+        "Per trace: a user profile and a context drawn at random; in each phase the robot proposes "
+        "the "
+        "valid action of best value (ties at random), then after a no the best untried one; the "
+        "learner "
+        "consumes the trace's feedback rewards. Every algorithm sees the same users and contexts.");
+    cmd->callback([o, &exit_code] { exit_code = run_simulate(*o); });
+}
+
+} // namespace rapport::cli

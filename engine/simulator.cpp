@@ -1,0 +1,185 @@
+#include "engine/simulator.hpp"
+
+#include "engine/mdp.hpp"
+#include "engine/solver.hpp"
+
+#include <algorithm>
+
+namespace rapport::engine {
+
+SimulatedUsers::SimulatedUsers(const Schema& schema, const RuleBase& likes)
+    : likes_(schema.activity().actions.size()) {
+    for (const auto& s : likes.statements)
+        if (s.kind == StatementKind::like) likes_[s.action].push_back(s.condition);
+}
+
+bool SimulatedUsers::likes(std::size_t action, const Situation& situation) const {
+    return std::any_of(likes_[action].begin(), likes_[action].end(),
+                       [&](const Condition& c) { return c.matches(situation); });
+}
+
+namespace {
+
+// The robot's current plan: Q per (phase state, action), from the last recompilation. The
+// MDP's structure only changes with validity (forbid rules), so it is kept between re-plans
+// and only its rewards are refreshed.
+class Plan {
+public:
+    explicit Plan(const StateSpace& space)
+        : space_(space) {}
+
+    void replan(const RuleBase& rules, double discount) {
+        auto compiled = compile_rewards(space_, rules, Combine::most_specific);
+        if (order_.empty() || !(compiled.valid == valid_).all()) {
+            mdp_ = build_phase_mdp(space_, compiled);
+            order_ = *topological_order(mdp_); // the phase chain is acyclic
+            valid_ = std::move(compiled.valid);
+        } else {
+            for (std::uint64_t st = 0; st < mdp_.states; ++st)
+                for (std::int64_t c = mdp_.first_choice[st]; c < mdp_.first_choice[st + 1]; ++c)
+                    mdp_.choice_reward[static_cast<std::size_t>(c)] = compiled.rewards(
+                        static_cast<Eigen::Index>(st),
+                        static_cast<Eigen::Index>(mdp_.choice_action[static_cast<std::size_t>(c)]));
+        }
+        solution_ = solve_backward(mdp_, order_, discount);
+    }
+
+    // The untried valid actions of a state with the best Q, ties included.
+    std::vector<std::size_t> best_untried(std::uint64_t state,
+                                          const std::vector<bool>& tried) const {
+        std::vector<std::size_t> best;
+        double top = 0;
+        for (std::int64_t c = mdp_.first_choice[state]; c < mdp_.first_choice[state + 1]; ++c) {
+            const std::size_t a = mdp_.choice_action[static_cast<std::size_t>(c)];
+            if (tried[a]) continue;
+            const double q = solution_.q[c];
+            if (best.empty() || q > top + 1e-9 * (1 + std::abs(top))) {
+                best.assign(1, a);
+                top = q;
+            } else if (q >= top - 1e-9 * (1 + std::abs(top))) {
+                best.push_back(a);
+            }
+        }
+        return best;
+    }
+
+private:
+    const StateSpace& space_;
+    Mdp mdp_;
+    ValidMask valid_;
+    std::vector<std::uint64_t> order_;
+    Solution solution_;
+};
+
+} // namespace
+
+SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm algorithm,
+                          const SimulationOptions& options,
+                          const std::function<void(const Trace&)>& on_trace,
+                          const std::function<void(std::size_t)>& on_progress) {
+    const Activity& activity = schema.activity();
+    const StateSpace space(schema);
+    const SimulatedUsers answers(schema, users);
+    const RuleBase start =
+        algorithm == Algorithm::oracle ? true_important_attributes(users, schema) : RuleBase{};
+    auto learner = make_learner(algorithm, schema, start);
+    const Domain& domain = schema.domain();
+    // Feedback values: the domain's most and least favourable, for yes and no.
+    std::size_t yes = 0, no = 0;
+    for (std::size_t f = 0; f < domain.feedback.size(); ++f) {
+        if (domain.feedback[f].value > domain.feedback[yes].value) yes = f;
+        if (domain.feedback[f].value < domain.feedback[no].value) no = f;
+    }
+
+    // Separate streams: the users and contexts are the same for every algorithm.
+    std::mt19937_64 situations(options.seed);
+    std::mt19937_64 ties(options.seed ^ 0x9E3779B97F4A7C15ULL);
+    std::mt19937_64 noise(options.seed ^ 0xD1B54A32D192ED03ULL);
+    std::bernoulli_distribution flip(options.noise);
+
+    SimulationResult result;
+    result.algorithm = algorithm;
+    Plan plan(space);
+    plan.replan(learner->rule_base(Learner::Order::any), options.discount);
+    BlockFigures block;
+    std::vector<bool> tried(activity.actions.size());
+    for (std::size_t t = 1; t <= options.traces; ++t) {
+        Situation s(schema.size());
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            s[i] = static_cast<std::uint8_t>(std::uniform_int_distribution<std::size_t>(
+                0, schema.cardinality(i) - 1)(situations));
+        Trace trace;
+        trace.id = "t" + std::to_string(t);
+        trace.activity = activity.name;
+        std::string user = "sim";
+        for (std::size_t i = 0; i < schema.profile_size(); ++i) {
+            trace.profile.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
+            user += "-" + schema.attribute(i).values[s[i]];
+        }
+        trace.user = user;
+        Obsel env;
+        env.kind = ObselKind::env;
+        for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
+            env.attrs.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
+        trace.obsels.push_back(env);
+
+        std::vector<FeedbackReward> feedback;
+        bool positive_trace = true;
+        const std::uint64_t sit = space.index(s);
+        for (std::size_t p = 0; p < activity.phases.size(); ++p) {
+            std::fill(tried.begin(), tried.end(), false);
+            bool accepted = false;
+            while (!accepted) {
+                const auto best = plan.best_untried(space.state(sit, p), tried);
+                if (best.empty()) break;
+                const std::size_t a =
+                    best[std::uniform_int_distribution<std::size_t>(0, best.size() - 1)(ties)];
+                tried[a] = true;
+                bool answer = answers.likes(a, s);
+                if (options.noise > 0 && flip(noise)) answer = !answer;
+                ++block.actions;
+                Obsel robot;
+                robot.kind = ObselKind::robot;
+                robot.action = activity.actions[a].name;
+                Obsel reply;
+                reply.kind = ObselKind::user;
+                reply.feedback = domain.feedback[answer ? yes : no].name;
+                trace.obsels.push_back(std::move(robot));
+                trace.obsels.push_back(std::move(reply));
+                feedback.push_back({schema.activity_index(), s, a, answer ? yes : no,
+                                    domain.feedback[answer ? yes : no].value, trace.id, 0});
+                if (answer) {
+                    accepted = true;
+                } else {
+                    ++block.negative_actions;
+                    positive_trace = false;
+                }
+            }
+            if (!accepted) ++block.failed_phases;
+        }
+        block.positive_traces += positive_trace;
+        ++block.traces;
+        for (const auto& f : feedback)
+            learner->consume(f);
+        learner->take_contradictions();
+        if (on_trace) on_trace(trace);
+        if (t % options.replan_every == 0)
+            plan.replan(learner->rule_base(Learner::Order::any), options.discount);
+        if (block.traces == options.block || t == options.traces) {
+            block.block_end = t;
+            result.blocks.push_back(block);
+            block = BlockFigures{};
+        }
+        if (on_progress) on_progress(t);
+    }
+    result.learned = learner->rule_base();
+    // The end of the last block with a negative action; none if that is the final block.
+    std::size_t last_bad = 0;
+    for (const auto& b : result.blocks)
+        if (b.negative_actions > 0) last_bad = b.block_end;
+    if (result.blocks.empty() || last_bad < result.blocks.back().block_end)
+        result.converged_after = last_bad;
+    return result;
+}
+
+} // namespace rapport::engine

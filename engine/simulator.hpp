@@ -1,0 +1,58 @@
+// The paper's experiment (§VII, DESIGN §6): simulated users answer from their `like` rules,
+// the robot follows the current policy, a learner learns from each trace.
+#pragma once
+
+#include "engine/compiler.hpp"
+#include "rules/learner.hpp"
+
+#include <functional>
+#include <optional>
+#include <random>
+#include <vector>
+
+namespace rapport::engine {
+
+struct SimulationOptions {
+    std::size_t traces = 1500;
+    std::size_t block = 100;
+    std::size_t replan_every = 1; // the paper re-plans every 100 traces
+    std::uint64_t seed = 1;
+    double noise = 0; // chance that a simulated answer is flipped
+    double discount = 0.95;
+};
+
+struct BlockFigures {
+    std::size_t block_end = 0; // traces done at the end of the block
+    std::size_t traces = 0;
+    std::size_t actions = 0;
+    std::size_t negative_actions = 0; // actions followed by negative feedback
+    std::size_t positive_traces = 0;  // traces without any negative feedback
+    std::size_t failed_phases = 0;    // phases that ran out of untried actions
+};
+
+struct SimulationResult {
+    Algorithm algorithm = Algorithm::direct;
+    std::vector<BlockFigures> blocks;
+    RuleBase learned; // the final rule base
+    // The end of the block after which no negative action happened again (0: none at all);
+    // nullopt when the final block still had one.
+    std::optional<std::size_t> converged_after;
+};
+
+// A simulated user: yes to an action exactly when one of its `like` rules matches.
+class SimulatedUsers {
+public:
+    SimulatedUsers(const Schema& schema, const RuleBase& likes);
+    bool likes(std::size_t action, const Situation& situation) const;
+
+private:
+    std::vector<std::vector<Condition>> likes_; // per action
+};
+
+// Runs one algorithm. `on_trace` (optional) sees every simulated trace, in order.
+SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm algorithm,
+                          const SimulationOptions& options,
+                          const std::function<void(const Trace&)>& on_trace = {},
+                          const std::function<void(std::size_t)>& on_progress = {});
+
+} // namespace rapport::engine

@@ -1,0 +1,161 @@
+// The experiment of paper §VII: the protocol of DESIGN §6 and the paper's headline shape.
+#include "engine/simulator.hpp"
+#include "grammar/reader.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <set>
+
+using namespace rapport;
+using namespace rapport::engine;
+
+namespace {
+
+struct World {
+    Domain domain;
+    RuleBase users;
+    World() {
+        auto slurp = [](const char* name) {
+            std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
+                             name);
+            return std::string(std::istreambuf_iterator<char>(in), {});
+        };
+        Diagnostics d;
+        domain = *grammar::read_domain({"video.domain", slurp("video.domain")}, d);
+        users = *grammar::read_rules({"users.rules", slurp("users.rules")}, domain, d);
+        REQUIRE_FALSE(d.has_errors());
+    }
+};
+
+double median(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v.size() % 2 ? v[v.size() / 2] : (v[v.size() / 2 - 1] + v[v.size() / 2]) / 2;
+}
+
+} // namespace
+
+TEST_CASE("simulated users answer exactly as their like rules say") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    const SimulatedUsers users(schema, w.users);
+    SimulationOptions o;
+    o.traces = 200;
+    std::size_t yes = 0, no = 0;
+    simulate(schema, w.users, Algorithm::generalised, o, [&](const Trace& t) {
+        Situation s(schema.size());
+        for (const auto& [k, v] : t.profile)
+            s[*schema.find(k)] =
+                static_cast<std::uint8_t>(*schema.attribute(*schema.find(k)).value_index(v));
+        for (const auto& [k, v] : t.obsels[0].attrs)
+            s[*schema.find(k)] =
+                static_cast<std::uint8_t>(*schema.attribute(*schema.find(k)).value_index(v));
+        for (std::size_t k = 1; k + 1 < t.obsels.size(); k += 2) {
+            const std::size_t a = *schema.activity().action_index(t.obsels[k].action);
+            // Independently of SimulatedUsers: any like statement of the action that matches.
+            bool liked = false;
+            for (const auto& st : w.users.statements)
+                liked = liked || (st.action == a && st.condition.matches(s));
+            CHECK((t.obsels[k + 1].feedback == "yes") == liked);
+            CHECK(users.likes(a, s) == liked);
+            (liked ? yes : no)++;
+        }
+    });
+    CHECK(yes > 100);
+    CHECK(no > 10);
+}
+
+TEST_CASE("every algorithm sees the same users and contexts; a seed gives the same run") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 300;
+    o.seed = 7;
+    std::vector<std::vector<std::string>> seen(3);
+    int k = 0;
+    for (const Algorithm a : {Algorithm::direct, Algorithm::generalised, Algorithm::oracle}) {
+        simulate(schema, w.users, a, o, [&](const Trace& t) {
+            std::string who = t.user;
+            for (const auto& [name, value] : t.obsels[0].attrs)
+                who += " " + name + "=" + value;
+            seen[k].push_back(who);
+        });
+        ++k;
+    }
+    CHECK(seen[0] == seen[1]);
+    CHECK(seen[1] == seen[2]);
+    CHECK(std::set<std::string>(seen[0].begin(), seen[0].end()).size() >
+          100); // really drawn at random
+    const auto a = simulate(schema, w.users, Algorithm::generalised, o);
+    const auto b = simulate(schema, w.users, Algorithm::generalised, o);
+    REQUIRE(a.blocks.size() == b.blocks.size());
+    for (std::size_t i = 0; i < a.blocks.size(); ++i)
+        CHECK(a.blocks[i].negative_actions == b.blocks[i].negative_actions);
+    o.seed = 8;
+    const auto c = simulate(schema, w.users, Algorithm::generalised, o);
+    std::size_t differ = 0;
+    for (std::size_t i = 0; i < a.blocks.size(); ++i)
+        differ += a.blocks[i].negative_actions != c.blocks[i].negative_actions;
+    CHECK(differ > 0);
+}
+
+TEST_CASE("the oracle reaches a block with no negative action") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 500;
+    const auto r = simulate(schema, w.users, Algorithm::oracle, o);
+    CHECK(std::any_of(r.blocks.begin(), r.blocks.end(),
+                      [](const BlockFigures& b) { return b.negative_actions == 0; }));
+    REQUIRE(r.converged_after);
+}
+
+TEST_CASE(
+    "the paper's headline: generalised makes fewer negative actions early and converges sooner") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    std::vector<double> first_direct, first_generalised, conv_direct, conv_generalised;
+    for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+        SimulationOptions o;
+        o.seed = seed;
+        const auto d = simulate(schema, w.users, Algorithm::direct, o);
+        const auto g = simulate(schema, w.users, Algorithm::generalised, o);
+        first_direct.push_back(static_cast<double>(d.blocks[0].negative_actions));
+        first_generalised.push_back(static_cast<double>(g.blocks[0].negative_actions));
+        conv_direct.push_back(d.converged_after ? static_cast<double>(*d.converged_after) : 1e9);
+        conv_generalised.push_back(g.converged_after ? static_cast<double>(*g.converged_after)
+                                                     : 1e9);
+        // Each block's figures add up.
+        for (const auto& b : g.blocks) {
+            CHECK(b.traces == 100);
+            CHECK(b.positive_traces <= b.traces);
+            CHECK(b.negative_actions <= b.actions);
+            CHECK(b.actions >= b.traces * schema.activity().phases.size());
+        }
+    }
+    CHECK(median(first_generalised) < median(first_direct));
+    CHECK(median(conv_generalised) < median(conv_direct));
+}
+
+TEST_CASE("noise flips answers and a phase that runs out of actions counts as failed") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 400;
+    o.noise = 0.3;
+    const auto r = simulate(schema, w.users, Algorithm::direct, o);
+    std::size_t failed = 0, negative = 0;
+    for (const auto& b : r.blocks) {
+        failed += b.failed_phases;
+        negative += b.negative_actions;
+    }
+    CHECK(failed > 0); // the single-action phase `start` fails whenever its yes is flipped
+    CHECK_FALSE(r.converged_after);
+    o.noise = 0;
+    const auto clean = simulate(schema, w.users, Algorithm::direct, o);
+    std::size_t clean_failed = 0;
+    for (const auto& b : clean.blocks)
+        clean_failed += b.failed_phases;
+    CHECK(clean_failed == 0);
+}
