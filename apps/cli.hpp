@@ -42,6 +42,7 @@ void add_kb(CLI::App& app, int& exit_code);
 void add_learn(CLI::App& app, int& exit_code);
 void add_compile(CLI::App& app, int& exit_code);
 void add_simulate(CLI::App& app, int& exit_code);
+void add_review(CLI::App& app, int& exit_code);
 
 void add_policy(CLI::App& app, int& exit_code); // and explain
 

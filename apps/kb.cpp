@@ -22,7 +22,10 @@ int run_stats(const std::string& path) {
     std::printf("contradictions    %lld open, %lld resolved\n",
                 static_cast<long long>(s.open_contradictions),
                 static_cast<long long>(s.resolved_contradictions));
+    for (const auto& suggestion : s.suggestions)
+        std::printf("suggested attribute: %s\n", suggestion.c_str());
     if (!s.per_action.empty()) {
+
         std::size_t aw = 8, bw = 6;
         for (const auto& a : s.per_action) {
             aw = std::max(aw, a.activity.size());

@@ -196,9 +196,37 @@ int run_learn(const Options& o) {
             "learn: %s was edited since it was learned; reading it as the learner's state\n",
             o.rules.c_str());
 
-    const std::int64_t consumed = o.rebuild || !state ? 0 : state->consumed_through;
+    // Experts' resolutions change what past feedback means: when they changed since this
+    // file was learned, everything is replayed with them applied.
+    std::map<std::int64_t, std::optional<Verdict>> verdicts; // nullopt: keep-rule, not fed at all
+    std::string fingerprint;
+    if (state) {
+        for (const auto& [id, resolution] : kb.verdicts(state->id)) {
+            fingerprint +=
+                std::to_string(id) + " " + resolution.first + " " + resolution.second + "\n";
+            if (resolution.first == "keep-rule") {
+                verdicts[id] = std::nullopt;
+            } else if (resolution.first == "keep-feedback") {
+                verdicts[id] = Verdict{Verdict::Kind::keep_feedback, 0};
+            } else if (const auto x = schema.find(resolution.second)) {
+                verdicts[id] = Verdict{Verdict::Kind::split, *x};
+            }
+        }
+    }
+    const bool replay = state && !o.rebuild && fingerprint != kb.resolutions_applied(state->id);
+    if (replay)
+        std::fprintf(stderr,
+                     "learn: applying %zu expert resolution%s: replaying every feedback reward\n",
+                     verdicts.size(), verdicts.size() == 1 ? "" : "s");
+    const bool from_scratch = o.rebuild || replay;
+    const std::int64_t consumed = from_scratch || !state ? 0 : state->consumed_through;
+    auto verdict_of = [&](const FeedbackReward& f) -> std::pair<bool, const Verdict*> {
+        const auto v = verdicts.find(f.id);
+        if (v == verdicts.end()) return {true, nullptr};
+        return {v->second.has_value(), v->second ? &*v->second : nullptr}; // keep-rule: not fed
+    };
     const std::int64_t last = kb.last_feedback_reward_id();
-    RuleBase start = o.rebuild ? RuleBase{} : old;
+    RuleBase start = from_scratch ? RuleBase{} : old;
     start.activity = old.activity;
     auto learner = make_learner(algorithm, schema, start);
 
@@ -208,13 +236,17 @@ int run_learn(const Options& o) {
     if (algorithm != Algorithm::direct || consumed > 0)
         kb.for_each_feedback_reward(*domain, old.activity, 0, consumed,
                                     [&](const FeedbackReward& f) {
-                                        learner->restore(f);
+                                        const auto [fed, verdict] = verdict_of(f);
+                                        if (!fed) return;
+                                        learner->restore(f, verdict);
                                         seen[f.action].push_back(f);
                                     });
     std::vector<kb::NewContradiction> found;
     kb.for_each_feedback_reward(
         *domain, old.activity, consumed, last, [&](const FeedbackReward& f) {
-            learner->consume(f);
+            const auto [fed, verdict] = verdict_of(f);
+            if (!fed) return;
+            learner->consume(f, verdict);
             ++fresh;
             for (const auto& c : learner->take_contradictions()) {
                 std::int64_t support = 0;
@@ -231,20 +263,22 @@ int run_learn(const Options& o) {
             seen[f.action].push_back(f);
         });
 
-    const RuleBase after =
-        merge(o.rebuild ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
-              learner->rule_base(), schema);
+    const RuleBase after = merge(
+        from_scratch ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
+        learner->rule_base(), schema);
     const std::string text = grammar::print_rules(after, *domain);
     const std::string hash = grammar::content_hash(text);
 
     // Record, replace, confirm: see KnowledgeBase::set_pending.
+    std::size_t new_contradictions = 0;
     {
         kb::Transaction t(kb.database());
         const auto registered =
             kb.register_rule_file(path.string(), activity_name, algorithm_name(algorithm));
         if (o.rebuild) kb.forget_rule_file_state(registered.id);
-        kb.add_contradictions(registered.id, found);
+        new_contradictions = kb.add_contradictions(registered.id, found);
         kb.set_pending(registered.id, hash, last);
+        kb.set_resolutions_applied(registered.id, fingerprint);
         t.commit();
         state = registered;
     }
@@ -255,17 +289,17 @@ int run_learn(const Options& o) {
         t.commit();
     }
 
-    std::printf("learn: %s (%s): %zu new feedback reward%s consumed, %lld in all\n",
-                o.rules.c_str(), algorithm_name(algorithm), fresh, fresh == 1 ? "" : "s",
+    std::printf("learn: %s (%s): %zu %sfeedback reward%s consumed, %lld in all\n", o.rules.c_str(),
+                algorithm_name(algorithm), fresh, from_scratch ? "" : "new ", fresh == 1 ? "" : "s",
                 static_cast<long long>(last));
     const auto lines = changes(o.rebuild ? RuleBase{old.activity, {}, {}, {}} : old, after, schema);
     constexpr std::size_t shown = 40;
     for (std::size_t i = 0; i < lines.size() && i < shown; ++i)
         std::printf("  %s\n", lines[i].c_str());
     if (lines.size() > shown) std::printf("  ... and %zu more changes\n", lines.size() - shown);
-    if (!found.empty())
-        std::printf("  %zu contradiction%s found (rapport review lists them)\n", found.size(),
-                    found.size() == 1 ? "" : "s");
+    if (new_contradictions > 0)
+        std::printf("  %zu new contradiction%s found (rapport review lists them)\n",
+                    new_contradictions, new_contradictions == 1 ? "" : "s");
     return success;
 }
 

@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
     cli::add_compile(app, exit_code);
     cli::add_policy(app, exit_code);
     cli::add_simulate(app, exit_code);
+    cli::add_review(app, exit_code);
 
     try {
         app.parse(argc, argv);

@@ -3,6 +3,8 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 
+#include <algorithm>
+#include <cstdlib>
 #include <ctime>
 
 namespace rapport::kb {
@@ -36,8 +38,12 @@ const char* kind_name(ObselKind k) {
     return k == ObselKind::env ? "env" : k == ObselKind::robot ? "robot" : "user";
 }
 
+// Now, or SOURCE_DATE_EPOCH when set (the reproducible-builds convention), so that transcripts
+// of recorded decisions can be compared byte for byte.
 std::string now_iso8601() {
-    const std::time_t t = std::time(nullptr);
+    std::time_t t = std::time(nullptr);
+    if (const char* fixed = std::getenv("SOURCE_DATE_EPOCH"))
+        t = static_cast<std::time_t>(std::atoll(fixed));
     std::tm tm{};
     gmtime_r(&t, &tm);
     char buffer[32];
@@ -281,17 +287,20 @@ void KnowledgeBase::forget_rule_file_state(std::int64_t rule_file_id) {
         .run();
 }
 
-void KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
-                                       const std::vector<NewContradiction>& found) {
+std::size_t KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
+                                              const std::vector<NewContradiction>& found) {
     auto s = db_.prepare(
         "INSERT INTO contradictions (rule_file_id, action, rule, support, feedback_reward_id, "
-        "found_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (rule_file_id, feedback_reward_id) DO "
-        "NOTHING");
+        "found_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (rule_file_id, feedback_reward_id) "
+        "DO NOTHING RETURNING id");
     const std::string now = now_iso8601();
+    std::size_t added = 0;
     for (const auto& c : found) {
         s.bind_all(rule_file_id, c.action, c.rule, c.support, c.feedback_reward_id, now);
-        s.run();
+        if (s.step()) ++added;
+        s.reset();
     }
+    return added;
 }
 
 Stats KnowledgeBase::stats() {
@@ -315,7 +324,131 @@ Stats KnowledgeBase::stats() {
         "GROUP BY activity, action ORDER BY activity, min(id)");
     while (per.step())
         st.per_action.push_back({per.text(0), per.text(1), per.integer(2), per.integer(3)});
+    st.suggestions = suggestions();
     return st;
+}
+
+} // namespace rapport::kb
+
+namespace rapport::kb {
+
+namespace {
+constexpr const char* contradiction_columns =
+    "SELECT c.id, f.path, f.activity, c.action, c.rule, c.support, c.found_at, c.status, "
+    "coalesce(c.resolution, ''), "
+    "coalesce(c.argument, ''), coalesce(c.reviewer, ''), coalesce(c.resolved_at, ''), "
+    "coalesce(c.note, ''), "
+    "r.id, t.name, r.feedback, r.value, r.situation, p.attributes FROM contradictions c "
+    "JOIN rule_files f ON f.id = c.rule_file_id JOIN feedback_rewards r ON r.id = "
+    "c.feedback_reward_id "
+    "JOIN traces t ON t.id = r.trace_id JOIN profiles p ON p.id = t.profile_id ";
+
+ContradictionRecord record_of(Statement& s) {
+    ContradictionRecord c;
+    c.id = s.integer(0);
+    c.rule_file = s.text(1);
+    c.activity = s.text(2);
+    c.action = s.text(3);
+    c.rule = s.text(4);
+    c.support = s.integer(5);
+    c.found_at = s.text(6);
+    c.status = s.text(7);
+    c.resolution = s.text(8);
+    c.argument = s.text(9);
+    c.reviewer = s.text(10);
+    c.resolved_at = s.text(11);
+    c.note = s.text(12);
+    c.feedback_reward_id = s.integer(13);
+    c.trace = s.text(14);
+    c.feedback = s.text(15);
+    c.value = s.real(16);
+    // The situation splits into the trace's profile and, the rest, the context.
+    const auto profile = decode_pairs(s.text(18));
+    for (const auto& kv : decode_pairs(s.text(17))) {
+        const bool in_profile = std::any_of(profile.begin(), profile.end(),
+                                            [&](const auto& p) { return p.first == kv.first; });
+        (in_profile ? c.profile : c.context).push_back(kv);
+    }
+    return c;
+}
+} // namespace
+
+std::vector<ContradictionRecord> KnowledgeBase::contradictions(const std::string& rule_file) {
+    auto s = db_.prepare(std::string(contradiction_columns) +
+                         "WHERE ? = '' OR f.path = ? ORDER BY c.id");
+    s.bind_all(rule_file, rule_file);
+    std::vector<ContradictionRecord> out;
+    while (s.step())
+        out.push_back(record_of(s));
+    return out;
+}
+
+std::optional<ContradictionRecord> KnowledgeBase::contradiction(std::int64_t id) {
+    auto s = db_.prepare(std::string(contradiction_columns) + "WHERE c.id = ?");
+    s.bind(1, id);
+    if (!s.step()) return std::nullopt;
+    return record_of(s);
+}
+
+ResolveOutcome KnowledgeBase::resolve(std::int64_t id, const std::string& resolution,
+                                      const std::string& argument, const std::string& reviewer,
+                                      const std::string& note) {
+    auto s = db_.prepare("UPDATE contradictions SET status = 'resolved', resolution = ?, argument "
+                         "= ?, reviewer = ?, "
+                         "resolved_at = ?, note = ? WHERE id = ? AND status = 'open' RETURNING id");
+    s.bind_all(resolution, argument, reviewer, now_iso8601(), note, id);
+    const bool changed = s.step();
+    s.reset();
+    if (changed) return ResolveOutcome::resolved;
+    return contradiction(id) ? ResolveOutcome::already_resolved
+                             : ResolveOutcome::no_such_contradiction;
+}
+
+bool KnowledgeBase::unresolve(std::int64_t id, const std::string& reviewer, const std::string& at) {
+    auto s = db_.prepare(
+        "UPDATE contradictions SET status = 'open', resolution = NULL, argument = NULL, "
+        "reviewer = NULL, resolved_at = NULL, note = NULL WHERE id = ? AND status = 'resolved' "
+        "AND reviewer = ? AND resolved_at = ? RETURNING id");
+    s.bind_all(id, reviewer, at);
+    const bool changed = s.step();
+    s.reset();
+    return changed;
+}
+
+std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>>
+KnowledgeBase::verdicts(std::int64_t rule_file_id) {
+    auto s = db_.prepare(
+        "SELECT feedback_reward_id, resolution, coalesce(argument, '') FROM contradictions WHERE "
+        "rule_file_id = ? AND status = 'resolved' AND resolution IN ('keep-rule', 'keep-feedback', "
+        "'split') ORDER BY feedback_reward_id, id");
+    s.bind(1, rule_file_id);
+    std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>> out;
+    while (s.step())
+        out.push_back({s.integer(0), {s.text(1), s.text(2)}});
+    return out;
+}
+
+std::string KnowledgeBase::resolutions_applied(std::int64_t rule_file_id) {
+    auto s = db_.prepare("SELECT resolutions_applied FROM rule_files WHERE id = ?");
+    s.bind(1, rule_file_id);
+    return s.step() ? s.text(0) : std::string();
+}
+
+void KnowledgeBase::set_resolutions_applied(std::int64_t rule_file_id,
+                                            const std::string& fingerprint) {
+    db_.prepare("UPDATE rule_files SET resolutions_applied = ? WHERE id = ?")
+        .bind_all(fingerprint, rule_file_id)
+        .run();
+}
+
+std::vector<std::string> KnowledgeBase::suggestions() {
+    auto s = db_.prepare(
+        "SELECT argument FROM contradictions WHERE status = 'resolved' AND resolution = "
+        "'missing-attribute' ORDER BY resolved_at, id");
+    std::vector<std::string> out;
+    while (s.step())
+        out.push_back(s.text(0));
+    return out;
 }
 
 } // namespace rapport::kb

@@ -32,6 +32,7 @@ struct Stats {
     std::vector<ActionCounts> per_action;
     std::int64_t open_contradictions = 0;
     std::int64_t resolved_contradictions = 0;
+    std::vector<std::string> suggestions; // attributes experts found missing
 };
 
 // What a rule file's learner has done so far.
@@ -44,7 +45,25 @@ struct RuleFileState {
     std::int64_t pending_through = 0;
 };
 
+// A contradiction as the review console shows it.
+struct ContradictionRecord {
+    std::int64_t id = 0;
+    std::string rule_file, activity, action, rule;
+    std::int64_t support = 0;
+    std::string found_at;
+    std::string status; // open or resolved
+    std::string resolution, argument, reviewer, resolved_at, note;
+    // The contradicting feedback reward.
+    std::int64_t feedback_reward_id = 0;
+    std::string trace, feedback;
+    double value = 0;
+    std::vector<std::pair<std::string, std::string>> profile, context;
+};
+
+enum class ResolveOutcome { resolved, already_resolved, no_such_contradiction };
+
 struct NewContradiction {
+
     std::string action;
     std::string rule; // the learned rule as it reads in a rule file
     std::int64_t support = 0;
@@ -86,7 +105,27 @@ public:
     void resolve_pending(std::int64_t rule_file_id, const std::string& file_hash);
     void forget_rule_file_state(std::int64_t rule_file_id); // for --rebuild
 
-    void add_contradictions(std::int64_t rule_file_id, const std::vector<NewContradiction>& found);
+    // Records the contradictions not recorded yet; returns how many were new.
+    std::size_t add_contradictions(std::int64_t rule_file_id,
+                                   const std::vector<NewContradiction>& found);
+
+    // The contradictions, oldest first; of one rule file when `rule_file` is not empty.
+    std::vector<ContradictionRecord> contradictions(const std::string& rule_file = {});
+    std::optional<ContradictionRecord> contradiction(std::int64_t id);
+    // Records an expert's decision if the contradiction is still open (another console may
+    // have resolved it meanwhile). One statement, so it is committed on its own.
+    ResolveOutcome resolve(std::int64_t id, const std::string& resolution,
+                           const std::string& argument, const std::string& reviewer,
+                           const std::string& note);
+    // Takes back a resolution, if it is still the one made by `reviewer` at `at`.
+    bool unresolve(std::int64_t id, const std::string& reviewer, const std::string& at);
+    // The resolutions that change learning, by feedback reward id, and their fingerprint.
+    std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>>
+    verdicts(std::int64_t rule_file_id);
+    std::string resolutions_applied(std::int64_t rule_file_id);
+    void set_resolutions_applied(std::int64_t rule_file_id, const std::string& fingerprint);
+    // What experts noted the domain lacks (missing-attribute resolutions).
+    std::vector<std::string> suggestions();
 
     Stats stats();
 

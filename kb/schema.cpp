@@ -10,7 +10,8 @@ namespace {
 // Each step moves the schema from version i to i + 1 and ends by setting user_version (a
 // pragma takes no bound parameter, so the number is part of the step's text). Never edit a
 // released step: add one.
-constexpr std::array<const char*, 2> migrations = {
+constexpr std::array<const char*, 3> migrations = {
+
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
     R"sql(
@@ -84,6 +85,13 @@ constexpr std::array<const char*, 2> migrations = {
     CREATE INDEX contradictions_by_status ON contradictions (status, id);
     PRAGMA user_version = 2;
     )sql",
+    // 3: which experts' resolutions a rule file's state reflects, so that learn replays the
+    // feedback when they change.
+    R"sql(
+    ALTER TABLE rule_files ADD COLUMN resolutions_applied TEXT NOT NULL DEFAULT '';
+    PRAGMA user_version = 3;
+    )sql",
+
 };
 
 } // namespace

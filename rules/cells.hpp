@@ -25,6 +25,13 @@ public:
     std::size_t size() const { return values_.size(); }
     const std::uint8_t* situation(std::size_t i) const { return situations_.data() + i * stride_; }
     double value(std::size_t i) const { return values_[i]; }
+    // A backup an expert set aside (`keep-feedback`): kept, but no longer in any cell.
+    bool discarded(std::size_t i) const { return i < discarded_.size() && discarded_[i]; }
+    void discard(std::size_t i) {
+        discarded_.resize(values_.size(), false);
+        discarded_[i] = true;
+    }
+
     std::size_t stride() const { return stride_; }
     void add(const Situation& s, double value) {
         situations_.insert(situations_.end(), s.begin(), s.end());
@@ -35,6 +42,7 @@ private:
     std::size_t stride_;
     std::vector<std::uint8_t> situations_;
     std::vector<double> values_;
+    std::vector<bool> discarded_;
 };
 
 // One cell: the backups that share the values of the partition's attributes.
@@ -88,7 +96,7 @@ public:
         cells_.clear();
         mixed_ = 0;
         for (std::uint32_t i = 0; i < backups.size(); ++i)
-            add(backups, i);
+            if (!backups.discarded(i)) add(backups, i);
     }
     // How many cells hold backups of both directions.
     std::size_t mixed_cells() const { return mixed_; }

@@ -67,9 +67,11 @@ public:
         }
     }
 
-    void restore(const FeedbackReward&) override {} // its whole state is in its rules
+    void restore(const FeedbackReward&, const Verdict*) override {
+    } // its whole state is in its rules
 
-    void consume(const FeedbackReward& fr) override {
+    void consume(const FeedbackReward& fr, const Verdict* verdict) override {
+        if (verdict) apply(*verdict, fr);
         bool added = false;
         bool attention = false;
         auto visit = [&](Learned& lr) {
@@ -86,18 +88,53 @@ public:
                 visit(rules_[i]);
         const auto it = exact_[fr.action].find(situation_key(fr.situation));
         if (it != exact_[fr.action].end()) visit(rules_[it->second]);
-        if (!added && !attention) {
-            exact_[fr.action].emplace(situation_key(fr.situation), rules_.size());
-            rules_.push_back({fr.action, Condition::exactly(schema_, fr.situation), fr.value});
+        if (!added && !attention) add_exact(fr);
+    }
+
+    // The expert's decision on a contradiction with this feedback reward: drop the contradicted
+    // rules (keep-feedback), or split them on the attribute, leaving out fr's value (split).
+    void apply(const Verdict& verdict, const FeedbackReward& fr) {
+        std::vector<std::size_t> opposed;
+        for (const std::size_t i : general_)
+            if (rules_[i].action == fr.action && rules_[i].condition.matches(fr.situation) &&
+                positive(rules_[i].value) != positive(fr.value))
+                opposed.push_back(i);
+        const auto it = exact_[fr.action].find(situation_key(fr.situation));
+        if (it != exact_[fr.action].end() &&
+            positive(rules_[it->second].value) != positive(fr.value)) {
+            // A rule for this very situation: no attribute can split it, keep-feedback drops it.
+            if (verdict.kind == Verdict::Kind::keep_feedback) exact_[fr.action].erase(it);
         }
+        for (const std::size_t i : opposed) {
+            Condition& c = rules_[i].condition;
+            const ValueMask rest =
+                c.mask(verdict.attribute) & ~(ValueMask{1} << fr.situation[verdict.attribute]);
+            if (verdict.kind == Verdict::Kind::split && rest != 0) {
+                c.set_mask(verdict.attribute, rest);
+            } else if (verdict.kind == Verdict::Kind::keep_feedback) {
+                std::erase(general_, i);
+            }
+        }
+    }
+
+    void add_exact(const FeedbackReward& fr) {
+        exact_[fr.action].emplace(situation_key(fr.situation), rules_.size());
+        rules_.push_back({fr.action, Condition::exactly(schema_, fr.situation), fr.value});
     }
 
     RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();
-        for (const auto& r : rules_)
-            base.statements.push_back(reward(r.action, r.condition, r.value));
+        // The rules still in force: those the verdicts dropped are in no index any more.
+        for (const auto& per_action : exact_)
+            for (const auto& [key, i] : per_action)
+                base.statements.push_back(
+                    reward(rules_[i].action, rules_[i].condition, rules_[i].value));
+        for (const std::size_t i : general_)
+            base.statements.push_back(
+                reward(rules_[i].action, rules_[i].condition, rules_[i].value));
         if (order == Order::canonical) base.normalize(schema_);
+
         return base;
     }
 
@@ -133,7 +170,11 @@ public:
             if (s.kind == StatementKind::important) set_important(actions_[s.action], s.attributes);
     }
 
-    void restore(const FeedbackReward& fr) override { add_backup(actions_[fr.action], fr); }
+    void restore(const FeedbackReward& fr, const Verdict* verdict) override {
+        ActionState& st = actions_[fr.action];
+        if (verdict) apply(st, *verdict, fr);
+        add_backup(st, fr);
+    }
 
     RuleBase rule_base(Order order) const override {
         RuleBase base;
@@ -193,6 +234,20 @@ protected:
             p.add(st.backups, i);
     }
 
+    // An expert's decision on a contradiction with this feedback reward: set aside the
+    // opposite backups of its cell (keep-feedback), or make the attribute important (split).
+    void apply(ActionState& st, const Verdict& verdict, const FeedbackReward& fr) {
+        std::vector<std::size_t> important = st.important;
+        if (verdict.kind == Verdict::Kind::split) {
+            if (std::find(important.begin(), important.end(), verdict.attribute) == important.end())
+                important.push_back(verdict.attribute);
+        } else if (const Cell* cell = st.cells.find(fr.situation.data())) {
+            for (const std::uint32_t i : cell->members)
+                if (positive(st.backups.value(i)) != positive(fr.value)) st.backups.discard(i);
+        }
+        set_important(st, std::move(important));
+    }
+
     Condition cell_condition(const ActionState& st, const Situation& s) const {
         Condition c = Condition::any(schema_);
         for (const std::size_t x : st.important)
@@ -209,7 +264,9 @@ protected:
 class OracleLearner final : public CellLearner {
 public:
     using CellLearner::CellLearner;
-    void consume(const FeedbackReward& fr) override { add_backup(actions_[fr.action], fr); }
+    void consume(const FeedbackReward& fr, const Verdict* verdict) override {
+        restore(fr, verdict);
+    }
 };
 
 // ---------------------------------------------------------------------------------------
@@ -237,8 +294,9 @@ public:
             set_important(st, st.important);
     }
 
-    void consume(const FeedbackReward& fr) override {
+    void consume(const FeedbackReward& fr, const Verdict* verdict) override {
         ActionState& st = actions_[fr.action];
+        if (verdict) apply(st, *verdict, fr);
         const std::uint8_t* s = fr.situation.data();
         if (const Cell* cell = st.cells.find(s);
             cell && positive(cell->value) != positive(fr.value)) {

@@ -26,15 +26,27 @@ struct Contradiction {
     FeedbackReward feedback;
 };
 
+// An expert's resolution of a contradiction (`rapport review`), applied when its feedback
+// reward is consumed. `keep-rule` needs none: the feedback reward is simply not fed.
+struct Verdict {
+    enum class Kind {
+        keep_feedback, // the learned rule was wrong: it is dropped and the feedback counts
+        split,         // `attribute` explains the difference
+    };
+    Kind kind = Kind::keep_feedback;
+    std::size_t attribute = 0;
+};
+
 class Learner {
 public:
     virtual ~Learner() = default;
 
     // Replays a feedback reward that the rule base already reflects (the backups BR of
     // Algorithm 2), to restore the learner's state without learning from it again.
-    virtual void restore(const FeedbackReward& feedback) = 0;
+    virtual void restore(const FeedbackReward& feedback, const Verdict* verdict = nullptr) = 0;
     // Learns from one feedback reward.
-    virtual void consume(const FeedbackReward& feedback) = 0;
+    virtual void consume(const FeedbackReward& feedback, const Verdict* verdict = nullptr) = 0;
+
     // The learned rule base, in canonical order (Order::any skips the sorting, for a caller
     // such as the simulator's compiler that does not depend on the order).
     enum class Order { canonical, any };

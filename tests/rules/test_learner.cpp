@@ -295,3 +295,46 @@ TEST_CASE("the oracle learns one reward per combination of the true important at
                                  schema.activity().actions[s.action].name == "set_volume_low";
     CHECK(rewards_of_volume_low == 3); // one per noise level
 }
+
+TEST_CASE("experts' verdicts: keep-feedback drops the rule, split divides it") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    const std::size_t pentagon = 0;
+    {
+        auto direct = make_learner(Algorithm::direct, schema, RuleBase{});
+        direct->consume(fr(schema, "draw", {"yes", "red", "yes"}, +1));
+        const Verdict keep_feedback{Verdict::Kind::keep_feedback, 0};
+        direct->consume(fr(schema, "draw", {"yes", "red", "yes"}, -1), &keep_feedback);
+        CHECK(grammar::print_rules(direct->rule_base(), domain) ==
+              "rules for show\n\nreward draw when pentagon = yes and colour = red and star = yes "
+              "=> -1\n");
+        CHECK(direct->take_contradictions().empty());
+    }
+    {
+        const RuleBase initial =
+            read_rules("rules for show reward draw when star = yes => +1", domain);
+        auto direct = make_learner(Algorithm::direct, schema, initial);
+        const Verdict split{Verdict::Kind::split, pentagon};
+        direct->consume(fr(schema, "draw", {"no", "blue", "yes"}, -1), &split);
+        CHECK(grammar::print_rules(direct->rule_base(), domain) ==
+              "rules for show\n\n"
+              "reward draw when pentagon = yes and star = yes => +1\n"
+              "reward draw when pentagon = no and colour = blue and star = yes => -1\n");
+    }
+    {
+        auto generalised = make_learner(Algorithm::generalised, schema, RuleBase{});
+        generalised->consume(fr(schema, "draw", {"yes", "red", "yes"}, +1));
+        const Verdict split{Verdict::Kind::split, pentagon};
+        generalised->consume(fr(schema, "draw", {"no", "red", "yes"}, -1), &split);
+        CHECK(grammar::print_rules(generalised->rule_base(), domain) ==
+              "rules for show\n\nimportant draw: pentagon\n\n"
+              "reward draw when pentagon = yes => +1\nreward draw when pentagon = no => -1\n");
+        // The same situation answered both ways: keep-feedback sets the old answer aside; then
+        // every answer left is a no, and the pentagon no longer matters.
+        const Verdict keep_feedback{Verdict::Kind::keep_feedback, 0};
+        generalised->consume(fr(schema, "draw", {"yes", "red", "yes"}, -1), &keep_feedback);
+        CHECK(generalised->take_contradictions().empty());
+        CHECK(grammar::print_rules(generalised->rule_base(), domain) ==
+              "rules for show\n\nreward draw => -1\n");
+    }
+}

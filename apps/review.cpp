@@ -1,0 +1,596 @@
+// `rapport review`: the expert's console for the contradictions a learner found (the set EC of
+// paper §VI): see both sides, the traces behind them, and resolve them one by one.
+#include "apps/cli.hpp"
+
+#include "grammar/printer.hpp"
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "rules/error.hpp"
+#include "rules/suggest.hpp"
+
+#include <editline/readline.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <unistd.h>
+
+namespace rapport::cli {
+
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::vector<std::string> commands = {"help",          "list",   "show",
+                                           "next",          "traces", "keep-rule",
+                                           "keep-feedback", "split",  "missing-attribute",
+                                           "skip",          "undo",   "history",
+                                           "quit"};
+
+std::string default_reviewer() {
+    if (const char* u = std::getenv("USER"); u && *u) return u;
+    if (const char* l = std::getenv("LOGNAME"); l && *l) return l;
+    return "unknown";
+}
+
+std::string join(const std::vector<std::pair<std::string, std::string>>& pairs) {
+    std::string s;
+    for (const auto& [k, v] : pairs)
+        s += (s.empty() ? "" : " ") + k + "=" + v;
+    return s;
+}
+
+nlohmann::ordered_json json_of(const kb::ContradictionRecord& c) {
+    nlohmann::ordered_json j;
+    j["id"] = c.id;
+    j["status"] = c.status;
+    j["activity"] = c.activity;
+    j["action"] = c.action;
+    j["rule"] = c.rule;
+    j["support"] = c.support;
+    j["rule_file"] = c.rule_file;
+    j["found_at"] = c.found_at;
+    nlohmann::ordered_json fr;
+    fr["profile"] = nlohmann::ordered_json::object();
+    for (const auto& [k, v] : c.profile)
+        fr["profile"][k] = v;
+    fr["context"] = nlohmann::ordered_json::object();
+    for (const auto& [k, v] : c.context)
+        fr["context"][k] = v;
+    fr["feedback"] = c.feedback;
+    fr["value"] = c.value;
+    fr["trace"] = c.trace;
+    j["feedback"] = fr;
+    if (c.status == "resolved") {
+        j["resolution"] = c.resolution;
+        if (!c.argument.empty()) j["argument"] = c.argument;
+        j["reviewer"] = c.reviewer;
+        j["at"] = c.resolved_at;
+        j["note"] = c.note;
+    }
+    return j;
+}
+
+std::string one_line(const kb::ContradictionRecord& c) {
+    char value[32];
+    std::snprintf(value, sizeof value, "%s (%s)", grammar::format_number(c.value).c_str(),
+                  c.feedback.c_str());
+    return "#" + std::to_string(c.id) + "  " + c.status +
+           (c.status == "resolved" ? " (" + c.resolution + ")" : "") + "  " + c.rule + "  <>  " +
+           value + " in " + c.trace;
+}
+
+class Console {
+public:
+    Console(kb::KnowledgeBase& kb, const Domain& domain, const RuleBase& rules,
+            std::string rule_file, std::string reviewer)
+        : kb_(kb)
+        , domain_(domain)
+        , schema_(domain, rules.activity)
+        , rule_file_(std::move(rule_file))
+        , reviewer_(std::move(reviewer)) {}
+
+    std::vector<kb::ContradictionRecord> all() { return kb_.contradictions(rule_file_); }
+
+    void summary() {
+        std::map<std::string, std::pair<std::size_t, const kb::ContradictionRecord*>> per_action;
+        const auto list = all();
+        std::size_t open = 0;
+        for (const auto& c : list) {
+            if (c.status != "open") continue;
+            ++open;
+            auto& [n, oldest] = per_action[c.action];
+            ++n;
+            if (!oldest) oldest = &c;
+        }
+        std::printf("%zu open contradiction%s, %zu resolved, in %s\n", open, open == 1 ? "" : "s",
+                    list.size() - open, rule_file_.c_str());
+        std::vector<std::pair<std::string, std::pair<std::size_t, const kb::ContradictionRecord*>>>
+            rows(per_action.begin(), per_action.end());
+        std::sort(rows.begin(), rows.end(), [](const auto& a, const auto& b) {
+            return a.second.second->id < b.second.second->id;
+        });
+        for (const auto& [action, info] : rows)
+            std::printf("  %-28s %3zu open, oldest #%lld (%s)\n", action.c_str(), info.first,
+                        static_cast<long long>(info.second->id), info.second->found_at.c_str());
+        if (open > 0) std::printf("Type 'next' for the oldest, 'help' for the commands.\n");
+    }
+
+    // Runs one command line; false to quit.
+    bool execute(const std::string& line) {
+        std::istringstream in(line);
+        std::string command;
+        in >> command;
+        std::string rest;
+        std::getline(in, rest);
+        rest.erase(0, rest.find_first_not_of(" \t"));
+        if (command.empty()) return true;
+        if (command == "quit" || command == "exit") return false;
+        if (command == "help")
+            help();
+        else if (command == "list")
+            list(rest);
+        else if (command == "show")
+            show(parse_id(rest));
+        else if (command == "next")
+            next();
+        else if (command == "traces")
+            traces(rest.empty() ? current_ : parse_id(rest));
+        else if (command == "keep-rule" || command == "keep-feedback" || command == "skip")
+            resolve(command, "", rest);
+        else if (command == "split")
+            split(rest);
+        else if (command == "missing-attribute") {
+            if (rest.empty())
+                std::printf("missing-attribute needs a description of what the domain lacks\n");
+            else
+                resolve(command, rest, "");
+        } else if (command == "undo")
+            undo();
+        else if (command == "history")
+            history();
+        else {
+            std::vector<std::string_view> names(commands.begin(), commands.end());
+            std::printf("unknown command '%s'%s; 'help' lists them\n", command.c_str(),
+                        did_you_mean(command, names).c_str());
+        }
+        return true;
+    }
+
+    // For tab completion.
+    std::vector<std::string> completions(const std::string& line_so_far) {
+        std::istringstream in(line_so_far);
+        std::vector<std::string> words;
+        for (std::string w; in >> w;)
+            words.push_back(w);
+        const bool new_word = line_so_far.empty() || line_so_far.back() == ' ';
+        if (words.empty() || (words.size() == 1 && !new_word)) return commands;
+        const std::string& command = words.front();
+        std::vector<std::string> out;
+        if (command == "show" || command == "traces")
+            for (const auto& c : all())
+                out.push_back(std::to_string(c.id));
+        if (command == "split")
+            for (std::size_t i = 0; i < schema_.size(); ++i)
+                out.push_back(schema_.attribute(i).name);
+        if (command == "list")
+            for (const auto& a : schema_.activity().actions)
+                out.push_back(a.name);
+        return out;
+    }
+
+private:
+    std::optional<std::int64_t> parse_id(const std::string& text) {
+        std::string t = text;
+        if (!t.empty() && t[0] == '#') t.erase(0, 1);
+        char* end = nullptr;
+        const long long id = std::strtoll(t.c_str(), &end, 10);
+        if (t.empty() || (end && *end != '\0' && *end != ' ')) {
+            std::printf("expected a contradiction id, found '%s'\n", text.c_str());
+            return std::nullopt;
+        }
+        return id;
+    }
+
+    void help() {
+        std::printf(
+            "list [ACTION]          the contradictions (of one action)\n"
+            "show N, next           one contradiction, side by side; next: the oldest open one\n"
+            "traces [N]             the traces behind both sides, obsel by obsel\n"
+            "keep-rule [NOTE]       the feedback is noise: it no longer counts\n"
+            "keep-feedback [NOTE]   the learned rule was wrong: it is dropped, the feedback "
+            "counts\n"
+            "split ATTRIBUTE [NOTE] the attribute explains the difference: it becomes important\n"
+            "missing-attribute TEXT the domain lacks an attribute: kept as a suggestion\n"
+            "skip [NOTE]            reviewed, nothing to change\n"
+            "undo                   take back the last resolution of this session\n"
+            "history                the resolutions so far\n"
+            "quit\n"
+            "Resolutions apply to the contradiction shown last and take effect the next time\n"
+            "rapport learn runs on the rule file.\n");
+    }
+
+    void list(const std::string& action) {
+        std::size_t n = 0;
+        for (const auto& c : all()) {
+            if (!action.empty() && c.action != action) continue;
+            std::printf("%s\n", one_line(c).c_str());
+            ++n;
+        }
+        if (n == 0)
+            std::printf(action.empty() ? "no contradictions\n"
+                                       : "no contradictions for that action\n");
+    }
+
+    std::optional<Condition> rule_condition(const kb::ContradictionRecord& c) {
+        Diagnostics d;
+        const auto rules = grammar::read_rules(
+            {"<review>", "rules for " + c.activity + "\n" + c.rule}, domain_, d);
+        if (!rules || rules->statements.empty()) return std::nullopt;
+        return rules->statements.front().condition;
+    }
+
+    // The feedback rewards that support the rule: same action and direction, inside it.
+    std::vector<FeedbackReward> support(const kb::ContradictionRecord& c, const Condition& rule,
+                                        double rule_value) {
+        std::vector<FeedbackReward> out;
+        const auto action = schema_.activity().action_index(c.action);
+        if (!action) return out;
+        kb_.for_each_feedback_reward(domain_, schema_.activity_index(), 0, c.feedback_reward_id - 1,
+                                     [&](const FeedbackReward& f) {
+                                         if (f.action == *action && rule.matches(f.situation) &&
+                                             (f.value >= 0) == (rule_value >= 0))
+                                             out.push_back(f);
+                                     });
+        return out;
+    }
+
+    static double value_of_rule(const std::string& rule) {
+        const auto arrow = rule.rfind("=> ");
+        return arrow == std::string::npos ? 0 : std::atof(rule.c_str() + arrow + 3);
+    }
+
+    void show(std::optional<std::int64_t> id) {
+        if (!id) return;
+        const auto c = kb_.contradiction(*id);
+        if (!c || c->rule_file != rule_file_) {
+            std::printf("no contradiction #%lld in this rule file\n", static_cast<long long>(*id));
+            return;
+        }
+        current_ = *id;
+        std::printf("#%lld  %s  found %s\n", static_cast<long long>(c->id), c->status.c_str(),
+                    c->found_at.c_str());
+        if (c->status == "resolved")
+            std::printf("resolved: %s%s by %s at %s%s\n", c->resolution.c_str(),
+                        c->argument.empty() ? "" : (" " + c->argument).c_str(), c->reviewer.c_str(),
+                        c->resolved_at.c_str(), c->note.empty() ? "" : (": " + c->note).c_str());
+        const auto rule = rule_condition(*c);
+        const double rule_value = value_of_rule(c->rule);
+        const auto backing = rule ? support(*c, *rule, rule_value) : std::vector<FeedbackReward>{};
+        std::printf("  %-12s %-26s %-18s %s\n", "", "learned rule", "feedback reward",
+                    "its support");
+        std::printf("  %-12s %-26s %-18s\n", "action", c->action.c_str(), c->action.c_str());
+        std::map<std::string, std::string> given;
+        for (const auto& [k, v] : c->profile)
+            given[k] = v;
+        for (const auto& [k, v] : c->context)
+            given[k] = v;
+        for (std::size_t i = 0; i < schema_.size(); ++i) {
+            const Attribute& a = schema_.attribute(i);
+            std::string in_rule = "*";
+            if (rule && !rule->is_any(schema_, i)) {
+                in_rule.clear();
+                for (std::size_t v = 0; v < a.values.size(); ++v)
+                    if (rule->allows(i, v)) in_rule += (in_rule.empty() ? "" : ",") + a.values[v];
+            }
+            std::set<std::string> seen;
+            for (const auto& f : backing)
+                seen.insert(a.values[f.situation[i]]);
+            std::string support_values;
+            for (const auto& v : seen)
+                support_values += (support_values.empty() ? "" : ",") + v;
+            // Marked: the supporting feedback had other values here, so the attribute may
+            // explain the opposite answer.
+            const bool differs =
+                !seen.empty() && (seen.size() > 1 || *seen.begin() != given[a.name]);
+            std::printf("%s %-12s %-26s %-18s %s\n", differs ? "!" : " ", a.name.c_str(),
+                        in_rule.c_str(), given[a.name].c_str(), support_values.c_str());
+        }
+        std::printf(
+            "  %-12s %-26s %-18s\n", "value",
+            (grammar::format_number(rule_value) + ", " + std::to_string(c->support) + " supporting")
+                .c_str(),
+            (grammar::format_number(c->value) + " (" + c->feedback + ")").c_str());
+        std::printf("  %-12s %-26s %-18s\n", "trace", "", c->trace.c_str());
+        std::printf("(! marks attributes where the supporting feedback differs from the "
+                    "contradicting one)\n");
+    }
+
+    void next() {
+        for (const auto& c : all())
+            if (c.status == "open" && (!current_ || c.id != *current_)) {
+                if (current_ && c.id < *current_ && has_open_after(*current_)) continue;
+                show(c.id);
+                return;
+            }
+        std::printf("no other open contradiction\n");
+    }
+
+    bool has_open_after(std::int64_t id) {
+        for (const auto& c : all())
+            if (c.status == "open" && c.id > id) return true;
+        return false;
+    }
+
+    void print_trace(const std::string& name) {
+        const auto t = kb_.trace(name);
+        if (!t) return;
+        std::printf("trace %s  user %s  %s\n", t->id.c_str(), t->user.c_str(),
+                    join(t->profile).c_str());
+        for (const auto& o : t->obsels) {
+            const std::string when = o.at.empty() ? "" : o.at + "  ";
+            if (o.kind == ObselKind::env)
+                std::printf("    %senv    %s\n", when.c_str(), join(o.attrs).c_str());
+            if (o.kind == ObselKind::robot)
+                std::printf("    %srobot  %s\n", when.c_str(), o.action.c_str());
+            if (o.kind == ObselKind::user)
+                std::printf("    %suser   %s\n", when.c_str(), o.feedback.c_str());
+        }
+    }
+
+    void traces(std::optional<std::int64_t> id) {
+        if (!id) {
+            std::printf("show a contradiction first, or give its id\n");
+            return;
+        }
+        const auto c = kb_.contradiction(*id);
+        if (!c) {
+            std::printf("no contradiction #%lld\n", static_cast<long long>(*id));
+            return;
+        }
+        std::printf("the contradicting feedback:\n");
+        print_trace(c->trace);
+        const auto rule = rule_condition(*c);
+        const auto backing =
+            rule ? support(*c, *rule, value_of_rule(c->rule)) : std::vector<FeedbackReward>{};
+        std::set<std::string> shown;
+        std::printf("the rule's support (%zu feedback rewards):\n", backing.size());
+        for (const auto& f : backing) {
+            if (shown.size() == 3) {
+                std::printf("    ... and more\n");
+                break;
+            }
+            if (shown.insert(f.trace).second) print_trace(f.trace);
+        }
+    }
+
+    void resolve(const std::string& resolution, const std::string& argument,
+                 const std::string& note) {
+        if (!current_) {
+            std::printf("show a contradiction first (show N, next)\n");
+            return;
+        }
+        const auto outcome = kb_.resolve(*current_, resolution, argument, reviewer_, note);
+        const auto c = kb_.contradiction(*current_);
+        if (outcome == kb::ResolveOutcome::resolved) {
+            undo_.push_back({*current_, c->resolved_at});
+            std::printf("#%lld resolved: %s%s, by %s\n", static_cast<long long>(*current_),
+                        resolution.c_str(), argument.empty() ? "" : (" " + argument).c_str(),
+                        reviewer_.c_str());
+        } else {
+            std::printf("#%lld was already resolved by %s at %s (%s); nothing changed\n",
+                        static_cast<long long>(*current_), c->reviewer.c_str(),
+                        c->resolved_at.c_str(), c->resolution.c_str());
+        }
+    }
+
+    void split(const std::string& rest) {
+        std::istringstream in(rest);
+        std::string attribute, note;
+        in >> attribute;
+        std::getline(in, note);
+        note.erase(0, note.find_first_not_of(" \t"));
+        const auto i = schema_.find(attribute);
+        if (!i) {
+            std::vector<std::string_view> names;
+            for (std::size_t k = 0; k < schema_.size(); ++k)
+                names.push_back(schema_.attribute(k).name);
+            std::printf("split: unknown attribute '%s'%s\n", attribute.c_str(),
+                        did_you_mean(attribute, names).c_str());
+            return;
+        }
+        if (current_) {
+            const auto c = kb_.contradiction(*current_);
+            const auto rule = c ? rule_condition(*c) : std::nullopt;
+            if (rule && std::popcount(rule->mask(*i)) == 1) {
+                std::printf("split %s: the rule already fixes %s to the feedback's value; it "
+                            "cannot explain the "
+                            "difference\n",
+                            attribute.c_str(), attribute.c_str());
+                return;
+            }
+        }
+        resolve("split", attribute, note);
+    }
+
+    void undo() {
+        if (undo_.empty()) {
+            std::printf("nothing to undo in this session\n");
+            return;
+        }
+        const auto [id, at] = undo_.back();
+        undo_.pop_back();
+        if (kb_.unresolve(id, reviewer_, at))
+            std::printf("#%lld is open again\n", static_cast<long long>(id));
+        else
+            std::printf("#%lld was changed by someone else since; nothing undone\n",
+                        static_cast<long long>(id));
+    }
+
+    void history() {
+        std::vector<kb::ContradictionRecord> done;
+        for (const auto& c : all())
+            if (c.status == "resolved") done.push_back(c);
+        std::sort(done.begin(), done.end(), [](const auto& a, const auto& b) {
+            return a.resolved_at != b.resolved_at ? a.resolved_at < b.resolved_at : a.id < b.id;
+        });
+        if (done.empty()) std::printf("no resolutions yet\n");
+        for (const auto& c : done)
+            std::printf("#%lld  %s%s  by %s at %s%s\n", static_cast<long long>(c.id),
+                        c.resolution.c_str(), c.argument.empty() ? "" : (" " + c.argument).c_str(),
+                        c.reviewer.c_str(), c.resolved_at.c_str(),
+                        c.note.empty() ? "" : (": " + c.note).c_str());
+    }
+
+    kb::KnowledgeBase& kb_;
+    const Domain& domain_;
+    const Schema schema_;
+    const std::string rule_file_;
+    const std::string reviewer_;
+    std::optional<std::int64_t> current_;
+    std::vector<std::pair<std::int64_t, std::string>> undo_; // (id, resolved_at) of this session
+};
+
+Console* completing = nullptr; // libedit's completion callback takes no context
+
+char* complete_one(const char* text, int state) {
+    static std::vector<std::string> matches;
+    static std::size_t next = 0;
+    if (state == 0) {
+        matches.clear();
+        next = 0;
+        const std::string line(rl_line_buffer, static_cast<std::size_t>(rl_point));
+        const std::string word(text);
+        for (const auto& c : completing->completions(line.substr(0, line.size() - word.size())))
+            if (c.starts_with(word)) matches.push_back(c);
+    }
+    return next < matches.size() ? strdup(matches[next++].c_str()) : nullptr;
+}
+
+char** complete(const char* text, int, int) {
+    rl_attempted_completion_over = 1;
+    return rl_completion_matches(text, complete_one);
+}
+
+struct Options {
+    std::string kb, domain, rules, reviewer = default_reviewer(), format = "text", note;
+    bool list = false;
+    std::int64_t resolve = 0;
+    bool keep_rule = false, keep_feedback = false;
+    std::string split, missing;
+};
+
+int run_review(const Options& o) {
+    kb::KnowledgeBase kb(o.kb, o.list ? kb::OpenMode::read_only : kb::OpenMode::read_write);
+    std::string rule_file;
+    if (!o.rules.empty()) rule_file = fs::weakly_canonical(fs::absolute(o.rules)).string();
+    if (o.list) {
+        if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");
+        const auto list = kb.contradictions(rule_file);
+        if (o.format == "json") {
+            nlohmann::ordered_json j = nlohmann::ordered_json::array();
+            for (const auto& c : list)
+                j.push_back(json_of(c));
+            std::printf("%s\n", j.dump(2).c_str());
+        } else {
+            for (const auto& c : list)
+                std::printf("%s\n", one_line(c).c_str());
+        }
+        return success;
+    }
+    if (o.resolve != 0) {
+        const int chosen = o.keep_rule + o.keep_feedback + !o.split.empty() + !o.missing.empty();
+        if (chosen != 1)
+            throw UsageError("--resolve takes one of --keep-rule, --keep-feedback, --split ATTR, "
+                             "--missing-attribute TEXT");
+        const std::string resolution = o.keep_rule        ? "keep-rule"
+                                       : o.keep_feedback  ? "keep-feedback"
+                                       : !o.split.empty() ? "split"
+                                                          : "missing-attribute";
+        const auto c = kb.contradiction(o.resolve);
+        if (!c) {
+            std::fprintf(stderr, "review: no contradiction #%lld\n",
+                         static_cast<long long>(o.resolve));
+            return input_error;
+        }
+        const auto outcome = kb.resolve(o.resolve, resolution,
+                                        o.split.empty() ? o.missing : o.split, o.reviewer, o.note);
+        if (outcome == kb::ResolveOutcome::already_resolved) {
+            std::fprintf(stderr,
+                         "review: #%lld was already resolved by %s at %s (%s); nothing changed\n",
+                         static_cast<long long>(o.resolve), c->reviewer.c_str(),
+                         c->resolved_at.c_str(), c->resolution.c_str());
+            return input_error;
+        }
+        std::printf("#%lld resolved: %s, by %s\n", static_cast<long long>(o.resolve),
+                    resolution.c_str(), o.reviewer.c_str());
+        return success;
+    }
+    if (o.domain.empty() || o.rules.empty())
+        throw UsageError("the console needs --domain and --rules");
+    Diagnostics diagnostics;
+    const auto domain = load_domain(o.domain, diagnostics);
+    const auto rules = domain ? load_rules(o.rules, *domain, diagnostics) : std::nullopt;
+    print(diagnostics);
+    if (!rules) return input_error;
+    Console console(kb, *domain, *rules, rule_file, o.reviewer);
+    const bool interactive = ::isatty(0) == 1;
+    console.summary();
+    if (interactive) {
+        completing = &console;
+        rl_attempted_completion_function = complete;
+        using_history();
+        while (char* raw = readline("review> ")) {
+            const std::string line(raw);
+            std::free(raw);
+            if (line.find_first_not_of(" \t") != std::string::npos) add_history(line.c_str());
+            if (!console.execute(line)) break;
+            std::fflush(stdout);
+        }
+    } else {
+        // A transcript on standard input: commands one per line, no prompts.
+        for (std::string line; std::getline(std::cin, line);) {
+            if (!console.execute(line)) break;
+            std::fflush(stdout);
+        }
+    }
+    return success;
+}
+
+} // namespace
+
+void add_review(CLI::App& app, int& exit_code) {
+    auto* cmd =
+        app.add_subcommand("review", "Review and resolve the contradictions a learner found");
+    auto o = std::make_shared<Options>();
+    cmd->add_option("--kb", o->kb, "The knowledge base")->required();
+    cmd->add_option("--domain", o->domain, "The domain file (the console needs it)");
+    cmd->add_option("--rules", o->rules, "The learned rule file whose contradictions to review");
+    cmd->add_option("--reviewer", o->reviewer, "Who decides (recorded with each resolution)")
+        ->capture_default_str();
+    cmd->add_flag("--list", o->list, "List the contradictions (of --rules, else all) and exit");
+    cmd->add_option("--format", o->format, "With --list: text or json")->capture_default_str();
+    cmd->add_option("--resolve", o->resolve, "Resolve contradiction N and exit");
+    cmd->add_flag("--keep-rule", o->keep_rule, "With --resolve: the feedback is noise");
+    cmd->add_flag("--keep-feedback", o->keep_feedback,
+                  "With --resolve: the learned rule was wrong");
+    cmd->add_option("--split", o->split, "With --resolve: this attribute explains the difference");
+    cmd->add_option("--missing-attribute", o->missing, "With --resolve: what the domain lacks");
+    cmd->add_option("--note", o->note, "With --resolve: a note kept with the decision");
+    cmd->footer("Without --list or --resolve, an interactive console (line editing, history, tab "
+                "completion); "
+                "when standard input is not a terminal it reads commands from it and prints no "
+                "prompts. Each "
+                "resolution is committed when it is made and takes effect the next time rapport "
+                "learn runs on "
+                "the rule file.");
+    cmd->callback([o, &exit_code] { exit_code = run_review(*o); });
+}
+
+} // namespace rapport::cli
