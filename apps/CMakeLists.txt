@@ -4,6 +4,7 @@ add_executable(rapport
     cli.cpp
     compile.cpp
     fmt.cpp
+    gen.cpp
     ingest.cpp
     kb.cpp
     learn.cpp

@@ -136,9 +136,9 @@ int run_learn(const Options& o) {
     std::optional<Algorithm> requested;
     if (!o.algorithm.empty()) {
         requested = algorithm_named(o.algorithm);
-        if (!requested || *requested == Algorithm::oracle)
+        if (!requested || *requested == Algorithm::oracle || *requested == Algorithm::omniscient)
             throw UsageError("unknown algorithm '" + o.algorithm +
-                             "'; learn takes direct or generalised");
+                             "'; learn takes direct, generalised or robust");
     }
     const fs::path path = fs::weakly_canonical(fs::absolute(o.rules));
     kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_write);
@@ -312,10 +312,10 @@ void add_learn(CLI::App& app, int& exit_code) {
     cmd->add_option("--kb", o->kb, "The knowledge base")->required();
     cmd->add_option("--domain", o->domain, "The domain file")->required();
     cmd->add_option("--rules", o->rules, "The learned rule file (created if missing)")->required();
-    cmd->add_option(
-        "--algorithm", o->algorithm,
-        "direct (the paper's Algorithm 1) or generalised (Algorithm 2); default: the one the "
-        "file was learned with, else generalised");
+    cmd->add_option("--algorithm", o->algorithm,
+                    "direct (the paper's Algorithm 1), generalised (Algorithm 2) or robust; "
+                    "default: the one the "
+                    "file was learned with, else generalised");
     cmd->add_option("--activity", o->activity,
                     "The activity of a new rule file (when the domain has several)");
     cmd->add_flag("--rebuild", o->rebuild,

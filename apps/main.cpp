@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
     cli::add_policy(app, exit_code);
     cli::add_simulate(app, exit_code);
     cli::add_review(app, exit_code);
+    cli::add_gen(app, exit_code);
 
     try {
         app.parse(argc, argv);

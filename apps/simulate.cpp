@@ -28,13 +28,25 @@ struct Options {
     std::size_t seeds = 1;
 };
 
-std::vector<Algorithm> algorithms_of(const std::string& name) {
-    if (name == "all") return {Algorithm::direct, Algorithm::generalised, Algorithm::oracle};
-    const auto a = algorithm_named(name);
-    if (!a)
-        throw UsageError("--algorithm: expected direct, generalised, oracle or all, found '" +
-                         name + "'");
-    return {*a};
+// "all" (the paper's two and the oracle), or a comma-separated list.
+std::vector<Algorithm> algorithms_of(const std::string& names) {
+    if (names == "all") return {Algorithm::direct, Algorithm::generalised, Algorithm::oracle};
+    std::vector<Algorithm> out;
+    std::size_t at = 0;
+    while (at <= names.size()) {
+        std::size_t end = names.find(',', at);
+        if (end == std::string::npos) end = names.size();
+        const std::string name = names.substr(at, end - at);
+        const auto a = algorithm_named(name);
+        if (!a)
+            throw UsageError(
+                "--algorithm: expected direct, generalised, oracle, robust, omniscient, a "
+                "comma-separated list of them, or all; found '" +
+                name + "'");
+        out.push_back(*a);
+        at = end + 1;
+    }
+    return out;
 }
 
 double percent(std::size_t part, std::size_t whole) {
@@ -212,11 +224,11 @@ int run_simulate(const Options& o) {
         o.seeds > 1 ? (" to " + std::to_string(o.sim.seed + o.seeds - 1)).c_str() : "");
 
     if (o.seeds > 1) {
-        std::printf("medians over %zu seeds  %-18s %-18s %-18s\n", o.seeds, "negative, block 1",
-                    "positive, block 1", "no negative after");
+        std::printf("medians over %zu seeds  %-18s %-18s %-18s %s\n", o.seeds, "negative, block 1",
+                    "positive, block 1", "no negative after", "negative actions per block, 3rd on");
         const RuleBase truth = true_important_attributes(*users, schema);
         for (const Algorithm a : algorithms) {
-            std::vector<double> neg, pos, conv;
+            std::vector<double> neg, pos, conv, later;
             std::size_t unconverged = 0, exact_sets = 0;
             for (std::size_t k = 0; k < o.seeds; ++k) {
                 engine::SimulationOptions sim = o.sim;
@@ -228,6 +240,11 @@ int run_simulate(const Options& o) {
                 });
                 const auto& b = r.blocks.front();
                 neg.push_back(percent(b.negative_actions, b.actions));
+                std::size_t later_negative = 0, later_blocks = 0;
+                for (std::size_t k = 2; k < r.blocks.size(); ++k, ++later_blocks)
+                    later_negative += r.blocks[k].negative_actions;
+                later.push_back(later_blocks ? static_cast<double>(later_negative) / later_blocks
+                                             : 0.0);
                 pos.push_back(static_cast<double>(b.positive_traces));
                 conv.push_back(r.converged_after ? static_cast<double>(*r.converged_after)
                                                  : INFINITY);
@@ -240,17 +257,18 @@ int run_simulate(const Options& o) {
                 exact_sets += learned_imp == true_imp;
             }
             const double c = median(conv);
-            // The direct learner marks no attribute important: there is nothing to compare.
-            const std::string attributes = a == Algorithm::direct
+            // The direct learner marks no attribute important, the omniscient baseline learns
+            // nothing: for them there is nothing to compare.
+            const std::string attributes = a == Algorithm::direct || a == Algorithm::omniscient
                                                ? ""
                                                : "; the true important attributes, exactly, in " +
                                                      std::to_string(exact_sets) + " of " +
                                                      std::to_string(o.seeds);
-            std::printf("%-22s %17s%% %18s  %-18s (%zu of %zu converged%s)\n", algorithm_name(a),
-                        fixed1(median(neg)).c_str(), fixed1(median(pos)).c_str(),
-                        std::isinf(c) ? "not yet"
-                                      : std::to_string(static_cast<std::size_t>(c)).c_str(),
-                        o.seeds - unconverged, o.seeds, attributes.c_str());
+            std::printf(
+                "%-22s %17s%% %18s  %-18s %-8s (%zu of %zu converged%s)\n", algorithm_name(a),
+                fixed1(median(neg)).c_str(), fixed1(median(pos)).c_str(),
+                std::isinf(c) ? "not yet" : std::to_string(static_cast<std::size_t>(c)).c_str(),
+                fixed1(median(later)).c_str(), o.seeds - unconverged, o.seeds, attributes.c_str());
         }
         progress.done();
         std::fprintf(
@@ -325,7 +343,9 @@ void add_simulate(CLI::App& app, int& exit_code) {
     cmd->add_option("--domain", o->domain, "The domain file")->required();
     cmd->add_option("--users", o->users, "The simulated users: a rule file of like statements")
         ->required();
-    cmd->add_option("--algorithm", o->algorithm, "direct, generalised, oracle or all")
+    cmd->add_option("--algorithm", o->algorithm,
+                    "direct, generalised, oracle, robust, omniscient, a comma-separated list, or "
+                    "all (direct, generalised, oracle)")
         ->capture_default_str();
     cmd->add_option("--traces", o->sim.traces, "Traces per algorithm")->capture_default_str();
     cmd->add_option("--block", o->sim.block, "Traces per block of figures")->capture_default_str();

@@ -80,8 +80,10 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
     const Activity& activity = schema.activity();
     const StateSpace space(schema);
     const SimulatedUsers answers(schema, users);
-    const RuleBase start =
-        algorithm == Algorithm::oracle ? true_important_attributes(users, schema) : RuleBase{};
+    const RuleBase start = algorithm == Algorithm::oracle ? true_important_attributes(users, schema)
+                           : algorithm == Algorithm::omniscient ? users
+                                                                : RuleBase{};
+
     auto learner = make_learner(algorithm, schema, start);
     const Domain& domain = schema.domain();
     // Feedback values: the domain's most and least favourable, for yes and no.

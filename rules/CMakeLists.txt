@@ -4,6 +4,7 @@ rapport_library(rapport_rules
     coverage.cpp
     diagnostic.cpp
     domain.cpp
+    generate.cpp
     learner.cpp
     rule_base.cpp
     suggest.cpp

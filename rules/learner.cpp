@@ -3,6 +3,8 @@
 #include "rules/cells.hpp"
 
 #include <algorithm>
+#include <cmath>
+#include <functional>
 #include <unordered_map>
 
 namespace rapport {
@@ -11,6 +13,8 @@ std::optional<Algorithm> algorithm_named(std::string_view name) {
     if (name == "direct") return Algorithm::direct;
     if (name == "generalised") return Algorithm::generalised;
     if (name == "oracle") return Algorithm::oracle;
+    if (name == "robust") return Algorithm::robust;
+    if (name == "omniscient") return Algorithm::omniscient;
     return std::nullopt;
 }
 
@@ -22,7 +26,12 @@ const char* algorithm_name(Algorithm a) {
         return "generalised";
     case Algorithm::oracle:
         return "oracle";
+    case Algorithm::robust:
+        return "robust";
+    case Algorithm::omniscient:
+        return "omniscient";
     }
+
     return "";
 }
 
@@ -383,6 +392,162 @@ private:
     }
 };
 
+// ---------------------------------------------------------------------------------------
+// Rapport's own learner. It keeps evidence, not verdicts: for every action and every candidate
+// set of attributes (all sets of at most three), the yes and no counts of each combination of
+// their values. The set it believes matters is the one whose Beta(1, 1)-Bernoulli model
+// explains the counts best (the marginal likelihood), with a prior against large sets; its
+// rewards are 2p - 1, p the posterior chance of a yes in each combination seen. The counts do
+// not depend on the order of the feedback, so learning incrementally equals a rebuild, one
+// wrong answer weighs as one answer, and the chosen set changes when the evidence does.
+
+class RobustLearner final : public Learner {
+public:
+    static constexpr std::size_t max_set = 3;
+    // The prior of each cell is a Beta centred on the action's own rate of yes (empirical
+    // Bayes), with the weight of this many answers: cells of an action almost nobody likes cost
+    // little to tell apart, so the one combination that is liked can stand out.
+    static constexpr double prior_strength = 2;
+
+    RobustLearner(const Schema& schema, const RuleBase&)
+        : schema_(schema) {
+        // Candidate sets by size, then in declaration order: ties go to the smaller, earlier set.
+        std::vector<std::vector<std::size_t>> sets{{}};
+        for (std::size_t size = 1; size <= std::min(max_set, schema.size()); ++size) {
+            std::vector<std::size_t> pick(size);
+            std::function<void(std::size_t, std::size_t)> choose = [&](std::size_t from,
+                                                                       std::size_t k) {
+                if (k == size) {
+                    sets.push_back(pick);
+                    return;
+                }
+                for (std::size_t x = from; x < schema.size(); ++x) {
+                    pick[k] = x;
+                    choose(x + 1, k + 1);
+                }
+            };
+            choose(0, 0);
+        }
+        log_prior_per_attribute_ = -std::log(static_cast<double>(schema.size() + 1));
+        models_.resize(schema.activity().actions.size());
+        for (auto& m : models_)
+            for (const auto& set : sets)
+                m.candidates.push_back({set, {}});
+    }
+
+    void restore(const FeedbackReward& fr, const Verdict*) override { add(fr); }
+    void consume(const FeedbackReward& fr, const Verdict*) override { add(fr); }
+
+    RuleBase rule_base(Order order) const override {
+        RuleBase base;
+        base.activity = schema_.activity_index();
+        for (std::size_t a = 0; a < models_.size(); ++a) {
+            const auto& m = models_[a];
+            if (m.yes + m.no == 0) continue;
+            const Candidate& best = m.candidates[m.best];
+            if (!best.attributes.empty()) {
+                Statement imp;
+                imp.kind = StatementKind::important;
+                imp.action = a;
+                imp.attributes = best.attributes;
+                base.statements.push_back(std::move(imp));
+            }
+            const auto [alpha, beta] = prior(m);
+            for (const auto& [key, counts] : best.cells) {
+                Condition c = Condition::any(schema_);
+                for (std::size_t k = 0; k < best.attributes.size(); ++k)
+                    c.set_mask(best.attributes[k],
+                               ValueMask{1} << static_cast<std::uint8_t>(key[k]));
+                const double p = (alpha + counts.yes) / (alpha + beta + counts.yes + counts.no);
+                // Four decimals are all a reader needs; the evidence itself is kept exactly.
+                base.statements.push_back(
+                    reward(a, std::move(c), std::round((2 * p - 1) * 1e4) / 1e4));
+            }
+        }
+        if (order == Order::canonical) base.normalize(schema_);
+        return base;
+    }
+
+private:
+    struct Counts {
+        std::uint32_t yes = 0, no = 0;
+    };
+    struct Candidate {
+        std::vector<std::size_t> attributes;
+        std::unordered_map<std::string, Counts> cells;
+    };
+    struct Model {
+        std::vector<Candidate> candidates;
+        std::size_t best = 0;
+        std::uint32_t yes = 0, no = 0;
+    };
+
+    static std::pair<double, double> prior(const Model& m) {
+        const double rate = (m.yes + 1.0) / (m.yes + m.no + 2.0);
+        return {prior_strength * rate, prior_strength * (1 - rate)};
+    }
+
+    static double log_beta(double a, double b) {
+        return std::lgamma(a) + std::lgamma(b) - std::lgamma(a + b);
+    }
+
+    void add(const FeedbackReward& fr) {
+        Model& m = models_[fr.action];
+        const bool yes = positive(fr.value);
+        (yes ? m.yes : m.no)++;
+        for (Candidate& c : m.candidates) {
+            std::string key(c.attributes.size(), '\0');
+            for (std::size_t k = 0; k < c.attributes.size(); ++k)
+                key[k] = static_cast<char>(fr.situation[c.attributes[k]]);
+            Counts& n = c.cells[key];
+            (yes ? n.yes : n.no)++;
+        }
+        // The marginal likelihood of each candidate's counts under the current prior, and the
+        // best candidate with its prior against large sets.
+        const auto [alpha, beta] = prior(m);
+        const double empty = log_beta(alpha, beta);
+        double best_score = -INFINITY;
+        for (std::size_t i = 0; i < m.candidates.size(); ++i) {
+            const Candidate& c = m.candidates[i];
+            double score = log_prior_per_attribute_ * static_cast<double>(c.attributes.size());
+            for (const auto& [key, n] : c.cells)
+                score += log_beta(alpha + n.yes, beta + n.no) - empty;
+            if (score > best_score + 1e-9) {
+                best_score = score;
+                m.best = i;
+            }
+        }
+    }
+
+    const Schema& schema_;
+    std::vector<Model> models_;
+    double log_prior_per_attribute_ = 0;
+};
+
+// Knows the users: +1 where a `like` rule matches, -1 elsewhere (the most specific decides).
+class OmniscientLearner final : public Learner {
+public:
+    OmniscientLearner(const Schema& schema, const RuleBase& users) {
+        rules_.activity = schema.activity_index();
+        std::vector<bool> liked_everywhere(schema.activity().actions.size(), false);
+        for (const auto& s : users.statements) {
+            if (s.kind != StatementKind::like) continue;
+            rules_.statements.push_back(reward(s.action, s.condition, +1));
+            if (s.condition == Condition::any(schema)) liked_everywhere[s.action] = true;
+        }
+        for (std::size_t a = 0; a < liked_everywhere.size(); ++a)
+            if (!liked_everywhere[a])
+                rules_.statements.push_back(reward(a, Condition::any(schema), -1));
+        rules_.normalize(schema);
+    }
+    void restore(const FeedbackReward&, const Verdict*) override {}
+    void consume(const FeedbackReward&, const Verdict*) override {}
+    RuleBase rule_base(Order) const override { return rules_; }
+
+private:
+    RuleBase rules_;
+};
+
 } // namespace
 
 std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
@@ -394,7 +559,12 @@ std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
         return std::make_unique<GeneralisedLearner>(schema, initial);
     case Algorithm::oracle:
         return std::make_unique<OracleLearner>(schema, initial);
+    case Algorithm::robust:
+        return std::make_unique<RobustLearner>(schema, initial);
+    case Algorithm::omniscient:
+        return std::make_unique<OmniscientLearner>(schema, initial);
     }
+
     return nullptr;
 }
 

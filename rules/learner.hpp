@@ -13,7 +13,9 @@
 
 namespace rapport {
 
-enum class Algorithm { direct, generalised, oracle };
+// omniscient is a baseline for experiments: it is given the simulated users' `like` rules and
+// learns nothing, so its negative actions come only from wrong answers.
+enum class Algorithm { direct, generalised, oracle, robust, omniscient };
 
 std::optional<Algorithm> algorithm_named(std::string_view name);
 const char* algorithm_name(Algorithm algorithm);
@@ -61,7 +63,8 @@ protected:
 
 // A learner over one activity, starting from `initial` (a learned rule file read back: its
 // `reward` rules for direct, its `important` statements for generalised). The oracle is given
-// the true important attributes of each action instead, as `important` statements.
+// the true important attributes of each action instead, as `important` statements. The robust
+// learner's state is its evidence: it is restored from the backups alone.
 std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
                                       const RuleBase& initial);
 

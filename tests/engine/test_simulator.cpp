@@ -159,3 +159,19 @@ TEST_CASE("noise flips answers and a phase that runs out of actions counts as fa
         clean_failed += b.failed_phases;
     CHECK(clean_failed == 0);
 }
+
+TEST_CASE("the omniscient baseline makes no negative action without noise, and some with it") {
+    const World w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 300;
+    const auto clean = simulate(schema, w.users, Algorithm::omniscient, o);
+    for (const auto& b : clean.blocks)
+        CHECK(b.negative_actions == 0);
+    o.noise = 0.1;
+    const auto noisy = simulate(schema, w.users, Algorithm::omniscient, o);
+    std::size_t negative = 0;
+    for (const auto& b : noisy.blocks)
+        negative += b.negative_actions;
+    CHECK(negative > 0);
+}

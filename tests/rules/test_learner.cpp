@@ -250,7 +250,7 @@ TEST_CASE("incremental learning equals a rebuild, for every learner") {
     const Schema schema(world.domain, 0);
     const auto frs = world.random_feedback(3000, 9);
     for (const Algorithm algorithm :
-         {Algorithm::direct, Algorithm::generalised, Algorithm::oracle}) {
+         {Algorithm::direct, Algorithm::generalised, Algorithm::oracle, Algorithm::robust}) {
         const RuleBase start = algorithm == Algorithm::oracle
                                    ? true_important_attributes(world.users, schema)
                                    : RuleBase{};
@@ -337,4 +337,52 @@ TEST_CASE("experts' verdicts: keep-feedback drops the rule, split divides it") {
         CHECK(grammar::print_rules(generalised->rule_base(), domain) ==
               "rules for show\n\nreward draw => -1\n");
     }
+}
+
+TEST_CASE("robust: exactly the true important attributes from noise-free feedback") {
+    const ExampleWorld world;
+    const Schema schema(world.domain, 0);
+    const RuleBase truth = true_important_attributes(world.users, schema);
+    for (const std::uint64_t seed : {5, 6}) {
+        auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+        for (const auto& f : world.random_feedback(4000, seed))
+            learner->consume(f);
+        std::vector<Statement> important;
+        const RuleBase learned = learner->rule_base();
+        for (const auto& s : learned.statements)
+            if (s.kind == StatementKind::important) important.push_back(s);
+        INFO(grammar::print_rules(learned, world.domain));
+        CHECK(important == truth.statements);
+        std::size_t wrong = 0;
+        for (const auto& probe : world.random_feedback(2000, 77 + seed))
+            wrong += (decided(learned, probe.action, probe.situation) > 0) !=
+                     world.liked(probe.action, probe.situation);
+        CHECK(wrong == 0);
+    }
+}
+
+TEST_CASE("robust: a single wrong answer never changes what a hundred consistent ones support") {
+    const Domain domain = read_domain(shapes);
+    const Schema schema(domain, 0);
+    auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+    // Liked exactly with a pentagon, fifty times each way, over every colour and star.
+    const char* pentagon[] = {"yes", "no"};
+    const char* colour[] = {"red", "blue"};
+    const char* star[] = {"yes", "no"};
+    for (int k = 0; k < 100; ++k)
+        learner->consume(fr(schema, "draw",
+                            {pentagon[k % 2], colour[(k / 2) % 2], star[(k / 4) % 2]},
+                            k % 2 == 0 ? +1 : -1));
+    CHECK(
+        grammar::print_rules(learner->rule_base(), domain) ==
+        "rules for show\n\nimportant draw: pentagon\n\n"
+        "reward draw when pentagon = yes => +0.9615\nreward draw when pentagon = no => -0.9615\n");
+    learner->consume(fr(schema, "draw", {"yes", "red", "yes"}, -1)); // the wrong answer
+    const RuleBase after = learner->rule_base();
+    REQUIRE(after.statements.size() == 3);
+    CHECK(after.statements[0].kind == StatementKind::important);
+    CHECK(after.statements[0].attributes ==
+          std::vector<std::size_t>{0});     // still the pentagon alone
+    CHECK(after.statements[1].value > 0.9); // still liked with one
+    CHECK(after.statements[2].value < -0.9);
 }
