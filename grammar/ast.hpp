@@ -24,6 +24,40 @@ struct Number : x3::position_tagged {
     std::string text;
 };
 
+// ---- conditions and dynamics, in both file kinds ----
+
+enum class TestOp { equal, not_equal, in };
+
+struct TestValues {
+    TestOp op = TestOp::equal;
+    std::vector<Identifier> values;
+};
+
+struct Test : x3::position_tagged {
+    Identifier attribute;
+    TestValues rhs;
+};
+
+using Condition = std::vector<Test>;
+
+struct Outcome : x3::position_tagged { // a value and its probability (1 when omitted)
+    Identifier value;
+    boost::optional<Number> probability;
+};
+
+struct Effect : x3::position_tagged {
+    Identifier attribute;
+    std::vector<Outcome> outcomes;
+};
+
+struct After : x3::position_tagged { // `after ACTION [when CONDITION]: EFFECT, ...`
+    Identifier action;
+    boost::optional<Condition> condition;
+    std::vector<Effect> effects;
+};
+
+// ---- rule files ----
+
 // ---- domain files ----
 
 struct Attribute : x3::position_tagged {
@@ -57,23 +91,8 @@ struct Activity : x3::position_tagged {
     Identifier name;
     boost::optional<AttributeBlock> context;
     std::vector<Phase> phases;
+    std::vector<After> dynamics;
 };
-
-// ---- rule files ----
-
-enum class TestOp { equal, not_equal, in };
-
-struct TestValues {
-    TestOp op = TestOp::equal;
-    std::vector<Identifier> values;
-};
-
-struct Test : x3::position_tagged {
-    Identifier attribute;
-    TestValues rhs;
-};
-
-using Condition = std::vector<Test>;
 
 struct Header : x3::position_tagged { // `rules for ACTIVITY`
     Header(Identifier a = {})

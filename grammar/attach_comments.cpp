@@ -60,9 +60,18 @@ private:
 
 } // namespace
 
+static void trim(const SourceText& source, std::vector<CommentNode>& nodes) {
+    for (auto& n : nodes) {
+        n.span.end = source.trim_end(n.span.begin, n.span.end);
+        trim(source, n.children);
+    }
+}
+
 void attach_comments(const SourceText& source, std::vector<CommentNode>& top,
                      std::vector<std::string>& end) {
+    trim(source, top);
     Attacher attacher(source);
+
     for (const auto& c : source.comments())
         attacher.place(c, top, end);
 }

@@ -43,4 +43,44 @@ const auto number_def = number_text;
 
 BOOST_SPIRIT_DEFINE(name, identifier, number_text, number)
 
+// Conditions: tests joined by `and` (DESIGN §3).
+struct test_class : annotate_position {};
+struct test_values_class;
+struct condition_class;
+struct single_value_class;
+struct value_list_class;
+inline const x3::symbols<ast::TestOp> comparison{{"=", ast::TestOp::equal},
+                                                 {"!=", ast::TestOp::not_equal}};
+const x3::rule<test_class, ast::Test> test = "a test";
+const x3::rule<test_values_class, ast::TestValues> test_values = "'=', '!=' or 'in'";
+const x3::rule<condition_class, ast::Condition> condition = "a condition";
+const x3::rule<single_value_class, std::vector<ast::Identifier>> single_value = "a value";
+const x3::rule<value_list_class, std::vector<ast::Identifier>> value_list = "an identifier";
+const auto test_def = identifier > test_values;
+const auto single_value_def = x3::repeat(1)[identifier];
+const auto value_list_def = identifier % ',';
+const auto test_values_def =
+    (comparison > single_value) | (kw("in") >> x3::attr(ast::TestOp::in) > '{' > value_list > '}');
+const auto condition_def = test % kw("and");
+const auto when = kw("when") > condition;
+BOOST_SPIRIT_DEFINE(test, test_values, condition, single_value, value_list)
+
+// Dynamics: `after ACTION [when CONDITION]: ATTRIBUTE = VALUE [P] | VALUE P ..., ...`.
+struct outcome_class : annotate_position {};
+struct outcomes_class;
+struct effect_class : annotate_position {};
+struct effects_class;
+struct after_class : annotate_position {};
+const x3::rule<outcome_class, ast::Outcome> outcome = "a value";
+const x3::rule<outcomes_class, std::vector<ast::Outcome>> outcomes = "a value";
+const x3::rule<effect_class, ast::Effect> effect = "an effect (attribute = value)";
+const x3::rule<effects_class, std::vector<ast::Effect>> effects = "an effect (attribute = value)";
+const x3::rule<after_class, ast::After> after = "an after statement";
+const auto outcome_def = identifier >> -number;
+const auto outcomes_def = outcome % '|';
+const auto effect_def = identifier > '=' > outcomes;
+const auto effects_def = effect % ',';
+const auto after_def = kw("after") > identifier > -when > ':' > effects;
+BOOST_SPIRIT_DEFINE(outcome, outcomes, effect, effects, after)
+
 } // namespace rapport::grammar::common

@@ -41,7 +41,8 @@ const auto context_block_def = kw("context") > '{' > attributes > '}';
 const auto phase_def = kw("phase") > identifier > ':' > alternatives;
 const auto profile_def = kw("profile") > '{' > attributes > '}';
 const auto feedback_def = kw("feedback") > '{' > feedback_entries > '}';
-const auto activity_def = kw("activity") > identifier > '{' > -context_block > *phase > '}';
+const auto activity_def =
+    kw("activity") > identifier > '{' > -context_block > *phase > *common::after > '}';
 
 BOOST_SPIRIT_DEFINE(attribute, attributes, alternatives, feedback_entry, feedback_entries,
                     context_block, phase, profile, feedback, activity)

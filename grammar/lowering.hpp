@@ -4,6 +4,7 @@
 #include "grammar/ast.hpp"
 #include "grammar/config.hpp"
 #include "grammar/source_text.hpp"
+#include "rules/domain.hpp"
 
 #include <optional>
 #include <string_view>
@@ -31,6 +32,29 @@ public:
     const Positions& positions;
     Diagnostics& diagnostics;
     bool failed = false;
+};
+
+// Names, conditions and dynamics over one activity's schema, in either file kind.
+class SchemaLowering {
+public:
+    SchemaLowering(Lowering& lowering, const Domain& domain, const Schema& schema)
+        : l_(lowering)
+        , domain_(domain)
+        , schema_(schema) {}
+
+    std::optional<std::size_t> attribute_index(const ast::Identifier& name);
+    std::optional<std::size_t> value_index(const ast::Identifier& value,
+                                           const Attribute& attribute);
+    std::optional<std::size_t> action_index(const ast::Identifier& name);
+    std::optional<Condition> condition(const boost::optional<ast::Condition>& tests);
+    // An `after` statement: its effects may only change this activity's context attributes,
+    // and each effect's probabilities sum to 1.
+    std::optional<Statement> after(const ast::After& statement);
+
+private:
+    Lowering& l_;
+    const Domain& domain_;
+    const Schema& schema_;
 };
 
 } // namespace rapport::grammar

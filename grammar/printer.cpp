@@ -104,6 +104,11 @@ std::string put_test(const Attribute& attribute, ValueMask mask) {
 
 } // namespace
 
+std::string format_probability(double p) {
+    const std::string s = format_number(p);
+    return s[0] == '+' ? s.substr(1) : s; // a probability is never negative: no sign
+}
+
 std::string format_number(double value) {
     if (value == 0) return "+0";
     char buffer[1100];
@@ -148,6 +153,21 @@ std::string print_statement(const Statement& statement, const Schema& schema) {
     case StatementKind::like:
         s = "like " + action;
         when();
+        break;
+    case StatementKind::after:
+        s = "after " + action;
+        when();
+        s += ":";
+        for (std::size_t k = 0; k < statement.effects.size(); ++k) {
+            const Effect& e = statement.effects[k];
+            const Attribute& attribute = schema.attribute(e.attribute);
+            s += (k ? ", " : " ") + attribute.name + " =";
+            const bool certain = e.outcomes.size() == 1 && e.outcomes[0].second == 1;
+            for (std::size_t o = 0; o < e.outcomes.size(); ++o) {
+                s += (o ? " | " : " ") + attribute.values[e.outcomes[o].first];
+                if (!certain) s += " " + format_probability(e.outcomes[o].second);
+            }
+        }
         break;
     }
     return s;
@@ -227,6 +247,13 @@ std::string print_domain(const Domain& domain) {
             for (const std::size_t a : p.actions)
                 names.push_back(activity.actions[a].name);
             put_alternatives(out, head, names, p.comments);
+        }
+        const Schema schema(domain, static_cast<std::size_t>(&activity - domain.activities.data()));
+        for (const auto& d : activity.dynamics) {
+            put_before(out, d.comments.before, 4);
+            const std::size_t begin = out.size();
+            out += "    " + print_statement(d, schema);
+            end_line(out, begin, d.comments);
         }
         close_block(out, activity.comments, 0);
     }

@@ -18,5 +18,7 @@ std::string print_statement(const Statement& statement, const Schema& schema);
 std::string print_condition(const Condition& condition, const Schema& schema);
 // The fewest digits that read back as the same double, always signed: +1, -0.5, +0.
 std::string format_number(double value);
+// The same for a probability, unsigned: 0.7.
+std::string format_probability(double p);
 
 } // namespace rapport::grammar

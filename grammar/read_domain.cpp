@@ -5,7 +5,10 @@
 #include "grammar/lowering.hpp"
 #include "grammar/parse_driver.hpp"
 #include "grammar/reader.hpp"
+#include "rules/rule_base.hpp"
 #include "rules/suggest.hpp"
+
+#include <algorithm>
 
 #include <map>
 
@@ -124,6 +127,27 @@ public:
             domain.activities.push_back(activity(a, profile_syntax));
         }
         if (syntax.activities.empty()) file_error("the domain declares no activity");
+        // Dynamics name the activity's actions and context: lowered once all are declared.
+        if (!failed)
+            for (std::size_t a = 0; a < syntax.activities.size(); ++a) {
+                const Schema schema(domain, a);
+                std::map<std::pair<std::size_t, std::vector<ValueMask>>, std::uint32_t> seen;
+                for (const auto& after : syntax.activities[a].dynamics) {
+                    auto statement = SchemaLowering(*this, domain, schema).after(after);
+                    if (!statement) continue;
+                    statement->origin = {source.file().name, source.line_of(span(after).begin) + 1};
+                    std::vector<ValueMask> key;
+                    for (std::size_t i = 0; i < schema.size(); ++i)
+                        key.push_back(statement->condition.mask(i));
+                    if (const auto [it, fresh] = seen.emplace(
+                            std::make_pair(statement->action, key), statement->origin.line);
+                        !fresh)
+                        error(after, "repeated after for action '" + after.action.name +
+                                         "' with the same condition (line " +
+                                         std::to_string(it->second) + ")");
+                    domain.activities[a].dynamics.push_back(std::move(*statement));
+                }
+            }
         return domain;
     }
 
@@ -203,6 +227,9 @@ public:
             for (std::size_t p = 0; p < a.phases.size(); ++p)
                 block.children.push_back(
                     {span(a.phases[p]), &activity.phases[p].comments, nullptr, {}});
+            for (std::size_t k = 0; k < a.dynamics.size(); ++k)
+                block.children.push_back(
+                    {span(a.dynamics[k]), &activity.dynamics[k].comments, nullptr, {}});
             top.push_back(std::move(block));
         }
         // Blocks may be written in any order; attachment walks them in file order.
@@ -228,6 +255,13 @@ std::optional<Domain> read_domain(const SourceFile& file, Diagnostics& diagnosti
     if (lowering.failed) return std::nullopt;
     auto tree = lowering.comment_tree(syntax, domain);
     attach_comments(source, tree, domain.end_comments);
+    for (std::size_t a = 0; a < domain.activities.size(); ++a) {
+        const Schema schema(domain, a);
+        auto& dynamics = domain.activities[a].dynamics;
+        std::stable_sort(
+            dynamics.begin(), dynamics.end(),
+            [&](const Statement& x, const Statement& y) { return canonical_less(schema, x, y); });
+    }
     return domain;
 }
 

@@ -21,15 +21,18 @@ struct StatementSyntax {
     ast::Important important; // kind == important
     ast::Reward reward;       // kind == reward
     ast::Guarded guarded;     // kind == forbid or like
+    ast::After after;         // kind == after
 
     const ast::Identifier& action() const {
         return kind == StatementKind::important ? important.action
                : kind == StatementKind::reward  ? reward.action
+               : kind == StatementKind::after   ? after.action
                                                 : guarded.action;
     }
     const x3::position_tagged& node() const {
         return kind == StatementKind::important ? static_cast<const x3::position_tagged&>(important)
                : kind == StatementKind::reward  ? static_cast<const x3::position_tagged&>(reward)
+               : kind == StatementKind::after   ? static_cast<const x3::position_tagged&>(after)
                                                 : static_cast<const x3::position_tagged&>(guarded);
     }
     const boost::optional<ast::Condition>& condition() const {
@@ -43,7 +46,7 @@ struct RulesSyntax {
 };
 
 void recover_at_statement(ParseDriver& driver) {
-    driver.recover({"important", "reward", "forbid", "like", "rules"});
+    driver.recover({"important", "reward", "forbid", "like", "after", "rules"});
 }
 
 RulesSyntax parse_rules_syntax(ParseDriver& driver) {
@@ -82,11 +85,14 @@ RulesSyntax parse_rules_syntax(ParseDriver& driver) {
         } else if (word == "like") {
             s.kind = StatementKind::like;
             ok = driver.parse(like_statement(), s.guarded);
+        } else if (word == "after") {
+            s.kind = StatementKind::after;
+            ok = driver.parse(after_statement(), s.after);
         } else if (word == "rules") {
             driver.expected(driver.offset(),
                             "a statement: a rule file holds one 'rules for' header");
         } else {
-            driver.expected(driver.offset(), "'important', 'reward', 'forbid' or 'like'");
+            driver.expected(driver.offset(), "'important', 'reward', 'forbid', 'like' or 'after'");
         }
         if (ok) {
             syntax.statements.push_back(std::move(s));
@@ -107,6 +113,8 @@ const char* kind_name(StatementKind k) {
         return "reward";
     case StatementKind::like:
         return "like";
+    case StatementKind::after:
+        return "after";
     }
     return "";
 }
@@ -136,12 +144,20 @@ public:
             Statement out;
             out.kind = s.kind;
             out.origin = {source.file().name, source.line_of(span(s.node()).begin) + 1};
-            const auto action = action_index(s.action(), schema);
+            SchemaLowering names(*this, domain_, schema);
+            const auto action = names.action_index(s.action());
             bool valid = action.has_value();
             if (s.kind == StatementKind::important) {
                 out.attributes = important_attributes(s.important, schema);
+            } else if (s.kind == StatementKind::after) {
+                const auto lowered = names.after(s.after);
+                valid = valid && lowered;
+                if (lowered) {
+                    out.condition = lowered->condition;
+                    out.effects = lowered->effects;
+                }
             } else {
-                const auto c = condition(s.condition(), schema);
+                const auto c = names.condition(s.condition());
                 valid = valid && c;
                 out.condition = c.value_or(Condition::any(schema));
             }
@@ -176,52 +192,10 @@ public:
     }
 
 private:
-    std::optional<std::size_t> action_index(const ast::Identifier& name, const Schema& schema) {
-        const Activity& activity = schema.activity();
-        if (auto i = activity.action_index(name.name)) return i;
-        std::vector<std::string_view> names;
-        for (const auto& a : activity.actions)
-            names.push_back(a.name);
-        if (check_name(name))
-            error(name, "unknown action '" + name.name + "' of activity '" + activity.name + "'" +
-                            did_you_mean(name.name, names));
-        return std::nullopt;
-    }
-
-    std::optional<std::size_t> attribute_index(const ast::Identifier& name, const Schema& schema) {
-        if (auto i = schema.find(name.name)) return i;
-        if (!check_name(name)) return std::nullopt;
-        for (const auto& other : domain_.activities) {
-            if (&other == &schema.activity()) continue;
-            for (const auto& a : other.context)
-                if (a.name == name.name) {
-                    error(name, "attribute '" + name.name +
-                                    "' belongs to the context of activity '" + other.name +
-                                    "', not of '" + schema.activity().name + "'");
-                    return std::nullopt;
-                }
-        }
-        std::vector<std::string_view> names;
-        for (std::size_t i = 0; i < schema.size(); ++i)
-            names.push_back(schema.attribute(i).name);
-        error(name, "unknown attribute '" + name.name + "'" + did_you_mean(name.name, names));
-        return std::nullopt;
-    }
-
-    std::optional<std::size_t> value_index(const ast::Identifier& value,
-                                           const Attribute& attribute) {
-        if (auto v = attribute.value_index(value.name)) return v;
-        if (!check_name(value)) return std::nullopt;
-        std::vector<std::string_view> names(attribute.values.begin(), attribute.values.end());
-        error(value, "unknown value '" + value.name + "' for attribute '" + attribute.name + "'" +
-                         did_you_mean(value.name, names));
-        return std::nullopt;
-    }
-
     std::vector<std::size_t> important_attributes(const ast::Important& s, const Schema& schema) {
         std::vector<bool> named(schema.size(), false);
         for (const auto& a : s.attributes) {
-            const auto i = attribute_index(a, schema);
+            const auto i = SchemaLowering(*this, domain_, schema).attribute_index(a);
             if (!i) continue;
             if (named[*i]) error(a, "attribute '" + a.name + "' listed twice");
             named[*i] = true;
@@ -230,54 +204,6 @@ private:
         for (std::size_t i = 0; i < named.size(); ++i)
             if (named[i]) out.push_back(i);
         return out;
-    }
-
-    std::optional<Condition> condition(const boost::optional<ast::Condition>& tests,
-                                       const Schema& schema) {
-        Condition c = Condition::any(schema);
-        if (!tests) return c;
-        std::vector<const ast::Test*> tested(schema.size(), nullptr);
-        bool ok = true;
-        for (const auto& t : *tests) {
-            const auto i = attribute_index(t.attribute, schema);
-            if (!i) {
-                ok = false;
-                continue;
-            }
-            if (tested[*i]) {
-                error(t.attribute, "attribute '" + t.attribute.name +
-                                       "' is tested twice in this condition (column " +
-                                       std::to_string(source.column_of(span(*tested[*i]).begin)) +
-                                       ")");
-                ok = false;
-                continue;
-            }
-            tested[*i] = &t;
-            const Attribute& attribute = schema.attribute(*i);
-            ValueMask mask = 0;
-            for (const auto& v : t.rhs.values) {
-                const auto value = value_index(v, attribute);
-                if (!value) {
-                    ok = false;
-                    continue;
-                }
-                const ValueMask bit = ValueMask{1} << *value;
-                if (mask & bit) {
-                    error(v, "value '" + v.name + "' listed twice");
-                    ok = false;
-                }
-                mask |= bit;
-            }
-            if (t.rhs.op == ast::TestOp::not_equal)
-                mask = full_mask(attribute.values.size()) & ~mask;
-            if (mask == 0 && ok) {
-                error(t, "'" + t.attribute.name + " != " + t.rhs.values.front().name +
-                             "' allows no value: '" + attribute.name + "' has no other value");
-                ok = false;
-            }
-            c.set_mask(*i, mask);
-        }
-        return ok ? std::optional<Condition>(c) : std::nullopt;
     }
 
     const Domain& domain_;

@@ -12,12 +12,14 @@ struct important_class;
 struct reward_class;
 struct forbid_class;
 struct like_class;
+struct after_class;
 using header_type = x3::rule<header_class, ast::Header>;
 using important_type = x3::rule<important_class, ast::Important>;
 using reward_type = x3::rule<reward_class, ast::Reward>;
 using forbid_type = x3::rule<forbid_class, ast::Guarded>;
 using like_type = x3::rule<like_class, ast::Guarded>;
-BOOST_SPIRIT_DECLARE(header_type, important_type, reward_type, forbid_type, like_type)
+using after_type = x3::rule<after_class, ast::After>;
+BOOST_SPIRIT_DECLARE(header_type, important_type, reward_type, forbid_type, like_type, after_type)
 } // namespace rules_rules
 
 const rules_rules::header_type& header_statement();
@@ -25,5 +27,6 @@ const rules_rules::important_type& important_statement();
 const rules_rules::reward_type& reward_statement();
 const rules_rules::forbid_type& forbid_statement();
 const rules_rules::like_type& like_statement();
+const rules_rules::after_type& after_statement();
 
 } // namespace rapport::grammar

@@ -111,3 +111,33 @@ Span SourceText::token_at(std::uint32_t offset) const {
 }
 
 } // namespace rapport::grammar
+
+namespace rapport::grammar {
+
+std::uint32_t SourceText::trim_end(std::uint32_t begin, std::uint32_t end) const {
+    const std::string_view t = file_->text;
+    while (end > begin) {
+        const char c = t[end - 1];
+        if (c == ' ' || c == '\t' || c == '\r' || c == '\n') {
+            --end;
+            continue;
+        }
+        // Inside a comment? Jump to its '#'.
+        auto it = std::upper_bound(
+            comments_.begin(), comments_.end(), end - 1,
+            [](std::uint32_t off, const RawComment& rc) { return off < rc.offset; });
+        if (it != comments_.begin()) {
+            --it;
+            const std::uint32_t comment_end =
+                it->offset + static_cast<std::uint32_t>(it->text.size());
+            if (end - 1 < comment_end + 1 && end - 1 >= it->offset && it->offset >= begin) {
+                end = it->offset;
+                continue;
+            }
+        }
+        break;
+    }
+    return end;
+}
+
+} // namespace rapport::grammar

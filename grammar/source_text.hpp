@@ -36,6 +36,9 @@ public:
     std::uint32_t skip_blank(std::uint32_t offset) const;
     // The span of the token starting at `offset` (an identifier, a number or one character).
     Span token_at(std::uint32_t offset) const;
+    // `end` moved back over white space and comments, not before `begin`: a parser that tried
+    // an optional token may have skipped them before giving up.
+    std::uint32_t trim_end(std::uint32_t begin, std::uint32_t end) const;
 
 private:
     const SourceFile* file_;

@@ -1,5 +1,7 @@
 #include "rules/condition.hpp"
 
+#include "rules/domain.hpp"
+
 #include <limits>
 
 namespace rapport {
@@ -18,6 +20,10 @@ Condition Condition::exactly(const Schema& schema, const Situation& situation) {
     for (std::size_t i = 0; i < schema.size(); ++i)
         c.masks_[i] = ValueMask{1} << situation[i];
     return c;
+}
+
+bool Condition::is_any(const Schema& schema, std::size_t attribute) const {
+    return masks_[attribute] == full_mask(schema.cardinality(attribute));
 }
 
 bool Condition::contains(const Condition& other) const {

@@ -2,13 +2,16 @@
 // of values it allows, as a bit mask. An attribute the rule does not name allows every value.
 #pragma once
 
-#include "rules/domain.hpp"
-
 #include <bit>
+#include <cstddef>
 #include <cstdint>
 #include <vector>
 
 namespace rapport {
+
+class Schema;
+// One value per schema attribute: a user profile together with an activity context.
+using Situation = std::vector<std::uint8_t>;
 
 using ValueMask = std::uint64_t;
 
@@ -30,9 +33,7 @@ public:
     bool allows(std::size_t attribute, std::size_t value) const {
         return (masks_[attribute] >> value) & 1U;
     }
-    bool is_any(const Schema& schema, std::size_t attribute) const {
-        return masks_[attribute] == full_mask(schema.cardinality(attribute));
-    }
+    bool is_any(const Schema& schema, std::size_t attribute) const;
 
     // The matcher: does the situation satisfy every test of the condition?
     bool matches(const Situation& situation) const {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "rules/comments.hpp"
+#include "rules/statement.hpp"
 
 #include <cstddef>
 #include <cstdint>
@@ -51,6 +52,9 @@ struct Activity {
     bool has_context_block = false; // `context { }` written, even if empty
     std::vector<Phase> phases;
     std::vector<Action> actions; // every action of every phase, phase by phase
+    // The declared dynamics (paper, Definition 2: the HMM's matrix A): `after` statements,
+    // in canonical order; their conditions are over this activity's schema.
+    std::vector<Statement> dynamics;
     BlockComments comments;
     BlockComments context_comments;
 
@@ -96,8 +100,5 @@ private:
     std::size_t activity_;
     std::vector<const Attribute*> attributes_;
 };
-
-// One value per schema attribute: a user profile together with an activity context.
-using Situation = std::vector<std::uint8_t>;
 
 } // namespace rapport

@@ -4,6 +4,7 @@
 #include "rules/domain.hpp"
 #include "rules/rule_base.hpp"
 
+#include <algorithm>
 #include <random>
 #include <set>
 #include <string>
@@ -84,6 +85,23 @@ public:
             d.activities.push_back(std::move(act));
         }
         if (chance(0.2)) d.end_comments.push_back("# the end");
+        // Dynamics, once every activity is in place (their conditions are over its schema).
+        for (std::size_t a = 0; a < d.activities.size(); ++a) {
+            const Schema schema(d, a);
+            std::set<std::pair<std::size_t, std::vector<ValueMask>>> seen;
+            for (std::size_t k = uniform(0, 3); k > 0 && !d.activities[a].context.empty(); --k) {
+                Statement after = dynamic(schema);
+                std::vector<ValueMask> key;
+                for (std::size_t i = 0; i < schema.size(); ++i)
+                    key.push_back(after.condition.mask(i));
+                if (!seen.insert({after.action, key}).second) continue;
+                d.activities[a].dynamics.push_back(std::move(after));
+            }
+            std::stable_sort(d.activities[a].dynamics.begin(), d.activities[a].dynamics.end(),
+                             [&](const Statement& x, const Statement& y) {
+                                 return canonical_less(schema, x, y);
+                             });
+        }
         return d;
     }
 
@@ -93,6 +111,38 @@ public:
         if (chance(0.5)) return static_cast<double>(static_cast<int>(uniform(0, 16)) - 8) / 8.0;
         const double v = std::uniform_real_distribution<double>(-1.0, 1.0)(rng_);
         return v == 0.0 ? 0.0 : v;
+    }
+
+    // An `after` statement changing one or two context attributes.
+    Statement dynamic(const Schema& schema) {
+        Statement s;
+        s.kind = StatementKind::after;
+        s.action = uniform(0, schema.activity().actions.size() - 1);
+        s.condition = condition(schema);
+        s.comments = comments();
+        const std::size_t first = schema.profile_size();
+        std::set<std::size_t> attributes;
+        for (std::size_t k = uniform(1, 2); k > 0; --k)
+            attributes.insert(uniform(first, schema.size() - 1));
+        for (const std::size_t x : attributes) {
+            Effect e{x, {}};
+            const std::size_t n = uniform(1, schema.cardinality(x));
+            std::vector<std::size_t> values(schema.cardinality(x));
+            for (std::size_t v = 0; v < values.size(); ++v)
+                values[v] = v;
+            std::shuffle(values.begin(), values.end(), rng_);
+            values.resize(n);
+            std::sort(values.begin(), values.end());
+            // Probabilities in eighths, so that they sum to 1 exactly.
+            std::size_t left = 8;
+            for (std::size_t k = 0; k < n; ++k) {
+                const std::size_t eighths = k + 1 == n ? left : uniform(1, left - (n - k - 1));
+                left -= eighths;
+                e.outcomes.emplace_back(values[k], static_cast<double>(eighths) / 8.0);
+            }
+            s.effects.push_back(std::move(e));
+        }
+        return s;
     }
 
     Condition condition(const Schema& schema) {
@@ -125,7 +175,19 @@ public:
         const std::size_t actions = schema.activity().actions.size();
         for (std::size_t k = 0; k < n; ++k) {
             Statement s;
-            s.kind = static_cast<StatementKind>(uniform(0, 3));
+            s.kind = static_cast<StatementKind>(
+                uniform(0, schema.size() > schema.profile_size() ? 4 : 3));
+            if (s.kind == StatementKind::after) {
+                Statement after = dynamic(schema);
+                std::vector<ValueMask> key;
+                for (std::size_t i = 0; i < schema.size(); ++i)
+                    key.push_back(after.condition.mask(i));
+                if (!seen.insert(std::make_tuple(static_cast<int>(after.kind), after.action, key))
+                         .second)
+                    continue;
+                base.statements.push_back(std::move(after));
+                continue;
+            }
             s.action = uniform(0, actions - 1);
             s.comments = comments();
             if (s.kind == StatementKind::important) {
