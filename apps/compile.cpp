@@ -4,6 +4,7 @@
 #include "apps/progress.hpp"
 #include "apps/situations.hpp"
 
+#include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/npy.hpp"
 #include "engine/solver.hpp"
@@ -115,7 +116,8 @@ void compile_one(const Options& o, const Domain& domain, const std::string& doma
     }
     const auto combine = o.combine == "sum" ? engine::Combine::sum : engine::Combine::most_specific;
     const auto compiled = engine::compile_rewards(space, *rules, combine);
-    const auto mdp = engine::build_phase_mdp(space, compiled);
+    const engine::Dynamics dynamics(schema, *rules);
+    const auto mdp = engine::build_phase_mdp(space, compiled, &dynamics);
     engine::SolverOptions solver;
     solver.discount = o.discount;
     const auto solution = engine::solve(mdp, solver);

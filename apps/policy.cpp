@@ -166,6 +166,14 @@ int run_explain(const Inputs& in, const std::string& phase_name) {
     std::printf("situation: %s\n", situation.c_str());
     for (const auto& pp : plan.phases) {
         if (only && pp.phase != *only) continue;
+        if (pp.situation != s) {
+            std::string changed;
+            for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
+                if (pp.situation[i] != s[i])
+                    changed += (changed.empty() ? "" : " ") + schema.attribute(i).name + "=" +
+                               schema.attribute(i).values[pp.situation[i]];
+            std::printf("\n(the likeliest context by now: %s)", changed.c_str());
+        }
         std::printf("\nphase %s: %s\n", activity.phases[pp.phase].name.c_str(),
                     pp.best.empty() ? "no action allowed"
                                     : ("chosen " + names(pp.best, activity, ", ") +
@@ -191,6 +199,17 @@ int run_explain(const Inputs& in, const std::string& phase_name) {
                         grammar::format_number(std::round(pp.q[k] * 1e4) / 1e4).c_str(),
                         chosen ? "  <- chosen" : "");
             if (a.matched.empty()) std::printf("      no rule matched: the default reward 0\n");
+            // What the action does to the context (the expected context after it).
+            for (std::size_t x = 0; x < schema.size(); ++x) {
+                const Effect* e = pp.effects[k][x];
+                if (!e) continue;
+                std::string outcomes;
+                for (const auto& [v, p] : e->outcomes)
+                    outcomes += (outcomes.empty() ? "" : " | ") + schema.attribute(x).values[v] +
+                                " " + grammar::format_probability(p);
+                std::printf("      then %s = %s\n", schema.attribute(x).name.c_str(),
+                            outcomes.c_str());
+            }
             for (const Statement* r : a.matched) {
                 const bool decided =
                     std::find(a.decided.begin(), a.decided.end(), r) != a.decided.end();

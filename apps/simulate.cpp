@@ -363,6 +363,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "Record the simulated traces in a knowledge base (one algorithm)");
     cmd->add_option("--rules-out", o->rules_out,
                     "Write each algorithm's final learned rule file into DIR");
+    cmd->add_flag("--ignore-dynamics", o->sim.ignore_dynamics,
+                  "The robot plans as if the context stayed as it is (the world still moves it)");
     cmd->add_option("--seeds", o->seeds, "Run N seeds from --seed on and print the medians")
         ->capture_default_str();
     cmd->footer(

@@ -2,6 +2,7 @@
 # short public API (robot.hpp) that loads files through grammar/.
 rapport_library(rapport_engine
     compiler.cpp
+    dynamics.cpp
     mdp.cpp
     npy.cpp
     planner.cpp

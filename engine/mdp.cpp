@@ -1,5 +1,7 @@
 #include "engine/mdp.hpp"
 
+#include "engine/dynamics.hpp"
+
 #include <stdexcept>
 
 namespace rapport::engine {
@@ -37,20 +39,33 @@ Mdp MdpBuilder::build() {
     return std::move(mdp_);
 }
 
-Mdp build_phase_mdp(const StateSpace& space, const CompiledRewards& compiled) {
+Mdp build_phase_mdp(const StateSpace& space, const CompiledRewards& compiled,
+                    const Dynamics* dynamics) {
     const std::size_t actions = space.schema().activity().actions.size();
     MdpBuilder builder(space.states(), actions);
     const std::size_t phases = space.phases();
+    const bool moving = dynamics && !dynamics->empty();
+    std::vector<std::pair<std::uint64_t, double>> successors;
     for (std::uint64_t s = 0; s + 1 < space.states(); ++s) {
         const std::size_t phase = space.phase_of(s);
-        const std::uint64_t next = phase + 1 < phases ? s + 1 : space.final_state();
+        const bool last = phase + 1 == phases;
         const auto row = static_cast<Eigen::Index>(s);
-        for (const std::size_t a : space.schema().activity().phases[phase].actions)
-            if (compiled.valid(row, static_cast<Eigen::Index>(a)))
-                builder.add_choice(s, a, compiled.rewards(row, static_cast<Eigen::Index>(a)),
-                                   {{next, 1.0}});
+        const Situation situation = moving ? space.situation(space.situation_of(s)) : Situation{};
+        for (const std::size_t a : space.schema().activity().phases[phase].actions) {
+            if (!compiled.valid(row, static_cast<Eigen::Index>(a))) continue;
+            successors.clear();
+            if (last) {
+                successors.emplace_back(space.final_state(), 1.0);
+            } else if (!moving) {
+                successors.emplace_back(s + 1, 1.0);
+            } else {
+                for (const auto& [next, p] : dynamics->next(situation, a))
+                    successors.emplace_back(space.state(space.index(next), phase + 1), p);
+            }
+            builder.add_choice(s, a, compiled.rewards(row, static_cast<Eigen::Index>(a)),
+                               successors);
+        }
     }
     return builder.build();
 }
-
 } // namespace rapport::engine

@@ -37,8 +37,11 @@ private:
     std::vector<Eigen::Triplet<double, std::int64_t>> entries_;
 };
 
-// The paper's MDP: each valid action of a phase moves to the next phase of the same
-// situation (the context is fixed during an activity); after the last phase, the final state.
-Mdp build_phase_mdp(const StateSpace& space, const CompiledRewards& compiled);
+class Dynamics;
+
+// The paper's MDP: each valid action of a phase moves to the next phase, with the context
+// unchanged or, given dynamics, moved as they say; after the last phase, the final state.
+Mdp build_phase_mdp(const StateSpace& space, const CompiledRewards& compiled,
+                    const Dynamics* dynamics = nullptr);
 
 } // namespace rapport::engine

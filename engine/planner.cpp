@@ -1,37 +1,94 @@
 #include "engine/planner.hpp"
 
+#include "engine/dynamics.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 
 namespace rapport::engine {
+
+namespace {
+
+// V of (situation, phase) over the states its actions reach, memoised.
+class Reachable {
+public:
+    Reachable(const Schema& schema, const RuleBase& rules, Combine combine, double discount)
+        : schema_(schema)
+        , rules_(rules)
+        , combine_(combine)
+        , discount_(discount)
+        , dynamics_(schema, rules) {}
+
+    const Dynamics& dynamics() const { return dynamics_; }
+
+    double value(const Situation& s, std::size_t phase) {
+        if (phase == schema_.activity().phases.size()) return 0;
+        const auto key = std::make_pair(s, phase);
+        if (const auto it = memo_.find(key); it != memo_.end()) return it->second;
+        double best = -std::numeric_limits<double>::infinity();
+        for (const auto& a : evaluate_phase(schema_, rules_, s, phase, combine_))
+            if (a.valid) best = std::max(best, a.reward + discount_ * expected(s, phase, a.action));
+        const double v = best == -std::numeric_limits<double>::infinity() ? 0 : best;
+        memo_.emplace(key, v);
+        return v;
+    }
+
+    // The expected value of the next phase after `action`.
+    double expected(const Situation& s, std::size_t phase, std::size_t action) {
+        double total = 0;
+        for (const auto& [next, p] : dynamics_.next(s, action))
+            total += p * value(next, phase + 1);
+        return total;
+    }
+
+private:
+    const Schema& schema_;
+    const RuleBase& rules_;
+    Combine combine_;
+    double discount_;
+    Dynamics dynamics_;
+    std::map<std::pair<Situation, std::size_t>, double> memo_;
+};
+
+} // namespace
 
 SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
                              const Situation& situation, Combine combine, double discount,
                              double tie_tolerance) {
     const Activity& activity = schema.activity();
     SituationPlan plan{situation, {}};
-    plan.phases.resize(activity.phases.size());
-    // Backwards along the chain, as the table solver's backward pass: a phase where nothing
-    // is allowed ends the activity (V = 0), as a state without choices does.
-    double next_value = 0;
-    for (std::size_t p = activity.phases.size(); p-- > 0;) {
-        PhasePlan& pp = plan.phases[p];
+    Reachable reachable(schema, rules, combine, discount);
+    Situation s = situation;
+    for (std::size_t p = 0; p < activity.phases.size(); ++p) {
+        PhasePlan pp;
         pp.phase = p;
-        pp.actions = evaluate_phase(schema, rules, situation, p, combine);
+        pp.situation = s;
+        pp.actions = evaluate_phase(schema, rules, s, p, combine);
         double best = -std::numeric_limits<double>::infinity();
         for (const auto& a : pp.actions) {
-            const double q = a.reward + discount * next_value;
+            const double q = a.reward + discount * reachable.expected(s, p, a.action);
             pp.q.push_back(q);
+            pp.effects.push_back(reachable.dynamics().effects(s, a.action));
             if (a.valid) best = std::max(best, q);
         }
+        // A phase where nothing is allowed ends the activity (V = 0), as a state without choices.
         const bool any = best > -std::numeric_limits<double>::infinity();
         for (std::size_t k = 0; k < pp.actions.size(); ++k)
             if (any && pp.actions[k].valid &&
                 pp.q[k] >= best - tie_tolerance * (1 + std::abs(best)))
                 pp.best.push_back(pp.actions[k].action);
         pp.value = any ? best : 0;
-        next_value = pp.value;
+        plan.phases.push_back(std::move(pp));
+        // With nothing allowed the activity ends here; later phases are planned as the table
+        // plans their states, in the same context.
+        if (!any) continue;
+        // On to the likeliest context after the chosen action.
+        const auto next = reachable.dynamics().next(s, plan.phases.back().best.front());
+        s = std::max_element(next.begin(), next.end(), [](const auto& x, const auto& y) {
+                return x.second < y.second;
+            })->first;
     }
     return plan;
 }

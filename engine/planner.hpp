@@ -1,6 +1,7 @@
-// Planning one situation at a time. The context is fixed during an activity, so a situation's
-// phases form a chain that no other situation's reaches: solving that chain alone is exact,
-// and answers for domains far too large to tabulate.
+// Planning one situation at a time. Without dynamics the context is fixed during an activity,
+// so a situation's phases form a chain that no other situation's reaches; with dynamics, the
+// states its actions can reach. Solving those alone is exact, and answers for domains far too
+// large to tabulate. The plan reported follows the likeliest context from phase to phase.
 #pragma once
 
 #include "engine/compiler.hpp"
@@ -11,10 +12,12 @@ namespace rapport::engine {
 
 struct PhasePlan {
     std::size_t phase = 0;
-    std::vector<ActionReward> actions; // in the phase's declaration order
-    std::vector<double> q;             // per entry of `actions`; meaningless when invalid
-    std::vector<std::size_t> best;     // the best valid actions (ties), ascending; empty if none
-    double value = 0;                  // V of this phase state
+    Situation situation; // the context this phase is planned in (the likeliest)
+    std::vector<std::vector<const Effect*>> effects; // per action: what it does to the context
+    std::vector<ActionReward> actions;               // in the phase's declaration order
+    std::vector<double> q;         // per entry of `actions`; meaningless when invalid
+    std::vector<std::size_t> best; // the best valid actions (ties), ascending; empty if none
+    double value = 0;              // V of this phase state
 };
 
 struct SituationPlan {

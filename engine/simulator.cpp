@@ -1,5 +1,6 @@
 #include "engine/simulator.hpp"
 
+#include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
 
@@ -25,13 +26,14 @@ namespace {
 // and only its rewards are refreshed.
 class Plan {
 public:
-    explicit Plan(const StateSpace& space)
-        : space_(space) {}
+    Plan(const StateSpace& space, const Dynamics& dynamics)
+        : space_(space)
+        , dynamics_(dynamics) {}
 
     void replan(const RuleBase& rules, double discount) {
         auto compiled = compile_rewards(space_, rules, Combine::most_specific);
         if (order_.empty() || !(compiled.valid == valid_).all()) {
-            mdp_ = build_phase_mdp(space_, compiled);
+            mdp_ = build_phase_mdp(space_, compiled, &dynamics_);
             order_ = *topological_order(mdp_); // the phase chain is acyclic
             valid_ = std::move(compiled.valid);
         } else {
@@ -65,6 +67,7 @@ public:
 
 private:
     const StateSpace& space_;
+    const Dynamics& dynamics_;
     Mdp mdp_;
     ValidMask valid_;
     std::vector<std::uint64_t> order_;
@@ -101,7 +104,19 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
 
     SimulationResult result;
     result.algorithm = algorithm;
-    Plan plan(space);
+    // In a simulation the domain's `after` statements are the world's truth, and the robot
+    // plans with them.
+    const Dynamics world(schema, RuleBase{});
+    std::mt19937_64 moves(options.seed ^ 0x2545F4914F6CDD1DULL);
+    const Domain without_dynamics = [&] {
+        Domain d = schema.domain();
+        for (auto& a : d.activities)
+            a.dynamics.clear();
+        return d;
+    }();
+    const Schema fixed_schema(without_dynamics, schema.activity_index());
+    const Dynamics none(fixed_schema, RuleBase{});
+    Plan plan(space, options.ignore_dynamics ? none : world);
     plan.replan(learner->rule_base(Learner::Order::any), options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
@@ -127,8 +142,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
 
         std::vector<FeedbackReward> feedback;
         bool positive_trace = true;
-        const std::uint64_t sit = space.index(s);
         for (std::size_t p = 0; p < activity.phases.size(); ++p) {
+            const std::uint64_t sit = space.index(s);
             std::fill(tried.begin(), tried.end(), false);
             bool accepted = false;
             while (!accepted) {
@@ -152,6 +167,26 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
                                     domain.feedback[answer ? yes : no].value, trace.id, 0});
                 if (answer) {
                     accepted = true;
+                    // The accepted action moves the context; the robot observes the change.
+                    if (!world.empty()) {
+                        const auto next = world.next(s, a);
+                        const double draw = std::uniform_real_distribution<double>(0, 1)(moves);
+                        double cumulative = 0;
+                        Situation moved = next.back().first;
+                        for (const auto& [candidate, probability] : next)
+                            if ((cumulative += probability) >= draw) {
+                                moved = candidate;
+                                break;
+                            }
+                        Obsel change;
+                        change.kind = ObselKind::env;
+                        for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
+                            if (moved[i] != s[i])
+                                change.attrs.emplace_back(schema.attribute(i).name,
+                                                          schema.attribute(i).values[moved[i]]);
+                        if (!change.attrs.empty()) trace.obsels.push_back(std::move(change));
+                        s = std::move(moved);
+                    }
                 } else {
                     ++block.negative_actions;
                     positive_trace = false;

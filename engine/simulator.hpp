@@ -19,6 +19,9 @@ struct SimulationOptions {
     std::uint64_t seed = 1;
     double noise = 0; // chance that a simulated answer is flipped
     double discount = 0.95;
+    // The world moves the context as the domain declares; the robot plans with those dynamics
+    // unless told to act on the current context alone.
+    bool ignore_dynamics = false;
 };
 
 struct BlockFigures {

@@ -1,6 +1,7 @@
 // The engine: tiny MDPs solved by hand, solvers against each other, the compiler against a
 // brute-force evaluation of the rules, and the table files.
 #include "engine/compiler.hpp"
+#include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/npy.hpp"
 #include "engine/planner.hpp"
@@ -293,4 +294,66 @@ TEST_CASE("the public API answers which action now, and why") {
     Diagnostics bad;
     CHECK_FALSE(Robot::load(dir + "video.domain", {dir + "video.domain"}, bad));
     CHECK(bad.has_errors());
+}
+
+TEST_CASE("dynamics: the best first action depends on what it does to the context") {
+    // kitchen pays a little now but makes the room loud; comedy is only liked in quiet:
+    //   quiet --kitchen(+0.2)--> loud --comedy(-1) / drama(+0.1)      Q = 0.2 + 0.95 * 0.1
+    //   quiet --lounge (+0)  --> quiet --comedy(+1)                   Q = 0   + 0.95 * 1
+    const Domain domain =
+        read_domain("profile { age: child | adult }\nfeedback { yes = +1 }\nactivity a {\n"
+                    "  context { noise: quiet | loud }\n  phase room: kitchen | lounge\n  phase "
+                    "film: comedy | drama\n"
+                    "  after kitchen: noise = loud\n}\n");
+    const Schema schema(domain, 0);
+    const RuleBase rules =
+        read_rules("rules for a\nreward kitchen => +0.2\nreward comedy when noise = quiet => +1\n"
+                   "reward comedy when noise = loud => -1\nreward drama => +0.1\n",
+                   domain);
+    const StateSpace space(schema);
+    const auto compiled = compile_rewards(space, rules, Combine::most_specific);
+    const Situation quiet_child{0, 0};
+    const std::uint64_t start = space.state(space.index(quiet_child), 0);
+    const Dynamics dynamics(schema, rules);
+    const Mdp moving = build_phase_mdp(space, compiled, &dynamics);
+    const Solution with = solve(moving, {});
+    CHECK(best_actions(moving, with, start) == std::vector<std::size_t>{1}); // lounge
+    CHECK(with.values[static_cast<Eigen::Index>(start)] == doctest::Approx(0.95));
+    // Acting on the current context alone (no dynamics), the kitchen looks better.
+    const Mdp fixed = build_phase_mdp(space, compiled);
+    CHECK(best_actions(fixed, solve(fixed, {}), start) == std::vector<std::size_t>{0});
+    // The per-situation planner agrees, and its likeliest path stays quiet.
+    const auto plan = plan_situation(schema, rules, quiet_child, Combine::most_specific, 0.95);
+    CHECK(plan.phases[0].best == std::vector<std::size_t>{1});
+    CHECK(plan.phases[0].value == doctest::Approx(0.95));
+    CHECK(plan.phases[1].situation == quiet_child);
+    REQUIRE(plan.phases[0].effects[0][1] != nullptr); // kitchen changes the noise
+    CHECK(plan.phases[0].effects[0][1]->outcomes.front().first == 1);
+}
+
+TEST_CASE("dynamics: stochastic outcomes, and a rule file's statement over the domain's") {
+    const Domain domain =
+        read_domain("feedback { yes = +1 }\nactivity a {\n  context { noise: quiet | loud }\n  "
+                    "phase room: kitchen | lounge\n"
+                    "  phase film: comedy\n  after kitchen: noise = loud 0.25 | quiet 0.75\n}\n");
+    const Schema schema(domain, 0);
+    const RuleBase rules =
+        read_rules("rules for a\nreward comedy when noise = quiet => +1\n", domain);
+    const Dynamics dynamics(schema, rules);
+    const auto next = dynamics.next(Situation{0}, 0);
+    REQUIRE(next.size() == 2);
+    CHECK(next[0].second + next[1].second == doctest::Approx(1));
+    const StateSpace space(schema);
+    const Mdp m =
+        build_phase_mdp(space, compile_rewards(space, rules, Combine::most_specific), &dynamics);
+    const Solution s = solve(m, {});
+    // Q(kitchen) = 0.95 * 0.75, Q(lounge) = 0.95: the sure quiet wins.
+    CHECK(s.values[0] == doctest::Approx(0.95));
+    CHECK(s.q[m.first_choice[0]] == doctest::Approx(0.95 * 0.75));
+    // A rule file saying the kitchen is quiet overrides the domain's declaration.
+    const RuleBase calmer = read_rules("rules for a\nreward comedy when noise = quiet => +1\n"
+                                       "after kitchen: noise = quiet\n",
+                                       domain);
+    const Dynamics overridden(schema, calmer);
+    CHECK(overridden.next(Situation{0}, 0).size() == 1);
 }
