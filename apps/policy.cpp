@@ -44,6 +44,20 @@ void add_inputs(CLI::App* cmd, Inputs& in) {
         ->check(CLI::Range(0.0, 1.0));
 }
 
+// The domain and the rule base both commands work on, or nullopt after printing why not.
+struct Loaded {
+    Domain domain;
+    RuleBase rules;
+};
+std::optional<Loaded> load(const Inputs& in) {
+    Diagnostics diagnostics;
+    auto domain = load_domain(in.domain, diagnostics);
+    auto rules = domain ? load_rule_base(in.rules, *domain, diagnostics) : std::nullopt;
+    print(diagnostics);
+    if (!rules) return std::nullopt;
+    return Loaded{std::move(*domain), std::move(*rules)};
+}
+
 std::string names(const std::vector<std::size_t>& actions, const Activity& activity,
                   const char* separator) {
     std::string s;
@@ -56,12 +70,10 @@ int run_policy(const Inputs& in, const std::string& format) {
     if (format != "table" && format != "csv" && format != "json")
         throw UsageError("--format: expected table, csv or json, found '" + format + "'");
     const engine::Combine combine = combine_of(in.combine);
-    Diagnostics diagnostics;
-    const auto domain = load_domain(in.domain, diagnostics);
-    const auto rules = domain ? load_rule_base(in.rules, *domain, diagnostics) : std::nullopt;
-    print(diagnostics);
-    if (!rules) return input_error;
-    const Schema schema(*domain, rules->activity);
+    const auto loaded = load(in);
+    if (!loaded) return input_error;
+    const RuleBase* rules = &loaded->rules;
+    const Schema schema(loaded->domain, rules->activity);
     const Activity& activity = schema.activity();
     const PartialSituation partial = parse_state(in.state, schema);
     const std::uint64_t open = count_open(partial, schema);
@@ -135,12 +147,10 @@ std::string where(const Statement& s) {
 
 int run_explain(const Inputs& in, const std::string& phase_name) {
     const engine::Combine combine = combine_of(in.combine);
-    Diagnostics diagnostics;
-    const auto domain = load_domain(in.domain, diagnostics);
-    const auto rules = domain ? load_rule_base(in.rules, *domain, diagnostics) : std::nullopt;
-    print(diagnostics);
-    if (!rules) return input_error;
-    const Schema schema(*domain, rules->activity);
+    const auto loaded = load(in);
+    if (!loaded) return input_error;
+    const RuleBase* rules = &loaded->rules;
+    const Schema schema(loaded->domain, rules->activity);
     const Activity& activity = schema.activity();
     const PartialSituation partial = parse_state(in.state, schema);
     std::string missing;
