@@ -16,4 +16,5 @@ add_subdirectory(engine)
 add_subdirectory(cli)
 
 add_test(NAME install_and_consume
-         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR})
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
+                 "${CMAKE_CXX_FLAGS}")
