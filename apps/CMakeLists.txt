@@ -8,6 +8,7 @@ add_executable(rapport
     ingest.cpp
     kb.cpp
     learn.cpp
+    learn_dynamics.cpp
     main.cpp
     policy.cpp
     review.cpp

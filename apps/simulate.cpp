@@ -363,6 +363,9 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "Record the simulated traces in a knowledge base (one algorithm)");
     cmd->add_option("--rules-out", o->rules_out,
                     "Write each algorithm's final learned rule file into DIR");
+    cmd->add_flag(
+        "--learn-dynamics", o->sim.learn_dynamics,
+        "The robot plans with dynamics it learns from its own traces instead of the declared ones");
     cmd->add_flag("--ignore-dynamics", o->sim.ignore_dynamics,
                   "The robot plans as if the context stayed as it is (the world still moves it)");
     cmd->add_option("--seeds", o->seeds, "Run N seeds from --seed on and print the medians")

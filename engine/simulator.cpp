@@ -3,8 +3,10 @@
 #include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
+#include "rules/learn_dynamics.hpp"
 
 #include <algorithm>
+#include <memory>
 
 namespace rapport::engine {
 
@@ -28,12 +30,18 @@ class Plan {
 public:
     Plan(const StateSpace& space, const Dynamics& dynamics)
         : space_(space)
-        , dynamics_(dynamics) {}
+        , dynamics_(&dynamics) {}
+
+    // Plans with other dynamics from the next re-plan on.
+    void use(const Dynamics& dynamics) {
+        dynamics_ = &dynamics;
+        order_.clear();
+    }
 
     void replan(const RuleBase& rules, double discount) {
         auto compiled = compile_rewards(space_, rules, Combine::most_specific);
         if (order_.empty() || !(compiled.valid == valid_).all()) {
-            mdp_ = build_phase_mdp(space_, compiled, &dynamics_);
+            mdp_ = build_phase_mdp(space_, compiled, dynamics_);
             order_ = *topological_order(mdp_); // the phase chain is acyclic
             valid_ = std::move(compiled.valid);
         } else {
@@ -67,7 +75,7 @@ public:
 
 private:
     const StateSpace& space_;
-    const Dynamics& dynamics_;
+    const Dynamics* dynamics_;
     Mdp mdp_;
     ValidMask valid_;
     std::vector<std::uint64_t> order_;
@@ -116,7 +124,10 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
     }();
     const Schema fixed_schema(without_dynamics, schema.activity_index());
     const Dynamics none(fixed_schema, RuleBase{});
-    Plan plan(space, options.ignore_dynamics ? none : world);
+    Plan plan(space, options.ignore_dynamics || options.learn_dynamics ? none : world);
+    DynamicsCounts observed(fixed_schema);
+    RuleBase learned_dynamics;
+    std::unique_ptr<Dynamics> learned;
     plan.replan(learner->rule_base(Learner::Order::any), options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
@@ -200,8 +211,18 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
             learner->consume(f);
         learner->take_contradictions();
         if (on_trace) on_trace(trace);
-        if (t % options.replan_every == 0)
+        if (options.learn_dynamics) observed.add(trace);
+        if (t % options.replan_every == 0) {
+            if (options.learn_dynamics) {
+                RuleBase now = observed.statements({});
+                if (!learned || !(now.statements == learned_dynamics.statements)) {
+                    learned_dynamics = std::move(now);
+                    learned = std::make_unique<Dynamics>(fixed_schema, learned_dynamics);
+                    plan.use(*learned);
+                }
+            }
             plan.replan(learner->rule_base(Learner::Order::any), options.discount);
+        }
         if (block.traces == options.block || t == options.traces) {
             block.block_end = t;
             result.blocks.push_back(block);

@@ -22,6 +22,9 @@ struct SimulationOptions {
     // The world moves the context as the domain declares; the robot plans with those dynamics
     // unless told to act on the current context alone.
     bool ignore_dynamics = false;
+    // Or with dynamics it learns from its own traces (rapport learn-dynamics), re-estimated at
+    // every re-plan.
+    bool learn_dynamics = false;
 };
 
 struct BlockFigures {

@@ -5,6 +5,7 @@ rapport_library(rapport_rules
     diagnostic.cpp
     domain.cpp
     generate.cpp
+    learn_dynamics.cpp
     learner.cpp
     rule_base.cpp
     suggest.cpp

@@ -2,6 +2,7 @@
 // example world, and incremental runs against rebuilds.
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
+#include "rules/learn_dynamics.hpp"
 #include "rules/learner.hpp"
 
 #include <doctest/doctest.h>
@@ -385,4 +386,37 @@ TEST_CASE("robust: a single wrong answer never changes what a hundred consistent
           std::vector<std::size_t>{0});     // still the pentagon alone
     CHECK(after.statements[1].value > 0.9); // still liked with one
     CHECK(after.statements[2].value < -0.9);
+}
+
+TEST_CASE("learned dynamics: counts after accepted actions, a minimum count and a prior") {
+    const Domain domain =
+        read_domain("feedback { yes = +1 no = -1 }\nactivity a {\n"
+                    "  context { noise: quiet | loud }\n  phase room: kitchen | lounge\n}\n");
+    const Schema schema(domain, 0);
+    DynamicsCounts counts(schema);
+    auto trace = [&](const char* action, const char* answer, const char* after) {
+        Trace t;
+        t.id = "t";
+        t.user = "u";
+        t.activity = "a";
+        Obsel env{ObselKind::env, "", "", "", "", {{"noise", "quiet"}}};
+        Obsel robot{ObselKind::robot, "", "", action, "", {}};
+        Obsel user{ObselKind::user, "", "", "", answer, {}};
+        t.obsels = {env, robot, user};
+        if (after) t.obsels.push_back({ObselKind::env, "", "", "", "", {{"noise", after}}});
+        return t;
+    };
+    for (int k = 0; k < 7; ++k)
+        counts.add(trace("kitchen", "yes", "loud"));
+    counts.add(trace("kitchen", "yes", nullptr)); // stayed quiet once
+    counts.add(trace("kitchen", "no", "loud"));   // refused: not carried out, not counted
+    for (int k = 0; k < 3; ++k)
+        counts.add(trace("lounge", "yes", "loud")); // too few to say
+    const RuleBase learned = counts.statements({});
+    // 7 loud and 1 quiet of 8, with a pseudo-count of 1 each: 8/10 and 2/10.
+    CHECK(grammar::print_rules(learned, domain) ==
+          "rules for a\n\nafter kitchen when noise = quiet: noise = quiet 0.2 | loud 0.8\n");
+    DynamicsOptions strict;
+    strict.min_count = 20;
+    CHECK(counts.statements(strict).statements.empty());
 }
