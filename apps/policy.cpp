@@ -96,12 +96,33 @@ int run_policy(const Inputs& in, const std::string& format) {
         std::vector<std::vector<std::size_t>> best;
         for (std::size_t i = 0; i < schema.size(); ++i)
             row.push_back(schema.attribute(i).values[s[i]]);
+        nlohmann::ordered_json after = nlohmann::ordered_json::object();
         for (const auto& pp : plan.phases) {
-            row.push_back(pp.best.empty() ? "-" : names(pp.best, activity, "|"));
+            std::string cell = pp.best.empty() ? "-" : names(pp.best, activity, "|");
+            // The expected context after the chosen action, where it changes it.
+            if (!pp.best.empty()) {
+                std::size_t k = 0;
+                while (pp.actions[k].action != pp.best.front()) ++k;
+                std::string changes;
+                for (std::size_t x = 0; x < schema.size(); ++x) {
+                    const Effect* e = pp.effects[k][x];
+                    if (!e) continue;
+                    std::string outcomes;
+                    for (const auto& [v, p] : e->outcomes) {
+                        outcomes += (outcomes.empty() ? "" : " ") + schema.attribute(x).values[v] + " " +
+                                    grammar::format_probability(p);
+                        after[activity.phases[pp.phase].name][schema.attribute(x).name][schema.attribute(x).values[v]] = p;
+                    }
+                    changes += (changes.empty() ? "" : "; ") + schema.attribute(x).name + ": " + outcomes;
+                }
+                if (!changes.empty()) cell += " [" + changes + "]";
+            }
+            row.push_back(std::move(cell));
             best.push_back(pp.best);
         }
         rows.push_back(std::move(row));
         auto item = policy_json(schema, s, best);
+        if (!after.empty()) item["context_after"] = after;
         json.push_back(std::move(item));
     });
     if (format == "json") {
