@@ -29,6 +29,10 @@ std::optional<RuleBase> load_rule_base(const std::vector<std::string>& paths, co
 
 bool is_domain_path(const std::string& path);
 
+// The activity named by --activity, or the domain's only one; UsageError otherwise, saying
+// `why` one is needed.
+std::size_t choose_activity(const Domain& domain, const std::string& name, const std::string& why);
+
 // Thrown by a command for a wrong command line that CLI11 cannot see (exit 2).
 struct UsageError : std::runtime_error {
     using std::runtime_error::runtime_error;

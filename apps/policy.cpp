@@ -102,18 +102,21 @@ int run_policy(const Inputs& in, const std::string& format) {
             // The expected context after the chosen action, where it changes it.
             if (!pp.best.empty()) {
                 std::size_t k = 0;
-                while (pp.actions[k].action != pp.best.front()) ++k;
+                while (pp.actions[k].action != pp.best.front())
+                    ++k;
                 std::string changes;
                 for (std::size_t x = 0; x < schema.size(); ++x) {
                     const Effect* e = pp.effects[k][x];
                     if (!e) continue;
                     std::string outcomes;
                     for (const auto& [v, p] : e->outcomes) {
-                        outcomes += (outcomes.empty() ? "" : " ") + schema.attribute(x).values[v] + " " +
-                                    grammar::format_probability(p);
-                        after[activity.phases[pp.phase].name][schema.attribute(x).name][schema.attribute(x).values[v]] = p;
+                        outcomes += (outcomes.empty() ? "" : " ") + schema.attribute(x).values[v] +
+                                    " " + grammar::format_probability(p);
+                        after[activity.phases[pp.phase].name][schema.attribute(x).name]
+                             [schema.attribute(x).values[v]] = p;
                     }
-                    changes += (changes.empty() ? "" : "; ") + schema.attribute(x).name + ": " + outcomes;
+                    changes +=
+                        (changes.empty() ? "" : "; ") + schema.attribute(x).name + ": " + outcomes;
                 }
                 if (!changes.empty()) cell += " [" + changes + "]";
             }
