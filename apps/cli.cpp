@@ -15,6 +15,15 @@ bool is_domain_path(const std::string& path) {
     return path.ends_with(".domain");
 }
 
+std::size_t choose_activity(const Domain& domain, const std::string& name, const std::string& why) {
+    if (!name.empty()) {
+        if (const auto a = domain.activity_index(name)) return *a;
+        throw UsageError("unknown activity '" + name + "'");
+    }
+    if (domain.activities.size() == 1) return 0;
+    throw UsageError(why + ": give --activity NAME");
+}
+
 std::optional<Domain> load_domain(const std::string& path, Diagnostics& diagnostics) {
     const auto file = grammar::load_source(path, diagnostics);
     if (!file) return std::nullopt;

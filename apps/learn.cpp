@@ -158,16 +158,7 @@ int run_learn(const Options& o) {
         old = *rules;
         old_text = file->text;
     } else {
-        std::optional<std::size_t> activity;
-        if (!o.activity.empty())
-            activity = domain->activity_index(o.activity);
-        else if (domain->activities.size() == 1)
-            activity = 0;
-        if (!activity)
-            throw UsageError(o.activity.empty()
-                                 ? "a new rule file needs its activity: give --activity NAME"
-                                 : "unknown activity '" + o.activity + "'");
-        old.activity = *activity;
+        old.activity = choose_activity(*domain, o.activity, "a new rule file needs its activity");
     }
     if (!o.activity.empty() && domain->activities[old.activity].name != o.activity)
         throw UsageError(o.rules + " holds rules for '" + domain->activities[old.activity].name +

@@ -25,16 +25,8 @@ int run_learn_dynamics(const Options& o) {
         print(diagnostics);
         return input_error;
     }
-    std::optional<std::size_t> activity;
-    if (!o.activity.empty())
-        activity = domain->activity_index(o.activity);
-    else if (domain->activities.size() == 1)
-        activity = 0;
-    if (!activity)
-        throw UsageError(o.activity.empty()
-                             ? "the domain has several activities: give --activity NAME"
-                             : "unknown activity '" + o.activity + "'");
-    const Schema schema(*domain, *activity);
+    const Schema schema(*domain,
+                        choose_activity(*domain, o.activity, "the domain has several activities"));
     kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_only);
     DynamicsCounts counts(schema);
     std::size_t traces = 0;
