@@ -266,10 +266,8 @@ int run_learn(const Options& o) {
         kb::Transaction t(kb.database());
         const auto registered =
             kb.register_rule_file(path.string(), activity_name, algorithm_name(algorithm));
-        if (o.rebuild) kb.forget_rule_file_state(registered.id);
         new_contradictions = kb.add_contradictions(registered.id, found);
-        kb.set_pending(registered.id, hash, last);
-        kb.set_resolutions_applied(registered.id, fingerprint);
+        kb.set_pending(registered.id, hash, last, algorithm_name(algorithm), fingerprint);
         t.commit();
         state = registered;
     }

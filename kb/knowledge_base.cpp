@@ -243,25 +243,31 @@ std::optional<RuleFileState> KnowledgeBase::rule_file(const std::string& path) {
 RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
                                                 const std::string& activity,
                                                 const std::string& algorithm) {
+    // A known file keeps its algorithm until a new state is made current (make_pending_current).
     db_.prepare("INSERT INTO rule_files (path, activity, algorithm) VALUES (?, ?, ?) ON CONFLICT "
-                "(path) DO UPDATE "
-                "SET activity = excluded.activity, algorithm = excluded.algorithm")
+                "(path) DO NOTHING")
         .bind_all(path, activity, algorithm)
         .run();
     return *rule_file(path);
 }
 
 void KnowledgeBase::set_pending(std::int64_t rule_file_id, const std::string& hash,
-                                std::int64_t through) {
-    db_.prepare("UPDATE rule_files SET pending_hash = ?, pending_through = ? WHERE id = ?")
-        .bind_all(hash, through, rule_file_id)
+                                std::int64_t through, const std::string& algorithm,
+                                const std::string& resolutions) {
+    db_.prepare(
+           "UPDATE rule_files SET pending_hash = ?, pending_through = ?, pending_algorithm = ?, "
+           "pending_resolutions = ? WHERE id = ?")
+        .bind_all(hash, through, algorithm, resolutions, rule_file_id)
         .run();
 }
 
 void KnowledgeBase::make_pending_current(std::int64_t rule_file_id) {
     db_.prepare(
            "UPDATE rule_files SET consumed_through = pending_through, content_hash = pending_hash, "
-           "pending_hash = NULL, pending_through = NULL WHERE id = ? AND pending_hash IS NOT NULL")
+           "algorithm = pending_algorithm, resolutions_applied = pending_resolutions, pending_hash "
+           "= NULL, "
+           "pending_through = NULL, pending_algorithm = NULL, pending_resolutions = NULL "
+           "WHERE id = ? AND pending_hash IS NOT NULL")
         .bind(1, rule_file_id)
         .run();
 }
@@ -274,17 +280,12 @@ void KnowledgeBase::resolve_pending(std::int64_t rule_file_id, const std::string
     if (s.text(0) == file_hash) {
         make_pending_current(rule_file_id);
     } else {
-        db_.prepare(
-               "UPDATE rule_files SET pending_hash = NULL, pending_through = NULL WHERE id = ?")
+        db_.prepare("UPDATE rule_files SET pending_hash = NULL, pending_through = NULL, "
+                    "pending_algorithm = NULL, "
+                    "pending_resolutions = NULL WHERE id = ?")
             .bind(1, rule_file_id)
             .run();
     }
-}
-
-void KnowledgeBase::forget_rule_file_state(std::int64_t rule_file_id) {
-    db_.prepare("UPDATE rule_files SET consumed_through = 0, content_hash = NULL WHERE id = ?")
-        .bind(1, rule_file_id)
-        .run();
 }
 
 std::size_t KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
@@ -432,13 +433,6 @@ std::string KnowledgeBase::resolutions_applied(std::int64_t rule_file_id) {
     auto s = db_.prepare("SELECT resolutions_applied FROM rule_files WHERE id = ?");
     s.bind(1, rule_file_id);
     return s.step() ? s.text(0) : std::string();
-}
-
-void KnowledgeBase::set_resolutions_applied(std::int64_t rule_file_id,
-                                            const std::string& fingerprint) {
-    db_.prepare("UPDATE rule_files SET resolutions_applied = ? WHERE id = ?")
-        .bind_all(fingerprint, rule_file_id)
-        .run();
 }
 
 std::vector<std::string> KnowledgeBase::suggestions() {

@@ -98,13 +98,13 @@ public:
     RuleFileState register_rule_file(const std::string& path, const std::string& activity,
                                      const std::string& algorithm);
     // Writing a rule file and its state without a transaction across both: first the new
-    // state is recorded as pending, then the file is replaced, then the state is made current.
-    void set_pending(std::int64_t rule_file_id, const std::string& hash, std::int64_t through);
+    // state (hash, consumption, algorithm, resolutions applied) is recorded as pending, leaving
+    // the current one as it is, then the file is replaced, then the state is made current.
+    void set_pending(std::int64_t rule_file_id, const std::string& hash, std::int64_t through,
+                     const std::string& algorithm, const std::string& resolutions);
     void make_pending_current(std::int64_t rule_file_id);
     // After a crash between the steps: the file that is there decides which state holds.
     void resolve_pending(std::int64_t rule_file_id, const std::string& file_hash);
-    void forget_rule_file_state(std::int64_t rule_file_id); // for --rebuild
-
     // Records the contradictions not recorded yet; returns how many were new.
     std::size_t add_contradictions(std::int64_t rule_file_id,
                                    const std::vector<NewContradiction>& found);
@@ -123,7 +123,6 @@ public:
     std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>>
     verdicts(std::int64_t rule_file_id);
     std::string resolutions_applied(std::int64_t rule_file_id);
-    void set_resolutions_applied(std::int64_t rule_file_id, const std::string& fingerprint);
     // What experts noted the domain lacks (missing-attribute resolutions).
     std::vector<std::string> suggestions();
 

@@ -89,6 +89,8 @@ constexpr std::array<const char*, 3> migrations = {
     // feedback when they change.
     R"sql(
     ALTER TABLE rule_files ADD COLUMN resolutions_applied TEXT NOT NULL DEFAULT '';
+    ALTER TABLE rule_files ADD COLUMN pending_algorithm TEXT;
+    ALTER TABLE rule_files ADD COLUMN pending_resolutions TEXT;
     PRAGMA user_version = 3;
     )sql",
 

@@ -1,5 +1,6 @@
 // SIGKILL during `rapport ingest`, at random moments: the knowledge base stays intact, each
 // trace is wholly present or absent, and running the ingest again completes the set.
+#include "grammar/file_io.hpp"
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "kb/trace_json.hpp"
@@ -75,5 +76,72 @@ TEST_CASE("ingest killed at random moments, 20 times") {
         CHECK(testing::run(ingest(f)) == 0);
     kb::KnowledgeBase kb(kb_path, kb::OpenMode::read_only);
     CHECK(kb.stats().traces == 4 * per_file_traces);
+    fs::remove_all(dir);
+}
+
+TEST_CASE("learn killed at random moments: the rule file is the old one or the new one, and the KB "
+          "agrees") {
+    const fs::path dir =
+        fs::temp_directory_path() / ("rapport-learn-crash-" + std::to_string(::getpid()));
+    fs::create_directories(dir);
+    const std::string domain_path = RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain";
+    const std::string users = RAPPORT_SOURCE_DIR "/examples/video_projection/users.rules";
+    const std::string kb_path = (dir / "kb.db").string();
+    REQUIRE(testing::run({RAPPORT_BINARY, "simulate", "--domain", domain_path, "--users", users,
+                          "--algorithm", "direct", "--traces", "600", "--noise", "0.1", "--kb",
+                          kb_path}) == 0);
+    // What each algorithm writes, learned on copies.
+    auto slurp = [](const fs::path& p) {
+        std::ifstream in(p, std::ios::binary);
+        return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    std::map<std::string, std::string> expected;
+    for (const char* algorithm : {"direct", "generalised"}) {
+        const fs::path copy = dir / (std::string(algorithm) + ".db");
+        fs::copy_file(kb_path, copy);
+        const fs::path rules = dir / (std::string(algorithm) + ".rules");
+        REQUIRE(testing::run({RAPPORT_BINARY, "learn", "--kb", copy.string(), "--domain",
+                              domain_path, "--rules", rules.string(), "--algorithm", algorithm}) ==
+                0);
+        expected[algorithm] = slurp(rules);
+    }
+    REQUIRE(expected["direct"] != expected["generalised"]);
+    const fs::path rules = dir / "learned.rules";
+    auto learn = [&](const char* algorithm) {
+        return std::vector<std::string>{RAPPORT_BINARY, "learn",     "--kb",     kb_path,
+                                        "--domain",     domain_path, "--rules",  rules.string(),
+                                        "--algorithm",  algorithm,   "--rebuild"};
+    };
+    REQUIRE(testing::run(learn("direct")) == 0);
+    const auto start = std::chrono::steady_clock::now();
+    REQUIRE(testing::run(learn("generalised")) == 0);
+    const auto duration = std::chrono::duration_cast<std::chrono::microseconds>(
+        std::chrono::steady_clock::now() - start);
+    std::mt19937_64 rng(7);
+    int killed = 0;
+    for (int round = 0; round < 12; ++round) {
+        const char* algorithm = round % 2 == 0 ? "direct" : "generalised";
+        const auto delay = std::chrono::microseconds(
+            std::uniform_int_distribution<long>(0, duration.count())(rng));
+        killed += testing::run_and_kill(learn(algorithm), delay) == 128 + SIGKILL;
+        const std::string now = slurp(rules);
+        CHECK((now == expected["direct"] || now == expected["generalised"]));
+        // The knowledge base names the file that is there: as its state, or as the pending one.
+        kb::KnowledgeBase kb(kb_path, kb::OpenMode::read_only);
+        const auto state = kb.rule_file(fs::weakly_canonical(rules).string());
+        REQUIRE(state);
+        const std::string hash = grammar::content_hash(now);
+        CHECK((state->content_hash == hash || state->pending_hash == hash));
+        auto check = kb.database().prepare("PRAGMA integrity_check");
+        REQUIRE(check.step());
+        CHECK(check.text(0) == "ok");
+    }
+    CHECK(killed >= 3);
+    // A learn after the last kill completes the state; an incremental learn then changes nothing.
+    REQUIRE(testing::run(learn("generalised")) == 0);
+    CHECK(slurp(rules) == expected["generalised"]);
+    REQUIRE(testing::run({RAPPORT_BINARY, "learn", "--kb", kb_path, "--domain", domain_path,
+                          "--rules", rules.string()}) == 0);
+    CHECK(slurp(rules) == expected["generalised"]);
     fs::remove_all(dir);
 }
