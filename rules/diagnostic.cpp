@@ -98,13 +98,6 @@ void Diagnostics::add_file(Severity severity, std::string file, std::string mess
     items_.push_back({severity, std::move(file), 0, 0, 0, std::move(message), "", 0});
 }
 
-void Diagnostics::append(const Diagnostics& other) {
-    for (const auto& d : other.items_) {
-        if (!admit(d.severity)) continue;
-        items_.push_back(d);
-    }
-}
-
 void Diagnostics::sort_since(std::size_t first) {
     if (first >= items_.size()) return;
     // The "too many errors" note stays last.

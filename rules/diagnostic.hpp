@@ -59,7 +59,6 @@ public:
     std::size_t error_count() const { return error_count_; }
     bool full() const { return error_count_ >= max_errors_; }
     const std::vector<Diagnostic>& items() const { return items_; }
-    void append(const Diagnostics& other);
     // Orders the diagnostics added since `first` by line and column (reading a file reports
     // syntax errors before the semantic ones; the user wants them in file order).
     void sort_since(std::size_t first);

@@ -41,6 +41,14 @@ std::string situation_key(const Situation& s) {
     return std::string(s.begin(), s.end());
 }
 
+Statement important(std::size_t action, std::vector<std::size_t> attributes) {
+    Statement s;
+    s.kind = StatementKind::important;
+    s.action = action;
+    s.attributes = std::move(attributes);
+    return s;
+}
+
 Statement reward(std::size_t action, Condition condition, double value) {
     Statement s;
     s.kind = StatementKind::reward;
@@ -190,13 +198,7 @@ public:
         base.activity = schema_.activity_index();
         for (std::size_t a = 0; a < actions_.size(); ++a) {
             const ActionState& st = actions_[a];
-            if (!st.important.empty()) {
-                Statement imp;
-                imp.kind = StatementKind::important;
-                imp.action = a;
-                imp.attributes = st.important;
-                base.statements.push_back(std::move(imp));
-            }
+            if (!st.important.empty()) base.statements.push_back(important(a, st.important));
             for (const auto& [key, cell] : st.cells.cells()) {
                 Condition c = Condition::any(schema_);
                 for (std::size_t k = 0; k < st.important.size(); ++k)
@@ -445,13 +447,7 @@ public:
             const auto& m = models_[a];
             if (m.yes + m.no == 0) continue;
             const Candidate& best = m.candidates[m.best];
-            if (!best.attributes.empty()) {
-                Statement imp;
-                imp.kind = StatementKind::important;
-                imp.action = a;
-                imp.attributes = best.attributes;
-                base.statements.push_back(std::move(imp));
-            }
+            if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
             const auto [alpha, beta] = prior(m);
             for (const auto& [key, counts] : best.cells) {
                 Condition c = Condition::any(schema_);
@@ -579,12 +575,10 @@ RuleBase true_important_attributes(const RuleBase& users, const Schema& schema) 
             if (!s.condition.is_any(schema, i)) tested[s.action][i] = true;
     }
     for (std::size_t a = 0; a < tested.size(); ++a) {
-        Statement imp;
-        imp.kind = StatementKind::important;
-        imp.action = a;
+        std::vector<std::size_t> attributes;
         for (std::size_t i = 0; i < schema.size(); ++i)
-            if (tested[a][i]) imp.attributes.push_back(i);
-        if (!imp.attributes.empty()) out.statements.push_back(std::move(imp));
+            if (tested[a][i]) attributes.push_back(i);
+        if (!attributes.empty()) out.statements.push_back(important(a, std::move(attributes)));
     }
     out.normalize(schema);
     return out;

@@ -9,6 +9,7 @@
 #include "engine/solver.hpp"
 #include "grammar/reader.hpp"
 #include "tests/support/random_models.hpp"
+#include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
 
@@ -21,21 +22,8 @@ using namespace rapport::engine;
 
 namespace {
 
-Domain read_domain(const std::string& text) {
-    Diagnostics d;
-    auto domain = grammar::read_domain({"t.domain", text}, d);
-    REQUIRE(domain);
-    return *domain;
-}
-
-RuleBase read_rules(const std::string& text, const Domain& domain) {
-    Diagnostics d;
-    auto rules = grammar::read_rules({"t.rules", text}, domain, d);
-    for (const auto& item : d.items())
-        MESSAGE(render(item));
-    REQUIRE(rules);
-    return *rules;
-}
+using testing::read_domain;
+using testing::read_rules;
 
 Mdp random_mdp(std::uint64_t states, std::size_t actions, std::size_t successors,
                std::mt19937_64& rng) {

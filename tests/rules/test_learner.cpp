@@ -4,6 +4,7 @@
 #include "grammar/reader.hpp"
 #include "rules/learn_dynamics.hpp"
 #include "rules/learner.hpp"
+#include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
 
@@ -15,24 +16,8 @@ using namespace rapport;
 
 namespace {
 
-Domain read_domain(const std::string& text) {
-    Diagnostics d;
-    auto domain = grammar::read_domain({"t.domain", text}, d);
-    for (const auto& item : d.items())
-        MESSAGE(render(item));
-    REQUIRE(domain);
-
-    return *domain;
-}
-
-RuleBase read_rules(const std::string& text, const Domain& domain) {
-    Diagnostics d;
-    auto rules = grammar::read_rules({"t.rules", text}, domain, d);
-    for (const auto& item : d.items())
-        MESSAGE(render(item));
-    REQUIRE(rules);
-    return *rules;
-}
+using testing::read_domain;
+using testing::read_rules;
 
 // A feedback reward written as "action a=v b=w ... => value".
 FeedbackReward fr(const Schema& schema, const std::string& action, std::vector<std::string> values,
