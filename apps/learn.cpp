@@ -258,6 +258,15 @@ int run_learn(const Options& o) {
         from_scratch ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
         learner->rule_base(), schema);
     const std::string text = grammar::print_rules(after, *domain);
+    std::vector<kb::EvidenceRecord> evidence;
+    for (const auto& e : learner->evidence()) {
+        const std::string& action = schema.activity().actions[e.action].name;
+        std::string rule = "reward " + action;
+        if (!(e.rule == Condition::any(schema)))
+            rule += " when " + grammar::print_condition(e.rule, schema);
+        evidence.push_back(
+            {{}, action, rule, static_cast<std::int64_t>(e.yes), static_cast<std::int64_t>(e.no)});
+    }
     const std::string hash = grammar::content_hash(text);
 
     // Record, replace, confirm: see KnowledgeBase::set_pending.
@@ -275,6 +284,7 @@ int run_learn(const Options& o) {
     {
         kb::Transaction t(kb.database());
         kb.make_pending_current(state->id);
+        kb.set_evidence(state->id, evidence);
         t.commit();
     }
 

@@ -27,11 +27,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-const std::vector<std::string> commands = {"help",          "list",   "show",
-                                           "next",          "traces", "keep-rule",
-                                           "keep-feedback", "split",  "missing-attribute",
-                                           "skip",          "undo",   "history",
-                                           "quit"};
+const std::vector<std::string> commands = {
+    "help",          "list",  "divided",           "show", "next", "traces",  "keep-rule",
+    "keep-feedback", "split", "missing-attribute", "skip", "undo", "history", "quit"};
 
 std::string default_reviewer() {
     if (const char* u = std::getenv("USER"); u && *u) return u;
@@ -86,6 +84,21 @@ std::string one_line(const kb::ContradictionRecord& c) {
            value + " in " + c.trace;
 }
 
+// A robust learner's file has no contradictions: its divided evidence is what to review.
+std::string one_line(const kb::EvidenceRecord& e) {
+    return e.rule + "  " + std::to_string(e.yes) + " yes, " + std::to_string(e.no) + " no";
+}
+
+nlohmann::ordered_json json_of(const kb::EvidenceRecord& e) {
+    nlohmann::ordered_json j;
+    j["rule_file"] = e.rule_file;
+    j["action"] = e.action;
+    j["rule"] = e.rule;
+    j["yes"] = e.yes;
+    j["no"] = e.no;
+    return j;
+}
+
 class Console {
 public:
     Console(kb::KnowledgeBase& kb, const Domain& domain, const RuleBase& rules,
@@ -120,6 +133,18 @@ public:
             std::printf("  %-28s %3zu open, oldest #%lld (%s)\n", action.c_str(), info.first,
                         static_cast<long long>(info.second->id), info.second->found_at.c_str());
         if (open > 0) std::printf("Type 'next' for the oldest, 'help' for the commands.\n");
+        const auto divided = kb_.divided_evidence(rule_file_);
+        if (!divided.empty())
+            std::printf("%zu learned rule%s with divided evidence; 'divided' lists them, the most "
+                        "divided first.\n",
+                        divided.size(), divided.size() == 1 ? "" : "s");
+    }
+
+    void list_divided() {
+        const auto divided = kb_.divided_evidence(rule_file_);
+        for (const auto& e : divided)
+            std::printf("%s\n", one_line(e).c_str());
+        if (divided.empty()) std::printf("no learned rule with divided evidence\n");
     }
 
     // Runs one command line; false to quit.
@@ -134,6 +159,8 @@ public:
         if (command == "quit" || command == "exit") return false;
         if (command == "help")
             help();
+        else if (command == "divided")
+            list_divided();
         else if (command == "list")
             list(rest);
         else if (command == "show")
@@ -201,6 +228,8 @@ private:
     void help() {
         std::printf(
             "list [ACTION]          the contradictions (of one action)\n"
+            "divided                the learned rules whose answers disagree, most divided "
+            "first\n"
             "show N, next           one contradiction, side by side; next: the oldest open one\n"
             "traces [N]             the traces behind both sides, obsel by obsel\n"
             "keep-rule [NOTE]       the feedback is noise: it no longer counts\n"
@@ -480,16 +509,31 @@ char** complete(const char* text, int, int) {
 
 struct Options {
     std::string kb, domain, rules, reviewer = default_reviewer(), format = "text", note;
-    bool list = false;
+    bool list = false, divided = false;
     std::int64_t resolve = 0;
     bool keep_rule = false, keep_feedback = false;
     std::string split, missing;
 };
 
 int run_review(const Options& o) {
-    kb::KnowledgeBase kb(o.kb, o.list ? kb::OpenMode::read_only : kb::OpenMode::read_write);
+    kb::KnowledgeBase kb(o.kb,
+                         o.list || o.divided ? kb::OpenMode::read_only : kb::OpenMode::read_write);
     std::string rule_file;
     if (!o.rules.empty()) rule_file = fs::weakly_canonical(fs::absolute(o.rules)).string();
+    if (o.divided) {
+        if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");
+        const auto divided = kb.divided_evidence(rule_file);
+        if (o.format == "json") {
+            nlohmann::ordered_json j = nlohmann::ordered_json::array();
+            for (const auto& e : divided)
+                j.push_back(json_of(e));
+            std::printf("%s\n", j.dump(2).c_str());
+        } else {
+            for (const auto& e : divided)
+                std::printf("%s\n", one_line(e).c_str());
+        }
+        return success;
+    }
     if (o.list) {
         if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");
         const auto list = kb.contradictions(rule_file);
@@ -575,7 +619,11 @@ void add_review(CLI::App& app, int& exit_code) {
     cmd->add_option("--reviewer", o->reviewer, "Who decides (recorded with each resolution)")
         ->capture_default_str();
     cmd->add_flag("--list", o->list, "List the contradictions (of --rules, else all) and exit");
-    cmd->add_option("--format", o->format, "With --list: text or json")->capture_default_str();
+    cmd->add_flag("--divided", o->divided,
+                  "List the learned rules (of --rules, else all) whose evidence is divided, the "
+                  "most divided first, and exit (robust learner)");
+    cmd->add_option("--format", o->format, "With --list or --divided: text or json")
+        ->capture_default_str();
     cmd->add_option("--resolve", o->resolve, "Resolve contradiction N and exit");
     cmd->add_flag("--keep-rule", o->keep_rule, "With --resolve: the feedback is noise");
     cmd->add_flag("--keep-feedback", o->keep_feedback,

@@ -272,6 +272,29 @@ void KnowledgeBase::make_pending_current(std::int64_t rule_file_id) {
         .run();
 }
 
+void KnowledgeBase::set_evidence(std::int64_t rule_file_id,
+                                 const std::vector<EvidenceRecord>& evidence) {
+    db_.prepare("DELETE FROM evidence WHERE rule_file_id = ?").bind(1, rule_file_id).run();
+    auto insert =
+        db_.prepare("INSERT INTO evidence (rule_file_id, action, rule, yes, no) VALUES (?, ?, ?, "
+                    "?, ?)");
+    for (const auto& e : evidence) {
+        insert.bind_all(rule_file_id, e.action, e.rule, e.yes, e.no).run();
+    }
+}
+
+std::vector<EvidenceRecord> KnowledgeBase::divided_evidence(const std::string& rule_file) {
+    auto s = db_.prepare(
+        "SELECT f.path, e.action, e.rule, e.yes, e.no FROM evidence e JOIN rule_files f ON "
+        "f.id = e.rule_file_id WHERE e.yes > 0 AND e.no > 0 AND (? = '' OR f.path = ?) ORDER BY "
+        "MIN(e.yes, e.no) * 1.0 / (e.yes + e.no) DESC, e.yes + e.no DESC, f.path, e.rule");
+    s.bind_all(rule_file, rule_file);
+    std::vector<EvidenceRecord> out;
+    while (s.step())
+        out.push_back({s.text(0), s.text(1), s.text(2), s.integer(3), s.integer(4)});
+    return out;
+}
+
 void KnowledgeBase::resolve_pending(std::int64_t rule_file_id, const std::string& file_hash) {
     auto s = db_.prepare(
         "SELECT pending_hash FROM rule_files WHERE id = ? AND pending_hash IS NOT NULL");

@@ -60,6 +60,12 @@ struct ContradictionRecord {
     std::vector<std::pair<std::string, std::string>> profile, context;
 };
 
+// The answers behind one learned reward rule.
+struct EvidenceRecord {
+    std::string rule_file, action, rule; // the rule as it reads in the rule file
+    std::int64_t yes = 0, no = 0;
+};
+
 enum class ResolveOutcome { resolved, already_resolved, no_such_contradiction };
 
 struct NewContradiction {
@@ -108,6 +114,12 @@ public:
     // Records the contradictions not recorded yet; returns how many were new.
     std::size_t add_contradictions(std::int64_t rule_file_id,
                                    const std::vector<NewContradiction>& found);
+
+    // Replaces the evidence recorded for a rule file.
+    void set_evidence(std::int64_t rule_file_id, const std::vector<EvidenceRecord>& evidence);
+    // The rules with both yes and no answers, the most divided first (the smaller share
+    // nearest a half, then the most answers); of one rule file when `rule_file` is not empty.
+    std::vector<EvidenceRecord> divided_evidence(const std::string& rule_file = {});
 
     // The contradictions, oldest first; of one rule file when `rule_file` is not empty.
     std::vector<ContradictionRecord> contradictions(const std::string& rule_file = {});

@@ -10,7 +10,7 @@ namespace {
 // Each step moves the schema from version i to i + 1 and ends by setting user_version (a
 // pragma takes no bound parameter, so the number is part of the step's text). Never edit a
 // released step: add one.
-constexpr std::array<const char*, 3> migrations = {
+constexpr std::array<const char*, 4> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -92,6 +92,17 @@ constexpr std::array<const char*, 3> migrations = {
     ALTER TABLE rule_files ADD COLUMN pending_algorithm TEXT;
     ALTER TABLE rule_files ADD COLUMN pending_resolutions TEXT;
     PRAGMA user_version = 3;
+    )sql",
+    // 4: the answers behind each reward rule of a robust learner's file, for review.
+    R"sql(
+    CREATE TABLE evidence (
+        rule_file_id INTEGER NOT NULL REFERENCES rule_files(id),
+        action TEXT NOT NULL,
+        rule TEXT NOT NULL,
+        yes INTEGER NOT NULL,
+        no INTEGER NOT NULL,
+        PRIMARY KEY (rule_file_id, rule));
+    PRAGMA user_version = 4;
     )sql",
 
 };

@@ -397,19 +397,25 @@ private:
 // ---------------------------------------------------------------------------------------
 // Rapport's own learner. It keeps evidence, not verdicts: for every action and every candidate
 // set of attributes (all sets of at most three), the yes and no counts of each combination of
-// their values. The set it believes matters is the one whose Beta(1, 1)-Bernoulli model
-// explains the counts best (the marginal likelihood), with a prior against large sets; its
-// rewards are 2p - 1, p the posterior chance of a yes in each combination seen. The counts do
-// not depend on the order of the feedback, so learning incrementally equals a rebuild, one
+// their values. Each set is weighed by how well a Beta-Bernoulli model per combination explains
+// the counts (the marginal likelihood), times a prior that is uniform over the sizes of sets
+// (so that many large sets do not outweigh few small ones) and that leans towards the sets
+// explaining the other actions of the same phase, as a phase's actions usually depend on the
+// same attributes. The heaviest set is the action's `important` statement, with a reward 2p - 1
+// per combination seen, p the posterior chance of a yes. Everything is a function of the counts,
+// which do not depend on the order of the feedback: learning incrementally equals a rebuild, one
 // wrong answer weighs as one answer, and the chosen set changes when the evidence does.
 
 class RobustLearner final : public Learner {
 public:
     static constexpr std::size_t max_set = 3;
-    // The prior of each cell is a Beta centred on the action's own rate of yes (empirical
-    // Bayes), with the weight of this many answers: cells of an action almost nobody likes cost
-    // little to tell apart, so the one combination that is liked can stand out.
-    static constexpr double prior_strength = 2;
+    // Each combination's prior is Beta(w/2, w/2), centred on an even chance with the weight of
+    // w answers: weak, so that one answer already tells (as in the paper's learners), yet every
+    // further answer counts. An action's own rate of yes would be a poor centre: the robot
+    // proposes what it expects to be liked, so the rates it sees are biased towards yes.
+    static constexpr double prior_weight = 0.1;
+    // The share of a set's prior that follows the posterior of the phase's other actions.
+    static constexpr double phase_share = 0.9;
 
     RobustLearner(const Schema& schema, const RuleBase&)
         : schema_(schema) {
@@ -430,11 +436,18 @@ public:
             };
             choose(0, 0);
         }
-        log_prior_per_attribute_ = -std::log(static_cast<double>(schema.size() + 1));
+        std::vector<double> of_size(max_set + 1, 0);
+        for (const auto& set : sets)
+            ++of_size[set.size()];
+        for (const auto& set : sets)
+            log_prior_.push_back(-std::log(of_size[set.size()]));
+        normalise_log(log_prior_);
         models_.resize(schema.activity().actions.size());
-        for (auto& m : models_)
+        for (auto& m : models_) {
+            m.log_evidence.assign(sets.size(), 0);
             for (const auto& set : sets)
                 m.candidates.push_back({set, {}});
+        }
     }
 
     void restore(const FeedbackReward& fr, const Verdict*) override { add(fr); }
@@ -443,25 +456,33 @@ public:
     RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();
+        const auto weights = set_weights();
         for (std::size_t a = 0; a < models_.size(); ++a) {
-            const auto& m = models_[a];
-            if (m.yes + m.no == 0) continue;
-            const Candidate& best = m.candidates[m.best];
+            const Model& m = models_[a];
+            if (m.answers == 0) continue;
+            const Candidate& best = heaviest(a, weights[a]);
             if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
-            const auto [alpha, beta] = prior(m);
-            for (const auto& [key, counts] : best.cells) {
-                Condition c = Condition::any(schema_);
-                for (std::size_t k = 0; k < best.attributes.size(); ++k)
-                    c.set_mask(best.attributes[k],
-                               ValueMask{1} << static_cast<std::uint8_t>(key[k]));
-                const double p = (alpha + counts.yes) / (alpha + beta + counts.yes + counts.no);
+            for (const auto& [key, n] : best.cells) {
+                const double p = (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
                 // Four decimals are all a reader needs; the evidence itself is kept exactly.
-                base.statements.push_back(
-                    reward(a, std::move(c), std::round((2 * p - 1) * 1e4) / 1e4));
+                base.statements.push_back(reward(a, cell_condition(best.attributes, key),
+                                                 std::round((2 * p - 1) * 1e4) / 1e4));
             }
         }
         if (order == Order::canonical) base.normalize(schema_);
         return base;
+    }
+
+    std::vector<Evidence> evidence() const override {
+        std::vector<Evidence> out;
+        const auto weights = set_weights();
+        for (std::size_t a = 0; a < models_.size(); ++a) {
+            if (models_[a].answers == 0) continue;
+            const Candidate& best = heaviest(a, weights[a]);
+            for (const auto& [key, n] : best.cells)
+                out.push_back({a, cell_condition(best.attributes, key), n.yes, n.no});
+        }
+        return out;
     }
 
 private:
@@ -470,54 +491,98 @@ private:
     };
     struct Candidate {
         std::vector<std::size_t> attributes;
-        std::unordered_map<std::string, Counts> cells;
+        std::unordered_map<std::uint32_t, Counts> cells;
     };
     struct Model {
         std::vector<Candidate> candidates;
-        std::size_t best = 0;
-        std::uint32_t yes = 0, no = 0;
+        std::vector<double> log_evidence; // the log marginal likelihood of each one's counts
+        std::uint64_t answers = 0;
     };
 
-    static std::pair<double, double> prior(const Model& m) {
-        const double rate = (m.yes + 1.0) / (m.yes + m.no + 2.0);
-        return {prior_strength * rate, prior_strength * (1 - rate)};
+    const Candidate& heaviest(std::size_t action, const std::vector<double>& weights) const {
+        return models_[action].candidates[static_cast<std::size_t>(
+            std::max_element(weights.begin(), weights.end()) - weights.begin())];
     }
 
-    static double log_beta(double a, double b) {
-        return std::lgamma(a) + std::lgamma(b) - std::lgamma(a + b);
+    static void normalise_log(std::vector<double>& v) {
+        const double top = *std::max_element(v.begin(), v.end());
+        double sum = 0;
+        for (double x : v)
+            sum += std::exp(x - top);
+        const double log_sum = top + std::log(sum);
+        for (double& x : v)
+            x -= log_sum;
+    }
+
+    // The log marginal likelihood of one combination's counts, against none.
+    static double log_evidence(Counts n) {
+        constexpr double half = prior_weight / 2;
+        return std::lgamma(half + n.yes) + std::lgamma(half + n.no) -
+               std::lgamma(prior_weight + n.yes + n.no) - 2 * std::lgamma(half) +
+               std::lgamma(prior_weight);
+    }
+
+    // A combination of values of `attributes`, as a number in mixed radix (the first attribute
+    // the lowest digit); below 64^3, as an attribute has at most 64 values.
+    std::uint32_t key_of(const std::vector<std::size_t>& attributes, const Situation& s) const {
+        std::uint32_t key = 0;
+        for (std::size_t k = attributes.size(); k-- > 0;)
+            key = key * static_cast<std::uint32_t>(schema_.cardinality(attributes[k])) +
+                  s[attributes[k]];
+        return key;
+    }
+
+    Condition cell_condition(const std::vector<std::size_t>& attributes, std::uint32_t key) const {
+        Condition c = Condition::any(schema_);
+        for (std::size_t x : attributes) {
+            const auto cardinality = static_cast<std::uint32_t>(schema_.cardinality(x));
+            c.set_mask(x, ValueMask{1} << (key % cardinality));
+            key /= cardinality;
+        }
+        return c;
     }
 
     void add(const FeedbackReward& fr) {
         Model& m = models_[fr.action];
+        ++m.answers;
         const bool yes = positive(fr.value);
-        (yes ? m.yes : m.no)++;
-        for (Candidate& c : m.candidates) {
-            std::string key(c.attributes.size(), '\0');
-            for (std::size_t k = 0; k < c.attributes.size(); ++k)
-                key[k] = static_cast<char>(fr.situation[c.attributes[k]]);
-            Counts& n = c.cells[key];
-            (yes ? n.yes : n.no)++;
-        }
-        // The marginal likelihood of each candidate's counts under the current prior, and the
-        // best candidate with its prior against large sets.
-        const auto [alpha, beta] = prior(m);
-        const double empty = log_beta(alpha, beta);
-        double best_score = -INFINITY;
         for (std::size_t i = 0; i < m.candidates.size(); ++i) {
-            const Candidate& c = m.candidates[i];
-            double score = log_prior_per_attribute_ * static_cast<double>(c.attributes.size());
-            for (const auto& [key, n] : c.cells)
-                score += log_beta(alpha + n.yes, beta + n.no) - empty;
-            if (score > best_score + 1e-9) {
-                best_score = score;
-                m.best = i;
+            Candidate& c = m.candidates[i];
+            Counts& n = c.cells[key_of(c.attributes, fr.situation)];
+            m.log_evidence[i] -= log_evidence(n);
+            (yes ? n.yes : n.no)++;
+            m.log_evidence[i] += log_evidence(n);
+        }
+    }
+
+    // Per action, the posterior weight of each candidate set (summing to 1): its evidence times
+    // a prior mixed from the size prior and the posterior of the phase's other actions.
+    std::vector<std::vector<double>> set_weights() const {
+        std::vector<std::vector<double>> weights(models_.size());
+        for (const Phase& phase : schema_.activity().phases) {
+            std::vector<double> joint(log_prior_);
+            for (std::size_t a : phase.actions)
+                for (std::size_t i = 0; i < joint.size(); ++i)
+                    joint[i] += models_[a].log_evidence[i];
+            for (std::size_t a : phase.actions) {
+                const auto& own = models_[a].log_evidence;
+                std::vector<double> others(joint.size());
+                for (std::size_t i = 0; i < joint.size(); ++i)
+                    others[i] = joint[i] - own[i];
+                normalise_log(others);
+                std::vector<double> w(joint.size());
+                for (std::size_t i = 0; i < w.size(); ++i)
+                    w[i] = own[i] + std::log((1 - phase_share) * std::exp(log_prior_[i]) +
+                                             phase_share * std::exp(others[i]));
+                weights[a] = std::move(w);
             }
         }
+        return weights;
     }
 
     const Schema& schema_;
     std::vector<Model> models_;
-    double log_prior_per_attribute_ = 0;
+    std::vector<double> log_prior_; // per candidate set, normalised
 };
 
 // Knows the users: +1 where a `like` rule matches, -1 elsewhere (the most specific decides).

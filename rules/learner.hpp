@@ -39,6 +39,13 @@ struct Verdict {
     std::size_t attribute = 0;
 };
 
+// The answers behind one learned reward rule (the robust learner's evidence).
+struct Evidence {
+    std::size_t action = 0;
+    Condition rule;
+    std::uint64_t yes = 0, no = 0;
+};
+
 class Learner {
 public:
     virtual ~Learner() = default;
@@ -53,6 +60,9 @@ public:
     // such as the simulator's compiler that does not depend on the order).
     enum class Order { canonical, any };
     virtual RuleBase rule_base(Order order = Order::canonical) const = 0;
+
+    // The yes and no answers behind each learned reward rule, for learners that keep them.
+    virtual std::vector<Evidence> evidence() const { return {}; }
 
     // The contradictions found since the last call.
     std::vector<Contradiction> take_contradictions() { return std::move(contradictions_); }

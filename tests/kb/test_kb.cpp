@@ -252,6 +252,30 @@ TEST_CASE("a version 1 knowledge base is upgraded in place, its content kept") {
     CHECK(state.consumed_through == 0);
 }
 
+TEST_CASE("evidence: replaced per rule file, the divided rules the most divided first") {
+    Scratch scratch;
+    kb::KnowledgeBase kb(scratch.file("kb.db"), kb::OpenMode::create);
+    const auto a = kb.register_rule_file("/x/a.rules", "watch", "robust");
+    const auto b = kb.register_rule_file("/x/b.rules", "watch", "robust");
+    kb.set_evidence(a.id, {{{}, "film", "reward film when age = adult", 9, 1},
+                           {{}, "film", "reward film when age = child", 0, 7},
+                           {{}, "film", "reward film when age = teenage", 4, 4}});
+    kb.set_evidence(b.id, {{{}, "film", "reward film", 2, 2}, {{}, "film", "reward film x", 3, 1}});
+    auto order = [&](const std::string& file) {
+        std::vector<std::string> rules;
+        for (const auto& e : kb.divided_evidence(file))
+            rules.push_back(e.rule_file + " " + e.rule);
+        return rules;
+    };
+    // Even splits first, the larger one before the smaller; one-sided rules are not divided.
+    CHECK(order("") == std::vector<std::string>{
+                           "/x/a.rules reward film when age = teenage", "/x/b.rules reward film",
+                           "/x/b.rules reward film x", "/x/a.rules reward film when age = adult"});
+    kb.set_evidence(a.id, {{{}, "film", "reward film when age = adult", 5, 5}});
+    CHECK(order("/x/a.rules") ==
+          std::vector<std::string>{"/x/a.rules reward film when age = adult"});
+}
+
 TEST_CASE("a read-only open of an old knowledge base asks for an upgrade; a newer one is refused") {
     Scratch scratch;
     const std::string path = scratch.file("v1.db");
