@@ -7,6 +7,7 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 
 option(RAPPORT_BUILD_TESTS "Build the test suite" ON)
+option(RAPPORT_BUILD_BENCH "Build the benchmarks (needs Google Benchmark)" ON)
 
 find_package(Boost 1.81 REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -34,6 +35,9 @@ add_subdirectory(grammar)
 add_subdirectory(kb)
 add_subdirectory(engine)
 add_subdirectory(apps)
+if(RAPPORT_BUILD_BENCH)
+    add_subdirectory(bench)
+endif()
 
 # Installation: the command, the libraries with their headers, and a CMake package so that
 # find_package(Rapport) gives Rapport::rules, Rapport::grammar, Rapport::kb, Rapport::engine.

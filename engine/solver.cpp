@@ -56,20 +56,49 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& m) {
     return order;
 }
 
-Solution solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount) {
+namespace {
+
+// One backward pass, states as `visit` gives them (successors before their states): V, Q and
+// the policy at once, so the pass is the only one over the transitions.
+template <typename ForEachState>
+Solution backward(const Mdp& m, double discount, ForEachState for_each_state) {
     Solution s;
     s.values = Values::Zero(static_cast<Index>(m.states));
-    for (auto it = order.rbegin(); it != order.rend(); ++it) {
-        const std::uint64_t st = *it;
-        if (m.first_choice[st] == m.first_choice[st + 1]) continue; // terminal: V = 0
+    s.q.resize(m.choices());
+    s.policy.assign(m.states, -1);
+    for_each_state([&](std::uint64_t st) {
         double best = -std::numeric_limits<double>::infinity();
-        for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c)
-            best = std::max(best, q_of(m, c, s.values, discount));
-        s.values[static_cast<Index>(st)] = best;
-    }
+        for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
+            s.q[c] = q_of(m, c, s.values, discount);
+            if (s.q[c] > best) {
+                best = s.q[c];
+                s.policy[st] = c;
+            }
+        }
+        if (s.policy[st] >= 0) s.values[static_cast<Index>(st)] = best; // terminal: V = 0
+    });
     s.sweeps = s.iterations = 1;
-    finish(m, s, discount);
     return s;
+}
+
+// Whether every transition leads to a state of higher index: then the reverse index order is
+// a topological one, with no order to compute (the phase MDP is built so).
+bool leads_upwards(const Mdp& m) {
+    const auto* outer = m.transitions.outerIndexPtr();
+    const auto* inner = m.transitions.innerIndexPtr();
+    for (std::uint64_t st = 0; st < m.states; ++st)
+        for (auto k = outer[m.first_choice[st]]; k < outer[m.first_choice[st + 1]]; ++k)
+            if (static_cast<std::uint64_t>(inner[k]) <= st) return false;
+    return true;
+}
+
+} // namespace
+
+Solution solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount) {
+    return backward(m, discount, [&](auto visit) {
+        for (auto it = order.rbegin(); it != order.rend(); ++it)
+            visit(*it);
+    });
 }
 
 Solution value_iteration(const Mdp& m, const SolverOptions& o) {
@@ -101,45 +130,64 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     return s;
 }
 
+// Modified policy iteration: each improvement is a full Bellman sweep (Gauss-Seidel, in place)
+// that also picks the greedy policy; it is followed by cheap evaluation sweeps of that policy
+// alone (one choice per state instead of all). It stops, as value iteration does, when a full
+// sweep changes no value by more than the tolerance, usually after far fewer full sweeps.
 Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
+    constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Solution s;
     s.values = Values::Zero(static_cast<Index>(m.states));
     std::vector<std::int64_t> policy(m.states, -1);
-    for (std::uint64_t st = 0; st < m.states; ++st)
-        if (m.first_choice[st] < m.first_choice[st + 1]) policy[st] = m.first_choice[st];
+    std::vector<std::pair<Index, double>> chosen; // the policy's transitions, state by state
+    std::vector<std::size_t> chosen_start;
+    std::vector<double> reward(m.states, 0);
     s.converged = false;
-    for (s.iterations = 0; s.iterations < o.max_iterations; ++s.iterations) {
-        // Evaluate the policy: Gauss-Seidel sweeps until the values settle.
-        for (std::size_t sweep = 0; sweep < o.max_iterations; ++sweep) {
-            double change = 0;
-            for (std::uint64_t st = 0; st < m.states; ++st) {
-                if (policy[st] < 0) continue;
-                const double v = q_of(m, policy[st], s.values, o.discount);
-                change = std::max(change, std::abs(v - s.values[static_cast<Index>(st)]));
-                s.values[static_cast<Index>(st)] = v;
-            }
-            ++s.sweeps;
-            s.residual = change;
-            if (change <= o.tolerance) break;
-        }
-        // Improve it, keeping the current choice unless another is strictly better.
-        bool stable = true;
+    for (s.iterations = 0; s.iterations < o.max_iterations;) {
+        double change = 0;
         for (std::uint64_t st = 0; st < m.states; ++st) {
-            if (policy[st] < 0) continue;
-            double best = q_of(m, policy[st], s.values, o.discount);
+            if (m.first_choice[st] == m.first_choice[st + 1]) continue; // terminal: V = 0
+            double best = -std::numeric_limits<double>::infinity();
             for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
                 const double q = q_of(m, c, s.values, o.discount);
-                if (q > best + o.tolerance) {
+                if (q > best) {
                     best = q;
                     policy[st] = c;
-                    stable = false;
                 }
             }
+            change = std::max(change, std::abs(best - s.values[static_cast<Index>(st)]));
+            s.values[static_cast<Index>(st)] = best;
         }
-        if (stable) {
+        ++s.iterations;
+        ++s.sweeps;
+        s.residual = change;
+        if (change <= o.tolerance) {
             s.converged = true;
-            ++s.iterations;
             break;
+        }
+        // The policy's rows, gathered in state order so that evaluation reads them in sequence.
+        chosen.clear();
+        chosen_start.assign(1, 0);
+        for (std::uint64_t st = 0; st < m.states; ++st) {
+            if (policy[st] >= 0) {
+                reward[st] = m.choice_reward[static_cast<std::size_t>(policy[st])];
+                for (Transitions::InnerIterator it(m.transitions, policy[st]); it; ++it)
+                    chosen.push_back({it.col(), it.value()});
+            }
+            chosen_start.push_back(chosen.size());
+        }
+        for (std::size_t sweep = 0; sweep < evaluation_sweeps; ++sweep) {
+            double moved = 0;
+            for (std::uint64_t st = 0; st < m.states; ++st) {
+                if (policy[st] < 0) continue;
+                double expected = 0;
+                for (std::size_t k = chosen_start[st]; k < chosen_start[st + 1]; ++k)
+                    expected += chosen[k].second * s.values[chosen[k].first];
+                const double v = reward[st] + o.discount * expected;
+                moved = std::max(moved, std::abs(v - s.values[static_cast<Index>(st)]));
+                s.values[static_cast<Index>(st)] = v;
+            }
+            if (moved <= o.tolerance) break;
         }
     }
     finish(m, s, o.discount);
@@ -147,6 +195,11 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
 }
 
 Solution solve(const Mdp& m, const SolverOptions& o) {
+    if (leads_upwards(m))
+        return backward(m, o.discount, [&](auto visit) {
+            for (std::uint64_t st = m.states; st-- > 0;)
+                visit(st);
+        });
     if (const auto order = topological_order(m)) return solve_backward(m, *order, o.discount);
     return value_iteration(m, o);
 }

@@ -1,0 +1,633 @@
+// Rapport's benchmarks: every hot path against a bound measured in the same run (issue 8).
+// Google Benchmark times each workload; the table at the end judges each target as a ratio, so
+// it holds on a shared, noisy machine. `--quick` runs smaller workloads (CI builds and runs
+// that, without judging). See docs/performance.md.
+#include "bench/workloads.hpp"
+#include "engine/compiler.hpp"
+#include "engine/mdp.hpp"
+#include "engine/planner.hpp"
+#include "engine/simulator.hpp"
+#include "engine/solver.hpp"
+#include "engine/state_space.hpp"
+#include "grammar/printer.hpp"
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "kb/sqlite.hpp"
+#include "kb/trace_json.hpp"
+#include "rules/learner.hpp"
+
+#include <benchmark/benchmark.h>
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <sstream>
+#include <string>
+#include <sys/wait.h>
+#include <unistd.h>
+
+namespace fs = std::filesystem;
+using namespace rapport;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+bool quick = false;
+std::string rapport_exe = RAPPORT_EXE;
+std::string source_dir = RAPPORT_SOURCE_DIR;
+fs::path scratch;
+
+// Figures measured by the benchmarks, for the table at the end.
+std::map<std::string, double> figure;
+
+// The bundled example: its domain and simulated users.
+struct Example {
+    Domain domain;
+    RuleBase users;
+    Example() {
+        Diagnostics diagnostics;
+        const std::string dir = source_dir + "/examples/video_projection/";
+        domain = *grammar::read_domain(*grammar::load_source(dir + "video.domain", diagnostics),
+                                       diagnostics);
+        users = *grammar::read_rules(*grammar::load_source(dir + "users.rules", diagnostics),
+                                     domain, diagnostics);
+    }
+};
+
+double seconds_since(Clock::time_point start) {
+    return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// The attribute sizes of a compile workload of about `states` states (4 phases of 5 actions).
+std::vector<std::size_t> cardinalities_for(std::uint64_t states) {
+    if (states >= 1'000'000) return {5, 5, 5, 5, 5, 5, 4, 4}; // 250,000 situations
+    if (states >= 100'000) return {5, 5, 5, 5, 5, 8};         // 25,000
+    return {5, 5, 5, 5, 4};                                   // 2,500
+}
+
+struct CompileWorkload {
+    Domain domain;
+    Schema schema;
+    RuleBase rules;
+    explicit CompileWorkload(std::uint64_t states)
+        : domain(bench::make_domain(cardinalities_for(states), 3, 4, 5))
+        , schema(domain, 0)
+        , rules(bench::make_rules(schema, 10'000, 4, 7)) {}
+};
+
+// ---- parse + lower, print -------------------------------------------------------------
+
+void parse_and_print(benchmark::State& state) {
+    const std::size_t n = quick ? 10'000 : 100'000;
+    const Domain domain = bench::make_domain(std::vector<std::size_t>(12, 6), 4, 2, 10);
+    const Schema schema(domain, 0);
+    const RuleBase rules = bench::make_rules(schema, n, 5, 11);
+    std::string text;
+    double print_s = 0, parse_s = 0;
+    for (auto _ : state) {
+        auto start = Clock::now();
+        text = grammar::print_rules(rules, domain);
+        print_s += seconds_since(start);
+        start = Clock::now();
+        Diagnostics diagnostics;
+        auto read = grammar::read_rules({"<bench>", text}, domain, diagnostics);
+        parse_s += seconds_since(start);
+        if (!read || read->statements.size() != n) state.SkipWithError("rules did not read back");
+        benchmark::DoNotOptimize(read);
+    }
+    const double mb =
+        static_cast<double>(text.size()) * static_cast<double>(state.iterations()) / 1e6;
+    figure["parse MB/s"] = mb / parse_s;
+    figure["print MB/s"] = mb / print_s;
+    state.counters["MB"] = static_cast<double>(text.size()) / 1e6;
+    state.counters["parse_MB/s"] = figure["parse MB/s"];
+    state.counters["print_MB/s"] = figure["print MB/s"];
+}
+
+// ---- compile ----------------------------------------------------------------------------
+
+void compile(benchmark::State& state) {
+    const auto states = static_cast<std::uint64_t>(state.range(0));
+    const CompileWorkload w(states);
+    const engine::StateSpace space(w.schema);
+    const std::size_t actions = w.schema.activity().actions.size();
+    double compile_s = 0, fill_s = 0;
+    for (auto _ : state) {
+        auto start = Clock::now();
+        auto compiled = engine::compile_rewards(space, w.rules, engine::Combine::most_specific);
+        compile_s += seconds_since(start);
+        benchmark::DoNotOptimize(compiled.rewards.data());
+        compiled = {};
+        // The bound: the same tables filled with a constant.
+        start = Clock::now();
+        engine::RewardTable rewards(static_cast<Eigen::Index>(space.states()),
+                                    static_cast<Eigen::Index>(actions));
+        rewards.setConstant(0.5f);
+        engine::ValidMask valid(static_cast<Eigen::Index>(space.states()),
+                                static_cast<Eigen::Index>(actions));
+        valid.setConstant(true);
+        fill_s += seconds_since(start);
+        benchmark::DoNotOptimize(rewards.data());
+        benchmark::DoNotOptimize(valid.data());
+    }
+    const std::string at = std::to_string(space.states());
+    figure["compile s @" + at] = compile_s / static_cast<double>(state.iterations());
+    figure["compile / fill @" + at] = compile_s / fill_s;
+    state.counters["states"] = static_cast<double>(space.states());
+    state.counters["x_fill"] = compile_s / fill_s;
+}
+
+// Peak memory of a compile, in a process of its own (its high-water mark is its own).
+long kilobytes(const char* field) {
+    std::ifstream status("/proc/self/status");
+    for (std::string line; std::getline(status, line);)
+        if (line.rfind(field, 0) == 0) return std::atol(line.c_str() + std::strlen(field));
+    return -1;
+}
+
+int compile_memory_child(std::uint64_t states) {
+    const CompileWorkload w(states);
+    const engine::StateSpace space(w.schema);
+    const long before = kilobytes("VmRSS:");
+    auto compiled = engine::compile_rewards(space, w.rules, engine::Combine::most_specific);
+    benchmark::DoNotOptimize(compiled.rewards.data());
+    const long peak = kilobytes("VmHWM:");
+    std::printf("%.4f\n", static_cast<double>(peak - before) * 1024.0 /
+                              static_cast<double>(engine::table_bytes(space)));
+    return 0;
+}
+
+void compile_memory(benchmark::State& state) {
+    const auto states = static_cast<std::uint64_t>(state.range(0));
+    double ratio = 0;
+    for (auto _ : state) {
+        const std::string command = "'" + fs::read_symlink("/proc/self/exe").string() +
+                                    "' --compile-memory-child " + std::to_string(states);
+        FILE* child = ::popen(command.c_str(), "r");
+        if (!child || std::fscanf(child, "%lf", &ratio) != 1) state.SkipWithError("child failed");
+        if (child) ::pclose(child);
+    }
+    figure["compile peak / table"] = ratio;
+    state.counters["peak_x_table"] = ratio;
+}
+
+// ---- solve ------------------------------------------------------------------------------
+
+void solve_acyclic(benchmark::State& state) {
+    const Example example;
+    const Schema schema(example.domain, example.users.activity);
+    const RuleBase rules = make_learner(Algorithm::omniscient, schema, example.users)->rule_base();
+    const engine::StateSpace space(schema);
+    const auto compiled = engine::compile_rewards(space, rules, engine::Combine::most_specific);
+    const engine::Mdp mdp = engine::build_phase_mdp(space, compiled);
+    const auto order = engine::topological_order(mdp);
+    std::size_t sweeps = 0;
+    for (auto _ : state) {
+        auto solution = engine::solve_backward(mdp, *order, 0.95);
+        sweeps = solution.sweeps;
+        benchmark::DoNotOptimize(solution.values.data());
+    }
+    figure["acyclic sweeps"] = static_cast<double>(sweeps);
+    state.counters["states"] = static_cast<double>(mdp.states);
+    state.counters["sweeps"] = static_cast<double>(sweeps);
+}
+
+// Bytes a value-iteration sweep reads in sequence: the transition rows (values, column indices,
+// row offsets), the rewards, the choice offsets.
+double sweep_bytes(const engine::Mdp& mdp) {
+    const auto nnz = static_cast<double>(mdp.transitions.nonZeros());
+    const auto choices = static_cast<double>(mdp.choices());
+    return nnz * (sizeof(double) + sizeof(std::int64_t)) +
+           choices * (sizeof(std::int64_t) + sizeof(double)) +
+           static_cast<double>(mdp.states) * sizeof(std::int64_t);
+}
+
+const engine::Mdp& cyclic_mdp() {
+    static const engine::Mdp mdp = bench::make_random_mdp(quick ? 10'000 : 100'000, 20, 5, 3);
+    return mdp;
+}
+
+void solve_cyclic_vi(benchmark::State& state) {
+    const engine::Mdp& mdp = cyclic_mdp();
+    engine::SolverOptions options;
+    options.tolerance = 1e-6;
+    double total = 0;
+    std::size_t sweeps = 0;
+    for (auto _ : state) {
+        const auto start = Clock::now();
+        auto solution = engine::value_iteration(mdp, options);
+        total += seconds_since(start);
+        sweeps = solution.sweeps;
+        benchmark::DoNotOptimize(solution.values.data());
+    }
+    const double per_solve = total / static_cast<double>(state.iterations());
+    figure["VI s"] = per_solve;
+    figure["VI sweep GB/s"] = sweep_bytes(mdp) * static_cast<double>(sweeps) / per_solve / 1e9;
+    state.counters["sweeps"] = static_cast<double>(sweeps);
+    state.counters["ms_per_sweep"] = per_solve / static_cast<double>(sweeps) * 1e3;
+    state.counters["GB/s"] = figure["VI sweep GB/s"];
+}
+
+void streaming_read(benchmark::State& state) {
+    const engine::Mdp& mdp = cyclic_mdp();
+    std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)), 1.0);
+    double total = 0;
+    for (auto _ : state) {
+        const auto start = Clock::now();
+        double sum = 0;
+        for (double x : data)
+            sum += x;
+        benchmark::DoNotOptimize(sum);
+        total += seconds_since(start);
+    }
+    figure["stream GB/s"] = static_cast<double>(data.size() * sizeof(double)) *
+                            static_cast<double>(state.iterations()) / total / 1e9;
+    state.counters["GB/s"] = figure["stream GB/s"];
+}
+
+void solve_cyclic_pi(benchmark::State& state) {
+    const engine::Mdp& mdp = cyclic_mdp();
+    engine::SolverOptions options;
+    options.tolerance = 1e-6;
+    double total = 0;
+    for (auto _ : state) {
+        const auto start = Clock::now();
+        auto solution = engine::policy_iteration(mdp, options);
+        total += seconds_since(start);
+        state.counters["iterations"] = static_cast<double>(solution.iterations);
+        benchmark::DoNotOptimize(solution.values.data());
+    }
+    figure["PI s"] = total / static_cast<double>(state.iterations());
+}
+
+// The bound for the large solve: a plain single-threaded CSR sweep in reverse state order
+// (every successor of a phase state has a higher index), as many sweeps as Rapport made, that
+// gives the values and the greedy policy (Rapport also keeps Q per choice).
+double plain_csr_sweeps(const engine::Mdp& mdp, std::size_t sweeps, double discount) {
+    std::vector<double> v(mdp.states, 0.0);
+    std::vector<std::int64_t> policy(mdp.states, -1);
+    const auto* outer = mdp.transitions.outerIndexPtr();
+    const auto* inner = mdp.transitions.innerIndexPtr();
+    const double* p = mdp.transitions.valuePtr();
+    for (std::size_t sweep = 0; sweep < sweeps; ++sweep)
+        for (std::uint64_t s = mdp.states; s-- > 0;) {
+            double best = 0;
+            bool any = false;
+            for (std::int64_t c = mdp.first_choice[s]; c < mdp.first_choice[s + 1]; ++c) {
+                double q = mdp.choice_reward[static_cast<std::size_t>(c)];
+                double future = 0;
+                for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                    future += p[k] * v[static_cast<std::size_t>(inner[k])];
+                q += discount * future;
+                if (!any || q > best) {
+                    best = q;
+                    policy[s] = c;
+                }
+                any = true;
+            }
+            v[s] = best;
+        }
+    benchmark::DoNotOptimize(policy.data());
+    return v[0];
+}
+
+void solve_large(benchmark::State& state) {
+    const auto states = static_cast<std::uint64_t>(state.range(0));
+    const CompileWorkload w(states);
+    const engine::StateSpace space(w.schema);
+    const engine::Mdp mdp = engine::build_phase_mdp(
+        space, engine::compile_rewards(space, w.rules, engine::Combine::most_specific));
+    engine::SolverOptions options;
+    double solve_s = 0, plain_s = 0;
+    for (auto _ : state) {
+        auto start = Clock::now();
+        auto solution = engine::solve(mdp, options);
+        solve_s += seconds_since(start);
+        start = Clock::now();
+        const double v0 = plain_csr_sweeps(mdp, solution.sweeps, options.discount);
+        plain_s += seconds_since(start);
+        if (std::abs(v0 - solution.values[0]) > 1e-6) state.SkipWithError("solutions differ");
+    }
+    const std::string at = std::to_string(mdp.states);
+    figure["solve s @" + at] = solve_s / static_cast<double>(state.iterations());
+    figure["solve / plain CSR @" + at] = solve_s / plain_s;
+    state.counters["states"] = static_cast<double>(mdp.states);
+    state.counters["x_plain"] = solve_s / plain_s;
+}
+
+// ---- learn ------------------------------------------------------------------------------
+
+void learn(benchmark::State& state) {
+    const std::size_t n = quick ? 100'000 : 1'000'000;
+    const Example example;
+    const Schema schema(example.domain, example.users.activity);
+    const engine::SimulatedUsers answers(schema, example.users);
+    std::mt19937_64 rng(5);
+    std::vector<FeedbackReward> feedback(n);
+    for (std::size_t k = 0; k < n; ++k) {
+        FeedbackReward& f = feedback[k];
+        f.activity = schema.activity_index();
+        f.situation.resize(schema.size());
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            f.situation[i] = static_cast<std::uint8_t>(rng() % schema.cardinality(i));
+        f.action = rng() % schema.activity().actions.size();
+        f.value = answers.likes(f.action, f.situation) ? 1 : -1;
+        f.id = static_cast<std::int64_t>(k + 1);
+    }
+    const std::size_t chunk = n / 10;
+    for (auto _ : state) {
+        auto learner = make_learner(Algorithm::generalised, schema, RuleBase{});
+        const auto start = Clock::now();
+        double first = 0, last = 0, before_last = 0;
+        for (std::size_t k = 0; k < n; ++k) {
+            learner->consume(feedback[k]);
+            learner->take_contradictions();
+            const std::size_t done = k + 1;
+            if (done == chunk) first = seconds_since(start);
+            if (done == n - chunk) before_last = seconds_since(start);
+            if (done == 10'000 || done == 100'000 || done == 1'000'000)
+                figure["learn s @" + std::to_string(done)] = seconds_since(start);
+        }
+        last = seconds_since(start) - before_last;
+        figure["learn s"] = seconds_since(start);
+        figure["learn last / first"] = last / first;
+        benchmark::DoNotOptimize(learner->rule_base());
+    }
+    state.counters["feedback"] = static_cast<double>(n);
+    state.counters["last_x_first"] = figure["learn last / first"];
+}
+
+// ---- ingest -----------------------------------------------------------------------------
+
+// Simulated traces of the example world as JSON Lines (the direct learner proposes many
+// actions, so the traces are long).
+std::string write_traces(std::size_t traces, std::size_t& obsels) {
+    const Example example;
+    const Schema schema(example.domain, example.users.activity);
+    engine::SimulationOptions options;
+    options.traces = traces;
+    options.replan_every = 1000;
+    options.noise = 0.1;
+    const fs::path path = scratch / "traces.jsonl";
+    std::ofstream out(path);
+    obsels = 0;
+    engine::simulate(schema, example.users, Algorithm::direct, options, [&](const Trace& trace) {
+        obsels += trace.obsels.size();
+        out << kb::to_json_line(trace) << '\n';
+    });
+    return path.string();
+}
+
+void ingest(benchmark::State& state) {
+    const std::size_t traces = quick ? 10'000 : 100'000;
+    std::size_t obsels = 0;
+    const std::string jsonl = write_traces(traces, obsels);
+    const std::string domain = source_dir + "/examples/video_projection/video.domain";
+    double ingest_s = 0, bare_s = 0;
+    for (auto _ : state) {
+        const fs::path kb_path = scratch / "ingest.db";
+        fs::remove(kb_path);
+        fs::remove(kb_path.string() + "-wal");
+        fs::remove(kb_path.string() + "-shm");
+        const std::string command = "'" + rapport_exe + "' ingest --kb '" + kb_path.string() +
+                                    "' --domain '" + domain + "' '" + jsonl + "' > /dev/null";
+        auto start = Clock::now();
+        if (std::system(command.c_str()) != 0) state.SkipWithError("rapport ingest failed");
+        ingest_s += seconds_since(start);
+
+        // The bound: the same rows through prepared inserts, in one transaction, into a fresh
+        // knowledge base of the same schema.
+        const fs::path bare_path = scratch / "bare.db";
+        fs::remove(bare_path);
+        fs::remove(bare_path.string() + "-wal");
+        fs::remove(bare_path.string() + "-shm");
+        std::vector<std::pair<std::string, Trace>> parsed;
+        {
+            std::ifstream in(jsonl);
+            for (std::string line; std::getline(in, line);)
+                parsed.emplace_back(line, std::get<Trace>(kb::parse_trace_line(line)));
+        }
+        start = Clock::now();
+        {
+            kb::KnowledgeBase kb(bare_path.string(), kb::OpenMode::create);
+            kb::Database& db = kb.database();
+            kb::Transaction t(db);
+            auto user = db.prepare("INSERT INTO users (name) VALUES (?) ON CONFLICT (name) DO "
+                                   "UPDATE SET name = name RETURNING id");
+            auto profile =
+                db.prepare("INSERT INTO profiles (user_id, attributes) VALUES (?, ?) ON CONFLICT "
+                           "(user_id, attributes) DO UPDATE SET attributes = attributes "
+                           "RETURNING id");
+            auto trace = db.prepare("INSERT INTO traces (name, user_id, profile_id, activity, "
+                                    "content) VALUES (?, ?, ?, ?, ?)");
+            auto obsel = db.prepare("INSERT INTO obsels (trace_id, seq, kind, action, feedback, "
+                                    "attrs) VALUES (?, ?, ?, ?, ?, ?)");
+            auto reward = db.prepare(
+                "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, "
+                "value, situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
+            for (const auto& [line, tr] : parsed) {
+                std::string profile_text;
+                for (const auto& [k, v] : tr.profile)
+                    profile_text += k + "=" + v + " ";
+                user.bind_all(tr.user);
+                user.step();
+                const std::int64_t user_id = user.integer(0);
+                user.reset();
+                profile.bind_all(user_id, profile_text);
+                profile.step();
+                const std::int64_t profile_id = profile.integer(0);
+                profile.reset();
+                trace.bind_all(tr.id, user_id, profile_id, tr.activity, line).run();
+                const std::int64_t trace_id = db.last_insert_id();
+                std::int64_t seq = 0;
+                for (const auto& o : tr.obsels) {
+                    std::string attrs;
+                    for (const auto& [k, v] : o.attrs)
+                        attrs += k + "=" + v + " ";
+                    const char* kind = o.kind == ObselKind::env     ? "env"
+                                       : o.kind == ObselKind::robot ? "robot"
+                                                                    : "user";
+                    obsel.bind_all(trace_id, seq, kind, o.action, o.feedback, attrs).run();
+                    if (o.kind == ObselKind::user)
+                        reward
+                            .bind_all(trace_id, seq, tr.activity, o.action, o.feedback, 1.0,
+                                      profile_text + attrs)
+                            .run();
+                    ++seq;
+                }
+            }
+            t.commit();
+        }
+        bare_s += seconds_since(start);
+    }
+    const double runs = static_cast<double>(state.iterations());
+    figure["ingest obsels/s"] = static_cast<double>(obsels) * runs / ingest_s;
+    figure["ingest / bare"] = bare_s / ingest_s;
+    state.counters["obsels"] = static_cast<double>(obsels);
+    state.counters["obsels/s"] = figure["ingest obsels/s"];
+    state.counters["of_bare"] = figure["ingest / bare"];
+}
+
+// ---- policy query -----------------------------------------------------------------------
+
+void policy_query(benchmark::State& state) {
+    // 12 attributes of 10 values: 10^12 situations, 3 phases of 8 actions.
+    const Domain domain = bench::make_domain(std::vector<std::size_t>(12, 10), 4, 3, 8);
+    const Schema schema(domain, 0);
+    const RuleBase rules = bench::make_rules(schema, 1'000, 4, 13);
+    std::mt19937_64 rng(17);
+    for (auto _ : state) {
+        Situation s(schema.size());
+        for (auto& v : s)
+            v = static_cast<std::uint8_t>(rng() % 10);
+        auto plan = engine::plan_situation(schema, rules, s, engine::Combine::most_specific, 0.95);
+        benchmark::DoNotOptimize(plan.phases.data());
+    }
+    figure["policy query ms"] = 0; // set from the run's time below
+}
+
+// ---- simulate ---------------------------------------------------------------------------
+
+void simulate_readme(benchmark::State& state) {
+    const std::string examples = source_dir + "/examples/video_projection/";
+    const std::string command = "'" + rapport_exe + "' simulate --domain '" + examples +
+                                "video.domain' --users '" + examples +
+                                "users.rules' > /dev/null 2>&1";
+    for (auto _ : state)
+        if (std::system(command.c_str()) != 0) state.SkipWithError("rapport simulate failed");
+}
+
+// Collects each run's time per iteration, for the table.
+class Collector : public benchmark::ConsoleReporter {
+public:
+    void ReportRuns(const std::vector<Run>& runs) override {
+        for (const auto& run : runs)
+            seconds[run.benchmark_name()] =
+                run.GetAdjustedRealTime() / benchmark::GetTimeUnitMultiplier(run.time_unit);
+        ConsoleReporter::ReportRuns(runs);
+    }
+    std::map<std::string, double> seconds;
+};
+
+void judge(const Collector& collector) {
+    const std::uint64_t big = quick ? 100'001 : 1'000'001;
+    auto time_of = [&](const std::string& prefix) {
+        for (const auto& [name, s] : collector.seconds)
+            if (name.rfind(prefix, 0) == 0) return s;
+        return 0.0;
+    };
+    figure["policy query ms"] = time_of("policy_query") * 1e3;
+    figure["acyclic solve ms"] = time_of("solve_acyclic") * 1e3;
+    figure["simulate s"] = time_of("simulate_readme");
+    const std::string at = std::to_string(big);
+    struct Row {
+        std::string path, measured, target;
+        bool met;
+    };
+    auto fmt = [](const char* format, double x) {
+        char buffer[64];
+        std::snprintf(buffer, sizeof buffer, format, x);
+        return std::string(buffer);
+    };
+    const double vi_share = figure["VI sweep GB/s"] / figure["stream GB/s"];
+    const std::vector<Row> rows = {
+        {"parse + lower", fmt("%.1f MB/s", figure["parse MB/s"]), ">= 20 MB/s",
+         figure["parse MB/s"] >= 20},
+        {"print", fmt("%.1f MB/s", figure["print MB/s"]), ">= 50 MB/s", figure["print MB/s"] >= 50},
+        {"compile", fmt("%.2fx fill", figure["compile / fill @" + at]), "<= 3x fill",
+         figure["compile / fill @" + at] <= 3},
+        {"compile memory", fmt("%.2fx table", figure["compile peak / table"]), "<= 1.5x table",
+         figure["compile peak / table"] <= 1.5},
+        {"solve, acyclic",
+         fmt("%.3f ms", figure["acyclic solve ms"]) + fmt(", %.0f sweep", figure["acyclic sweeps"]),
+         "1 sweep, <= 1 ms", figure["acyclic sweeps"] == 1 && figure["acyclic solve ms"] <= 1},
+        {"solve, cyclic VI", fmt("%.0f%% of streaming", 100 * vi_share), ">= 30%", vi_share >= 0.3},
+        {"solve, cyclic PI", fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]), ">= 5x",
+         figure["VI s"] / figure["PI s"] >= 5},
+        {"solve, large", fmt("%.2fx plain CSR", figure["solve / plain CSR @" + at]), "<= 1.5x",
+         figure["solve / plain CSR @" + at] <= 1.5},
+        {"learn",
+         fmt("%.2f s", figure["learn s"]) + fmt(", last/first %.2f", figure["learn last / first"]),
+         "<= 10 s, <= 1.5", figure["learn s"] <= 10 && figure["learn last / first"] <= 1.5},
+        {"ingest",
+         fmt("%.0f obsels/s", figure["ingest obsels/s"]) +
+             fmt(", %.0f%% of bare", 100 * figure["ingest / bare"]),
+         ">= 200k/s, >= 50%",
+         figure["ingest obsels/s"] >= 200'000 && figure["ingest / bare"] >= 0.5},
+        {"policy query", fmt("%.2f ms", figure["policy query ms"]), "<= 10 ms",
+         figure["policy query ms"] <= 10},
+        {"simulate", fmt("%.2f s", figure["simulate s"]), "<= 2 s", figure["simulate s"] <= 2},
+    };
+    std::printf("\n%-18s %-36s %-20s %s\n", "path", "measured", "target", "");
+    for (const auto& r : rows)
+        std::printf("%-18s %-36s %-20s %s\n", r.path.c_str(), r.measured.c_str(), r.target.c_str(),
+                    r.met ? "met" : "MISSED");
+    std::printf("\ngrowth (seconds)\n");
+    for (const char* what : {"compile s @", "solve s @", "learn s @"})
+        for (const auto& [name, value] : figure)
+            if (name.rfind(what, 0) == 0) std::printf("  %-24s %.4f\n", name.c_str(), value);
+    if (quick) std::printf("\n(--quick: smaller workloads; the targets are for the full run)\n");
+}
+
+} // namespace
+
+int main(int argc, char** argv) {
+    if (argc == 3 && std::strcmp(argv[1], "--compile-memory-child") == 0)
+        return compile_memory_child(std::strtoull(argv[2], nullptr, 10));
+    std::vector<char*> args;
+    for (int i = 0; i < argc; ++i) {
+        if (std::strcmp(argv[i], "--quick") == 0)
+            quick = true;
+        else
+            args.push_back(argv[i]);
+    }
+    int count = static_cast<int>(args.size());
+    benchmark::Initialize(&count, args.data());
+    scratch = fs::temp_directory_path() / ("rapport-bench-" + std::to_string(::getpid()));
+    fs::create_directories(scratch);
+
+    using benchmark::RegisterBenchmark;
+    const std::int64_t big = quick ? 100'000 : 1'000'000;
+    RegisterBenchmark("parse_and_print", parse_and_print)
+        ->Iterations(quick ? 1 : 3)
+        ->Unit(benchmark::kMillisecond);
+    for (std::int64_t n = 10'000; n <= big; n *= 10)
+        RegisterBenchmark("compile", compile)->Arg(n)->Iterations(3)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("compile_memory", compile_memory)
+        ->Arg(big)
+        ->Iterations(1)
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("solve_acyclic", solve_acyclic)->Unit(benchmark::kMicrosecond);
+    RegisterBenchmark("solve_cyclic_vi", solve_cyclic_vi)
+        ->Iterations(1)
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("streaming_read", streaming_read)
+        ->Iterations(10)
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("solve_cyclic_pi", solve_cyclic_pi)
+        ->Iterations(1)
+        ->Unit(benchmark::kMillisecond);
+    for (std::int64_t n = 10'000; n <= big; n *= 10)
+        RegisterBenchmark("solve_large", solve_large)
+            ->Arg(n)
+            ->Iterations(3)
+            ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("learn", learn)->Iterations(1)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("ingest", ingest)->Iterations(1)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("policy_query", policy_query)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("simulate_readme", simulate_readme)
+        ->Iterations(quick ? 1 : 3)
+        ->Unit(benchmark::kMillisecond);
+
+    Collector collector;
+    benchmark::RunSpecifiedBenchmarks(&collector);
+    benchmark::Shutdown();
+    judge(collector);
+    fs::remove_all(scratch);
+    return 0;
+}
