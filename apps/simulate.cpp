@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <malloc.h>
 #include <memory>
 
 namespace rapport::cli {
@@ -194,6 +195,11 @@ std::string important_report(const RuleBase& learned, const RuleBase& truth, con
 }
 
 int run_simulate(const Options& o) {
+    // The robot re-plans after every trace, building and freeing a rule base and its tables
+    // each time; by default glibc gives the freed top of the heap back to the kernel at once and
+    // faults it in again on the next trace (the README job took 4.5 s instead of 0.8 s).
+    ::mallopt(M_TRIM_THRESHOLD, 256 << 20);
+    ::mallopt(M_MMAP_THRESHOLD, 32 << 20); // and the tables from the heap, not fresh mappings
     Diagnostics diagnostics;
     const auto domain = load_domain(o.domain, diagnostics);
     const auto users = domain ? load_rules(o.users, *domain, diagnostics) : std::nullopt;

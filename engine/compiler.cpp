@@ -22,24 +22,30 @@ public:
         at_.resize(n);
     }
 
+    // Calls visit(first, count) for each run of consecutive situation indices the condition
+    // covers: the attributes after the last one it restricts vary fastest, so a condition that
+    // leaves them free covers whole runs, which callers fill in a tight loop.
     template <typename Visit>
-    void operator()(const Condition& c, Visit visit) {
+    void runs(const Condition& c, Visit visit) {
         const std::size_t n = schema_.size();
+        std::size_t free_from = n; // attributes [free_from, n) allow every value
+        while (free_from > 0 && c.is_any(schema_, free_from - 1))
+            --free_from;
+        const std::uint64_t run = n == 0           ? 1
+                                  : free_from == 0 ? stride_[0] * schema_.cardinality(0)
+                                                   : stride_[free_from - 1];
         std::uint64_t index = 0;
-        bool single = true;
-        for (std::size_t i = 0; i < n; ++i) {
+        for (std::size_t i = 0; i < free_from; ++i) {
             allowed_[i].clear();
             for (ValueMask m = c.mask(i); m != 0; m &= m - 1)
                 allowed_[i].push_back(static_cast<std::uint8_t>(std::countr_zero(m)));
             if (allowed_[i].empty()) return;
-            single = single && allowed_[i].size() == 1;
             index += allowed_[i][0] * stride_[i];
             at_[i] = 0;
         }
-        visit(index);
-        if (single) return; // a learner's rule for one situation: nothing more to walk
+        visit(index, run);
         while (true) {
-            std::size_t i = n;
+            std::size_t i = free_from;
             while (i-- > 0) {
                 index -= allowed_[i][at_[i]] * stride_[i];
                 if (++at_[i] < allowed_[i].size()) {
@@ -50,8 +56,16 @@ public:
                 index += allowed_[i][0] * stride_[i];
             }
             if (i == static_cast<std::size_t>(-1)) return;
-            visit(index);
+            visit(index, run);
         }
+    }
+
+    template <typename Visit>
+    void operator()(const Condition& c, Visit visit) {
+        runs(c, [&](std::uint64_t first, std::uint64_t count) {
+            for (std::uint64_t sit = first; sit < first + count; ++sit)
+                visit(sit);
+        });
     }
 
 private:
@@ -90,8 +104,10 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
     };
     std::vector<std::vector<Rule>> rewards(activity.actions.size());
     Walker walk(space);
+    bool any_forbid = false;
     for (const auto& s : rules.statements) {
         if (s.kind == StatementKind::forbid) {
+            any_forbid = true;
             const std::size_t p = activity.actions[s.action].phase;
             walk(s.condition, [&](std::uint64_t sit) {
                 out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
@@ -124,11 +140,14 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
         sum.assign(space.situations(), 0.0);
         count.assign(space.situations(), 0);
         for (const Rule& r : rewards[a]) {
-            walk(r.statement->condition, [&](std::uint64_t sit) {
-                if (decided_at[sit] < r.coverage) return;
-                decided_at[sit] = r.coverage;
-                sum[sit] += r.statement->value;
-                ++count[sit];
+            const double value = r.statement->value;
+            walk.runs(r.statement->condition, [&](std::uint64_t first, std::uint64_t n) {
+                for (std::uint64_t sit = first; sit < first + n; ++sit) {
+                    if (decided_at[sit] < r.coverage) continue;
+                    decided_at[sit] = r.coverage;
+                    sum[sit] += value;
+                    ++count[sit];
+                }
             });
         }
         for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
@@ -136,8 +155,9 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
                 out.rewards(static_cast<Eigen::Index>(space.state(sit, p)), column) =
                     static_cast<float>(sum[sit] / count[sit]);
     }
-    // Forbidden actions carry no reward, so the table reads the same whatever the mask.
-    out.rewards = out.valid.select(out.rewards, 0.0f);
+    // Forbidden actions carry no reward, so the table reads the same whatever the mask. (Rewards
+    // are only written in their action's own phase, so without forbid rules none is invalid.)
+    if (any_forbid) out.rewards = out.valid.select(out.rewards, 0.0f);
     return out;
 }
 

@@ -142,6 +142,7 @@ public:
     RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();
+        base.statements.reserve(rules_.size());
         // The rules still in force: those the verdicts dropped are in no index any more.
         for (const auto& per_action : exact_)
             for (const auto& [key, i] : per_action)
