@@ -61,6 +61,11 @@ write_basic_package_version_file(${PROJECT_BINARY_DIR}/RapportConfigVersion.cmak
 install(FILES ${PROJECT_BINARY_DIR}/RapportConfig.cmake ${PROJECT_BINARY_DIR}/RapportConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
 
+option(RAPPORT_FUZZ "Build the libFuzzer targets (clang, the fuzz preset)" OFF)
+if(RAPPORT_FUZZ)
+    add_subdirectory(tests/fuzz)
+endif()
+
 if(RAPPORT_BUILD_TESTS)
 
     enable_testing()

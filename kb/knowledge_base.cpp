@@ -161,19 +161,21 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
     return t;
 }
 
-constexpr const char* trace_columns = "SELECT t.id, t.name, u.name, t.activity, p.attributes FROM "
-                                      "traces t JOIN users u ON u.id = t.user_id "
-                                      "JOIN profiles p ON p.id = t.profile_id ";
+// A macro, so that each query is one string literal (kb::Sql).
+#define RAPPORT_TRACE_COLUMNS                                                                      \
+    "SELECT t.id, t.name, u.name, t.activity, p.attributes FROM "                                  \
+    "traces t JOIN users u ON u.id = t.user_id "                                                   \
+    "JOIN profiles p ON p.id = t.profile_id "
 } // namespace
 
 void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visit) {
-    auto s = db_.prepare(std::string(trace_columns) + "ORDER BY t.id");
+    auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "ORDER BY t.id");
     while (s.step())
         visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4)));
 }
 
 std::optional<Trace> KnowledgeBase::trace(const std::string& id) {
-    auto s = db_.prepare(std::string(trace_columns) + "WHERE t.name = ?");
+    auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "WHERE t.name = ?");
     s.bind(1, id);
     if (!s.step()) return std::nullopt;
     return trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4));
@@ -329,7 +331,7 @@ std::size_t KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
 
 Stats KnowledgeBase::stats() {
     Stats st;
-    auto count = [&](const char* sql) {
+    auto count = [&](Sql sql) {
         auto s = db_.prepare(sql);
         s.step();
         return s.integer(0);
@@ -357,15 +359,15 @@ Stats KnowledgeBase::stats() {
 namespace rapport::kb {
 
 namespace {
-constexpr const char* contradiction_columns =
-    "SELECT c.id, f.path, f.activity, c.action, c.rule, c.support, c.found_at, c.status, "
-    "coalesce(c.resolution, ''), "
-    "coalesce(c.argument, ''), coalesce(c.reviewer, ''), coalesce(c.resolved_at, ''), "
-    "coalesce(c.note, ''), "
-    "r.id, t.name, r.feedback, r.value, r.situation, p.attributes FROM contradictions c "
-    "JOIN rule_files f ON f.id = c.rule_file_id JOIN feedback_rewards r ON r.id = "
-    "c.feedback_reward_id "
-    "JOIN traces t ON t.id = r.trace_id JOIN profiles p ON p.id = t.profile_id ";
+#define RAPPORT_CONTRADICTION_COLUMNS                                                              \
+    "SELECT c.id, f.path, f.activity, c.action, c.rule, c.support, c.found_at, c.status, "         \
+    "coalesce(c.resolution, ''), "                                                                 \
+    "coalesce(c.argument, ''), coalesce(c.reviewer, ''), coalesce(c.resolved_at, ''), "            \
+    "coalesce(c.note, ''), "                                                                       \
+    "r.id, t.name, r.feedback, r.value, r.situation, p.attributes FROM contradictions c "          \
+    "JOIN rule_files f ON f.id = c.rule_file_id JOIN feedback_rewards r ON r.id = "                \
+    "c.feedback_reward_id "                                                                        \
+    "JOIN traces t ON t.id = r.trace_id JOIN profiles p ON p.id = t.profile_id "
 
 ContradictionRecord record_of(Statement& s) {
     ContradictionRecord c;
@@ -398,8 +400,7 @@ ContradictionRecord record_of(Statement& s) {
 } // namespace
 
 std::vector<ContradictionRecord> KnowledgeBase::contradictions(const std::string& rule_file) {
-    auto s = db_.prepare(std::string(contradiction_columns) +
-                         "WHERE ? = '' OR f.path = ? ORDER BY c.id");
+    auto s = db_.prepare(RAPPORT_CONTRADICTION_COLUMNS "WHERE ? = '' OR f.path = ? ORDER BY c.id");
     s.bind_all(rule_file, rule_file);
     std::vector<ContradictionRecord> out;
     while (s.step())
@@ -408,7 +409,7 @@ std::vector<ContradictionRecord> KnowledgeBase::contradictions(const std::string
 }
 
 std::optional<ContradictionRecord> KnowledgeBase::contradiction(std::int64_t id) {
-    auto s = db_.prepare(std::string(contradiction_columns) + "WHERE c.id = ?");
+    auto s = db_.prepare(RAPPORT_CONTRADICTION_COLUMNS "WHERE c.id = ?");
     s.bind(1, id);
     if (!s.step()) return std::nullopt;
     return record_of(s);

@@ -10,7 +10,7 @@ namespace {
 // Each step moves the schema from version i to i + 1 and ends by setting user_version (a
 // pragma takes no bound parameter, so the number is part of the step's text). Never edit a
 // released step: add one.
-constexpr std::array<const char*, 4> migrations = {
+constexpr std::array<Sql, 4> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.

@@ -64,8 +64,9 @@ std::string uri_escape(const std::string& path) {
 
 } // namespace
 
-Statement::Statement(sqlite3* db, std::string_view sql)
+Statement::Statement(sqlite3* db, Sql text)
     : db_(db) {
+    const std::string_view sql = text.text();
     const int rc =
         sqlite3_prepare_v2(db, sql.data(), static_cast<int>(sql.size()), &stmt_, nullptr);
     if (rc != SQLITE_OK)
@@ -194,7 +195,8 @@ Database::~Database() {
     sqlite3_close(db_);
 }
 
-void Database::exec(std::string_view sql) {
+void Database::exec(Sql text) {
+    const std::string_view sql = text.text();
     char* error = nullptr;
     const int rc = sqlite3_exec(db_, std::string(sql).c_str(), nullptr, nullptr, &error);
     sqlite3_free(error); // sqlite3_errmsg() below says the same

@@ -25,9 +25,22 @@ private:
     int code_;
 };
 
+// SQL text that is a constant of the program: it can only be made from a string literal (or
+// another constant expression), so no SQL is ever built from data; values go in as bound
+// parameters.
+class Sql {
+public:
+    consteval Sql(const char* text)
+        : text_(text) {}
+    std::string_view text() const { return text_; }
+
+private:
+    const char* text_;
+};
+
 class Statement {
 public:
-    Statement(sqlite3* db, std::string_view sql);
+    Statement(sqlite3* db, Sql sql);
     ~Statement();
     Statement(Statement&& o) noexcept
         : db_(o.db_)
@@ -85,9 +98,9 @@ public:
     Database& operator=(const Database&) = delete;
 
     const std::string& path() const { return path_; }
-    Statement prepare(std::string_view sql) { return Statement(db_, sql); }
+    Statement prepare(Sql sql) { return Statement(db_, sql); }
     // Runs one or more statements without parameters (schema changes, pragmas).
-    void exec(std::string_view sql);
+    void exec(Sql sql);
     std::int64_t last_insert_id() const;
     bool read_only() const { return read_only_; }
 

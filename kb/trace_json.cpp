@@ -55,8 +55,8 @@ std::string string_of(const json& value, const std::string& field) {
 
 void only_keys(const json& object, std::initializer_list<const char*> keys,
                const std::string& field) {
-    for (const auto& [key, value] : object.items()) {
-        (void)value;
+    for (const auto& item : object.items()) {
+        const std::string& key = item.key();
         if (std::none_of(keys.begin(), keys.end(), [&](const char* k) { return key == k; }))
             bad(field.empty() ? key : field + "." + key, "unknown field");
     }

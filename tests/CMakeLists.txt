@@ -14,6 +14,7 @@ add_subdirectory(grammar)
 add_subdirectory(kb)
 add_subdirectory(engine)
 add_subdirectory(cli)
+add_subdirectory(fuzz)
 
 add_test(NAME install_and_consume
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}

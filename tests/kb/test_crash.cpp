@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <random>
 
 using namespace rapport;
 namespace fs = std::filesystem;
@@ -143,5 +144,87 @@ TEST_CASE("learn killed at random moments: the rule file is the old one or the n
     REQUIRE(testing::run({RAPPORT_BINARY, "learn", "--kb", kb_path, "--domain", domain_path,
                           "--rules", rules.string()}) == 0);
     CHECK(slurp(rules) == expected["generalised"]);
+    fs::remove_all(dir);
+}
+
+TEST_CASE("batch compile killed at random moments: a half-written table is never up to date") {
+    const fs::path dir =
+        fs::temp_directory_path() / ("rapport-compile-crash-" + std::to_string(::getpid()));
+    fs::create_directories(dir / "households");
+    const std::string domain = RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain";
+    auto write = [&](const std::string& name, const std::string& text) {
+        std::ofstream(dir / "households" / name) << "rules for video_projection\n" << text;
+    };
+    auto slurp = [](const fs::path& p) {
+        std::ifstream in(p, std::ios::binary);
+        return std::string(std::istreambuf_iterator<char>(in), {});
+    };
+    const char* outputs[] = {"rewards.npy", "states.csv",  "actions.csv",
+                             "policy.csv",  "policy.json", "manifest.json"};
+    // Every output of every household, as a clean compile makes it.
+    auto snapshot = [&](const fs::path& out) {
+        std::map<std::string, std::string> files;
+        for (const auto& household : fs::directory_iterator(out))
+            if (household.is_directory())
+                for (const char* name : outputs)
+                    files[household.path().filename().string() + "/" + name] =
+                        slurp(household.path() / name);
+        return files;
+    };
+    auto compile = [&](const fs::path& out) {
+        return std::vector<std::string>{RAPPORT_BINARY, "compile",
+                                        "--domain",     domain,
+                                        "--each",       (dir / "households").string(),
+                                        "-o",           out.string(),
+                                        "-j",           "2"};
+    };
+    // Two versions of eight households, each compiled cleanly once.
+    auto version = [&](int v) {
+        for (int h = 0; h < 8; ++h)
+            write("h" + std::to_string(h) + ".rules",
+                  "reward propose_drama when gender = female => 0." + std::to_string(v) +
+                      std::to_string(h) + "\nreward set_volume_high => -0." + std::to_string(v) +
+                      "\n");
+    };
+    std::map<int, std::map<std::string, std::string>> expected;
+    for (int v : {1, 2}) {
+        version(v);
+        const fs::path out = dir / ("clean" + std::to_string(v));
+        REQUIRE(testing::run(compile(out)) == 0);
+        expected[v] = snapshot(out);
+    }
+    const fs::path out = dir / "out";
+    version(1);
+    REQUIRE(testing::run(compile(out)) == 0);
+    const auto start = std::chrono::steady_clock::now();
+    version(2);
+    REQUIRE(testing::run(compile(dir / "timing")) == 0);
+    const auto duration = std::chrono::duration_cast<std::chrono::microseconds>(
+        std::chrono::steady_clock::now() - start);
+    std::mt19937_64 rng(11);
+    int killed = 0;
+    for (int round = 0; round < 12; ++round) {
+        const int v = round % 2 == 0 ? 2 : 1;
+        version(v);
+        const auto delay = std::chrono::microseconds(
+            std::uniform_int_distribution<long>(0, duration.count())(rng));
+        killed += testing::run_and_kill(compile(out), delay) == 128 + SIGKILL;
+        // A household with a manifest has the outputs of one clean compile, all of them.
+        for (const auto& household : fs::directory_iterator(out)) {
+            const std::string name = household.path().filename().string();
+            const fs::path manifest = household.path() / "manifest.json";
+            if (!fs::exists(manifest)) continue; // not up to date: the next compile redoes it
+            const int made = slurp(manifest) == expected[1][name + "/manifest.json"] ? 1 : 2;
+            INFO("round ", round, ", ", name);
+            CHECK(slurp(manifest) == expected[made][name + "/manifest.json"]);
+            for (const char* file : outputs)
+                CHECK(slurp(household.path() / file) == expected[made][name + "/" + file]);
+        }
+    }
+    CHECK(killed >= 3);
+    // A compile after the last kill brings every household up to date.
+    version(2);
+    REQUIRE(testing::run(compile(out)) == 0);
+    CHECK(snapshot(out) == expected[2]);
     fs::remove_all(dir);
 }
