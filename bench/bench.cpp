@@ -97,7 +97,10 @@ void parse_and_print(benchmark::State& state) {
         Diagnostics diagnostics;
         auto read = grammar::read_rules({"<bench>", text}, domain, diagnostics);
         parse_s += seconds_since(start);
-        if (!read || read->statements.size() != n) state.SkipWithError("rules did not read back");
+        if (!read || read->statements.size() != n) {
+            state.SkipWithError("rules did not read back");
+            return;
+        }
         benchmark::DoNotOptimize(read);
     }
     const double mb =

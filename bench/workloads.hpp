@@ -8,6 +8,7 @@
 #include "rules/rule_base.hpp"
 
 #include <random>
+#include <set>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -56,7 +57,9 @@ inline RuleBase make_rules(const Schema& schema, std::size_t n, std::size_t max_
     RuleBase rules;
     rules.activity = schema.activity_index();
     const std::size_t actions = schema.activity().actions.size();
-    for (std::size_t r = 0; r < n; ++r) {
+    // A rule file may not repeat a rule (same action and condition), so repeats are drawn again.
+    std::set<std::pair<std::size_t, std::vector<ValueMask>>> seen;
+    while (rules.statements.size() < n) {
         Statement s;
         s.kind = StatementKind::reward;
         s.action = uniform(0, actions - 1);
@@ -70,6 +73,10 @@ inline RuleBase make_rules(const Schema& schema, std::size_t n, std::size_t max_
             s.condition.set_mask(attribute, mask);
         }
         s.value = static_cast<double>(uniform(0, 200)) / 100.0 - 1.0;
+        std::vector<ValueMask> masks(schema.size());
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            masks[i] = s.condition.mask(i);
+        if (!seen.emplace(s.action, std::move(masks)).second) continue;
         rules.statements.push_back(std::move(s));
     }
     return rules;

@@ -51,18 +51,17 @@ std::size_t Condition::coverage() const {
 
 namespace {
 // Orders two masks of one attribute: the full one first, then by values ascending.
+// As lists of values: below the lowest bit where they differ both list the same values; the
+// one with that bit lists the smaller value next and sorts first, unless the other lists
+// nothing more (a prefix sorts first).
 int compare_masks(ValueMask a, ValueMask b, ValueMask full) {
     if (a == b) return 0;
     if (a == full) return -1;
     if (b == full) return 1;
-    while (a != 0 && b != 0) {
-        const int va = std::countr_zero(a);
-        const int vb = std::countr_zero(b);
-        if (va != vb) return va < vb ? -1 : 1;
-        a &= a - 1;
-        b &= b - 1;
-    }
-    return a == 0 ? -1 : 1; // a prefix of the other sorts first
+    const int d = std::countr_zero(a ^ b);
+    const bool a_has = ((a >> d) & 1) != 0;
+    const bool other_ends = ((a_has ? b : a) >> d) == 0;
+    return a_has != other_ends ? -1 : 1;
 }
 } // namespace
 

@@ -40,6 +40,8 @@ Schema::Schema(const Domain& domain, std::size_t activity)
         attributes_.push_back(&a);
     for (const auto& a : domain.activities[activity].context)
         attributes_.push_back(&a);
+    for (const Attribute* a : attributes_)
+        cardinalities_.push_back(a->values.size());
 }
 
 std::optional<std::size_t> Schema::find(std::string_view name) const {

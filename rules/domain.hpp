@@ -90,7 +90,7 @@ public:
     std::size_t profile_size() const { return domain_->profile.size(); }
     bool is_profile(std::size_t attribute) const { return attribute < profile_size(); }
     const Attribute& attribute(std::size_t i) const { return *attributes_[i]; }
-    std::size_t cardinality(std::size_t i) const { return attributes_[i]->values.size(); }
+    std::size_t cardinality(std::size_t i) const { return cardinalities_[i]; }
     std::optional<std::size_t> find(std::string_view name) const;
     // Number of situations (profile × context combinations), saturating at SIZE_MAX.
     std::size_t situation_count() const;
@@ -99,6 +99,7 @@ private:
     const Domain* domain_;
     std::size_t activity_;
     std::vector<const Attribute*> attributes_;
+    std::vector<std::size_t> cardinalities_; // kept at hand: the compiler and sorts ask often
 };
 
 } // namespace rapport

@@ -7,6 +7,8 @@
 
 #include <doctest/doctest.h>
 
+#include <bit>
+
 using namespace rapport;
 
 namespace {
@@ -136,4 +138,37 @@ TEST_CASE("did you mean") {
     CHECK(closest_name("propose_films", {"propose_film", "propose_episode"}) == "propose_film");
     CHECK(closest_name("zzz", {"child", "teenage", "adult"}).empty());
     CHECK(did_you_mean("gendr", {"age", "gender"}) == "; did you mean 'gender'?");
+}
+
+TEST_CASE("canonical order of conditions: `*` first, then value lists compared as lists") {
+    for (std::size_t n = 1; n <= 7; ++n) {
+        std::string text = "feedback { yes = +1 }\nactivity a {\n  context { x:";
+        for (std::size_t v = 0; v < n; ++v)
+            text += std::string(v ? " |" : "") + " v" + std::to_string(v);
+        text += " }\n  phase p: go\n}\n";
+        Diagnostics d;
+        const auto domain = grammar::read_domain({"one.domain", text}, d);
+        REQUIRE(domain);
+        const Schema schema(*domain, 0);
+        const ValueMask full = full_mask(n);
+        auto values = [](ValueMask m) {
+            std::vector<int> out;
+            for (; m != 0; m &= m - 1)
+                out.push_back(std::countr_zero(m));
+            return out;
+        };
+        for (ValueMask a = 1; a <= full; ++a)
+            for (ValueMask b = 1; b <= full; ++b) {
+                Condition x = Condition::any(schema), y = Condition::any(schema);
+                x.set_mask(0, a);
+                y.set_mask(0, b);
+                const int expected = a == b                  ? 0
+                                     : a == full             ? -1
+                                     : b == full             ? 1
+                                     : values(a) < values(b) ? -1
+                                                             : 1;
+                INFO(n, " values: ", a, " against ", b);
+                CHECK(Condition::compare(schema, x, y) == expected);
+            }
+    }
 }
