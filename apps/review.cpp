@@ -520,34 +520,22 @@ int run_review(const Options& o) {
                          o.list || o.divided ? kb::OpenMode::read_only : kb::OpenMode::read_write);
     std::string rule_file;
     if (!o.rules.empty()) rule_file = fs::weakly_canonical(fs::absolute(o.rules)).string();
-    if (o.divided) {
+    // --list and --divided: records as a JSON array or one line each.
+    auto print_all = [&](const auto& records) {
         if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");
-        const auto divided = kb.divided_evidence(rule_file);
         if (o.format == "json") {
             nlohmann::ordered_json j = nlohmann::ordered_json::array();
-            for (const auto& e : divided)
-                j.push_back(json_of(e));
+            for (const auto& r : records)
+                j.push_back(json_of(r));
             std::printf("%s\n", j.dump(2).c_str());
         } else {
-            for (const auto& e : divided)
-                std::printf("%s\n", one_line(e).c_str());
+            for (const auto& r : records)
+                std::printf("%s\n", one_line(r).c_str());
         }
         return success;
-    }
-    if (o.list) {
-        if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");
-        const auto list = kb.contradictions(rule_file);
-        if (o.format == "json") {
-            nlohmann::ordered_json j = nlohmann::ordered_json::array();
-            for (const auto& c : list)
-                j.push_back(json_of(c));
-            std::printf("%s\n", j.dump(2).c_str());
-        } else {
-            for (const auto& c : list)
-                std::printf("%s\n", one_line(c).c_str());
-        }
-        return success;
-    }
+    };
+    if (o.divided) return print_all(kb.divided_evidence(rule_file));
+    if (o.list) return print_all(kb.contradictions(rule_file));
     if (o.resolve != 0) {
         const int chosen = o.keep_rule + o.keep_feedback + !o.split.empty() + !o.missing.empty();
         if (chosen != 1)

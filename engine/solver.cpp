@@ -18,20 +18,25 @@ inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
     return m.choice_reward[static_cast<std::size_t>(c)] + discount * expected;
 }
 
+// Q of a state's choices and its greedy choice, from V; returns the best Q (-inf if none).
+double back_up(const Mdp& m, std::uint64_t st, Solution& s, double discount) {
+    double best = -std::numeric_limits<double>::infinity();
+    for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
+        s.q[c] = q_of(m, c, s.values, discount);
+        if (s.q[c] > best) {
+            best = s.q[c];
+            s.policy[st] = c;
+        }
+    }
+    return best;
+}
+
 // Fills Q and the greedy policy from V.
 void finish(const Mdp& m, Solution& s, double discount) {
     s.q.resize(m.choices());
     s.policy.assign(m.states, -1);
-    for (std::uint64_t st = 0; st < m.states; ++st) {
-        double best = -std::numeric_limits<double>::infinity();
-        for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
-            s.q[c] = q_of(m, c, s.values, discount);
-            if (s.q[c] > best) {
-                best = s.q[c];
-                s.policy[st] = c;
-            }
-        }
-    }
+    for (std::uint64_t st = 0; st < m.states; ++st)
+        back_up(m, st, s, discount);
 }
 
 } // namespace
@@ -67,14 +72,7 @@ Solution backward(const Mdp& m, double discount, ForEachState for_each_state) {
     s.q.resize(m.choices());
     s.policy.assign(m.states, -1);
     for_each_state([&](std::uint64_t st) {
-        double best = -std::numeric_limits<double>::infinity();
-        for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
-            s.q[c] = q_of(m, c, s.values, discount);
-            if (s.q[c] > best) {
-                best = s.q[c];
-                s.policy[st] = c;
-            }
-        }
+        const double best = back_up(m, st, s, discount);
         if (s.policy[st] >= 0) s.values[static_cast<Index>(st)] = best; // terminal: V = 0
     });
     s.sweeps = s.iterations = 1;

@@ -59,8 +59,8 @@ const x3::rule<value_list_class, std::vector<ast::Identifier>> value_list = "an 
 const auto test_def = identifier > test_values;
 const auto single_value_def = x3::repeat(1)[identifier];
 const auto value_list_def = identifier % ',';
-const auto test_values_def =
-    (comparison > single_value) | ((kw("in") >> x3::attr(ast::TestOp::in)) > '{' > value_list > '}');
+const auto test_values_def = (comparison > single_value) |
+                             ((kw("in") >> x3::attr(ast::TestOp::in)) > '{' > value_list > '}');
 const auto condition_def = test % kw("and");
 const auto when = kw("when") > condition;
 BOOST_SPIRIT_DEFINE(test, test_values, condition, single_value, value_list)

@@ -359,10 +359,9 @@ TEST_CASE("robust: a single wrong answer never changes what a hundred consistent
         learner->consume(fr(schema, "draw",
                             {pentagon[k % 2], colour[(k / 2) % 2], star[(k / 4) % 2]},
                             k % 2 == 0 ? +1 : -1));
-    CHECK(
-        grammar::print_rules(learner->rule_base(), domain) ==
-        "rules for show\n\nimportant draw: pentagon\n\n"
-        "reward draw when pentagon = yes => +0.998\nreward draw when pentagon = no => -0.998\n");
+    CHECK(grammar::print_rules(learner->rule_base(), domain) ==
+          "rules for show\n\nimportant draw: pentagon\n\n"
+          "reward draw when pentagon = yes => +0.998\nreward draw when pentagon = no => -0.998\n");
     learner->consume(fr(schema, "draw", {"yes", "red", "yes"}, -1)); // the wrong answer
     const RuleBase after = learner->rule_base();
     REQUIRE(after.statements.size() == 3);
