@@ -556,8 +556,8 @@ private:
         }
     }
 
-    // Per action, the posterior weight of each candidate set (summing to 1): its evidence times
-    // a prior mixed from the size prior and the posterior of the phase's other actions.
+    // Per action, the log posterior weight of each candidate set, up to a constant: its evidence
+    // times a prior mixed from the size prior and the posterior of the phase's other actions.
     std::vector<std::vector<double>> set_weights() const {
         std::vector<std::vector<double>> weights(models_.size());
         for (const Phase& phase : schema_.activity().phases) {
