@@ -85,21 +85,92 @@ void close_block(std::string& out, const BlockComments& c, std::size_t indent) {
     end_line(out, begin, c.close);
 }
 
-std::string put_test(const Attribute& attribute, ValueMask mask) {
+void put_test(std::string& out, const Attribute& attribute, ValueMask mask) {
     const std::size_t n = attribute.values.size();
     const int count = std::popcount(mask);
-    if (count == 1) return attribute.name + " = " + attribute.values[std::countr_zero(mask)];
-    if (n >= 3 && static_cast<std::size_t>(count) == n - 1)
-        return attribute.name + " != " + attribute.values[std::countr_zero(full_mask(n) & ~mask)];
-    std::string s = attribute.name + " in {";
+    out += attribute.name;
+    if (count == 1) {
+        out.append(" = ").append(attribute.values[std::countr_zero(mask)]);
+        return;
+    }
+    if (n >= 3 && static_cast<std::size_t>(count) == n - 1) {
+        out.append(" != ").append(attribute.values[std::countr_zero(full_mask(n) & ~mask)]);
+        return;
+    }
+    out += " in {";
     bool first = true;
     for (std::size_t v = 0; v < n; ++v) {
         if (!((mask >> v) & 1U)) continue;
-        if (!first) s += ", ";
-        s += attribute.values[v];
+        if (!first) out += ", ";
+        out += attribute.values[v];
         first = false;
     }
-    return s + "}";
+    out += '}';
+}
+
+// The tests of a condition, appended to `out`; false if it has none (`*`).
+bool put_condition(std::string& out, const Condition& condition, const Schema& schema,
+                   const char* before) {
+    bool any = false;
+    for (std::size_t i = 0; i < schema.size(); ++i) {
+        if (condition.is_any(schema, i)) continue;
+        out += any ? " and " : before;
+        put_test(out, schema.attribute(i), condition.mask(i));
+        any = true;
+    }
+    return any;
+}
+
+void put_number(std::string& out, double value) {
+    if (value == 0) {
+        out += "+0";
+        return;
+    }
+    char buffer[1100];
+    const auto r = std::to_chars(buffer, buffer + sizeof buffer, value, std::chars_format::fixed);
+    if (value > 0) out += '+';
+    out.append(buffer, r.ptr);
+}
+
+// A statement, appended to `out`: printing a large rule file builds no string per statement.
+void put_statement(std::string& out, const Statement& statement, const Schema& schema) {
+    const std::string& action = schema.activity().actions[statement.action].name;
+    switch (statement.kind) {
+    case StatementKind::important:
+        out.append("important ").append(action).append(":");
+        for (std::size_t i = 0; i < statement.attributes.size(); ++i)
+            out.append(i == 0 ? " " : ", ").append(schema.attribute(statement.attributes[i]).name);
+        break;
+    case StatementKind::forbid:
+        out.append("forbid ").append(action);
+        put_condition(out, statement.condition, schema, " when ");
+        break;
+    case StatementKind::reward:
+        out.append("reward ").append(action);
+        put_condition(out, statement.condition, schema, " when ");
+        out += " => ";
+        put_number(out, statement.value);
+        break;
+    case StatementKind::like:
+        out.append("like ").append(action);
+        put_condition(out, statement.condition, schema, " when ");
+        break;
+    case StatementKind::after:
+        out.append("after ").append(action);
+        put_condition(out, statement.condition, schema, " when ");
+        out += ":";
+        for (std::size_t k = 0; k < statement.effects.size(); ++k) {
+            const Effect& e = statement.effects[k];
+            const Attribute& attribute = schema.attribute(e.attribute);
+            out.append(k ? ", " : " ").append(attribute.name).append(" =");
+            const bool certain = e.outcomes.size() == 1 && e.outcomes[0].second == 1;
+            for (std::size_t o = 0; o < e.outcomes.size(); ++o) {
+                out.append(o ? " | " : " ").append(attribute.values[e.outcomes[o].first]);
+                if (!certain) out.append(" ").append(format_probability(e.outcomes[o].second));
+            }
+        }
+        break;
+    }
 }
 
 } // namespace
@@ -110,66 +181,20 @@ std::string format_probability(double p) {
 }
 
 std::string format_number(double value) {
-    if (value == 0) return "+0";
-    char buffer[1100];
-    const auto r = std::to_chars(buffer, buffer + sizeof buffer, value, std::chars_format::fixed);
-    std::string s(buffer, r.ptr);
-    return value > 0 ? "+" + s : s;
+    std::string s;
+    put_number(s, value);
+    return s;
 }
 
 std::string print_condition(const Condition& condition, const Schema& schema) {
     std::string s;
-    for (std::size_t i = 0; i < schema.size(); ++i) {
-        if (condition.is_any(schema, i)) continue;
-        if (!s.empty()) s += " and ";
-        s += put_test(schema.attribute(i), condition.mask(i));
-    }
+    put_condition(s, condition, schema, "");
     return s;
 }
 
 std::string print_statement(const Statement& statement, const Schema& schema) {
-    const Activity& activity = schema.activity();
-    const std::string& action = activity.actions[statement.action].name;
     std::string s;
-    auto when = [&] {
-        const std::string c = print_condition(statement.condition, schema);
-        if (!c.empty()) s += " when " + c;
-    };
-    switch (statement.kind) {
-    case StatementKind::important:
-        s = "important " + action + ":";
-        for (std::size_t i = 0; i < statement.attributes.size(); ++i)
-            s += (i == 0 ? " " : ", ") + schema.attribute(statement.attributes[i]).name;
-        break;
-    case StatementKind::forbid:
-        s = "forbid " + action;
-        when();
-        break;
-    case StatementKind::reward:
-        s = "reward " + action;
-        when();
-        s += " => " + format_number(statement.value);
-        break;
-    case StatementKind::like:
-        s = "like " + action;
-        when();
-        break;
-    case StatementKind::after:
-        s = "after " + action;
-        when();
-        s += ":";
-        for (std::size_t k = 0; k < statement.effects.size(); ++k) {
-            const Effect& e = statement.effects[k];
-            const Attribute& attribute = schema.attribute(e.attribute);
-            s += (k ? ", " : " ") + attribute.name + " =";
-            const bool certain = e.outcomes.size() == 1 && e.outcomes[0].second == 1;
-            for (std::size_t o = 0; o < e.outcomes.size(); ++o) {
-                s += (o ? " | " : " ") + attribute.values[e.outcomes[o].first];
-                if (!certain) s += " " + format_probability(e.outcomes[o].second);
-            }
-        }
-        break;
-    }
+    put_statement(s, statement, schema);
     return s;
 }
 
@@ -191,7 +216,7 @@ std::string print_rules(const RuleBase& rules, const Domain& domain) {
         if (!previous || previous->kind != s->kind) out += '\n';
         put_before(out, s->comments.before, 0);
         begin = out.size();
-        out += print_statement(*s, schema);
+        put_statement(out, *s, schema);
         end_line(out, begin, s->comments);
         previous = s;
     }
