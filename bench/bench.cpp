@@ -491,7 +491,6 @@ void policy_query(benchmark::State& state) {
         auto plan = engine::plan_situation(schema, rules, s, engine::Combine::most_specific, 0.95);
         benchmark::DoNotOptimize(plan.phases.data());
     }
-    figure["policy query ms"] = 0; // set from the run's time below
 }
 
 // ---- simulate ---------------------------------------------------------------------------
