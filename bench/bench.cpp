@@ -270,10 +270,12 @@ void solve_cyclic_pi(benchmark::State& state) {
 
 // The bound for the large solve: a plain single-threaded CSR sweep in reverse state order
 // (every successor of a phase state has a higher index), as many sweeps as Rapport made, that
-// gives the values and the greedy policy (Rapport also keeps Q per choice).
-double plain_csr_sweeps(const engine::Mdp& mdp, std::size_t sweeps, double discount) {
-    std::vector<double> v(mdp.states, 0.0);
-    std::vector<std::int64_t> policy(mdp.states, -1);
+// gives the values and the greedy policy (Rapport also keeps Q per choice) in buffers kept
+// between solves, as Rapport's are.
+double plain_csr_sweeps(const engine::Mdp& mdp, std::size_t sweeps, double discount,
+                        std::vector<double>& v, std::vector<std::int64_t>& policy) {
+    v.resize(mdp.states);
+    policy.resize(mdp.states);
     const auto* outer = mdp.transitions.outerIndexPtr();
     const auto* inner = mdp.transitions.innerIndexPtr();
     const double* p = mdp.transitions.valuePtr();
@@ -281,6 +283,7 @@ double plain_csr_sweeps(const engine::Mdp& mdp, std::size_t sweeps, double disco
         for (std::uint64_t s = mdp.states; s-- > 0;) {
             double best = 0;
             bool any = false;
+            policy[s] = -1;
             for (std::int64_t c = mdp.first_choice[s]; c < mdp.first_choice[s + 1]; ++c) {
                 double q = mdp.choice_reward[static_cast<std::size_t>(c)];
                 double future = 0;
@@ -306,19 +309,28 @@ void solve_large(benchmark::State& state) {
     const engine::Mdp mdp = engine::build_phase_mdp(
         space, engine::compile_rewards(space, w.rules, engine::Combine::most_specific));
     engine::SolverOptions options;
-    double solve_s = 0, plain_s = 0;
+    // Both keep their buffers from one solve to the next (re-planning); the first, cold solve of
+    // each, which also faults in fresh memory, is timed apart.
+    engine::Solution solution;
+    std::vector<double> v;
+    std::vector<std::int64_t> policy;
+    double solve_s = 0, plain_s = 0, cold_solve_s = 0, cold_plain_s = 0;
+    bool cold = true;
     for (auto _ : state) {
         auto start = Clock::now();
-        auto solution = engine::solve(mdp, options);
-        solve_s += seconds_since(start);
+        engine::solve(mdp, options, solution);
+        (cold ? cold_solve_s : solve_s) += seconds_since(start);
         start = Clock::now();
-        const double v0 = plain_csr_sweeps(mdp, solution.sweeps, options.discount);
-        plain_s += seconds_since(start);
+        const double v0 = plain_csr_sweeps(mdp, solution.sweeps, options.discount, v, policy);
+        (cold ? cold_plain_s : plain_s) += seconds_since(start);
         if (std::abs(v0 - solution.values[0]) > 1e-6) state.SkipWithError("solutions differ");
+        cold = false;
     }
     const std::string at = std::to_string(mdp.states);
-    figure["solve s @" + at] = solve_s / static_cast<double>(state.iterations());
+    const double warm = static_cast<double>(state.iterations() - 1);
+    figure["solve s @" + at] = solve_s / warm;
     figure["solve / plain CSR @" + at] = solve_s / plain_s;
+    figure["cold solve / plain CSR @" + at] = cold_solve_s / cold_plain_s;
     state.counters["states"] = static_cast<double>(mdp.states);
     state.counters["x_plain"] = solve_s / plain_s;
 }
@@ -551,8 +563,10 @@ void judge(const Collector& collector) {
         {"solve, cyclic VI", fmt("%.0f%% of streaming", 100 * vi_share), ">= 30%", vi_share >= 0.3},
         {"solve, cyclic PI", fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]), ">= 5x",
          figure["VI s"] / figure["PI s"] >= 5},
-        {"solve, large", fmt("%.2fx plain CSR", figure["solve / plain CSR @" + at]), "<= 1.5x",
-         figure["solve / plain CSR @" + at] <= 1.5},
+        {"solve, large",
+         fmt("%.2fx plain CSR", figure["solve / plain CSR @" + at]) +
+             fmt(" (cold %.2fx)", figure["cold solve / plain CSR @" + at]),
+         "<= 1.5x", figure["solve / plain CSR @" + at] <= 1.5},
         {"learn",
          fmt("%.2f s", figure["learn s"]) + fmt(", last/first %.2f", figure["learn last / first"]),
          "<= 10 s, <= 1.5", figure["learn s"] <= 10 && figure["learn last / first"] <= 1.5},
@@ -617,7 +631,7 @@ int main(int argc, char** argv) {
     for (std::int64_t n = 10'000; n <= big; n *= 10)
         RegisterBenchmark("solve_large", solve_large)
             ->Arg(n)
-            ->Iterations(3)
+            ->Iterations(4) // the first is cold
             ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("learn", learn)->Iterations(1)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("ingest", ingest)->Iterations(1)->Unit(benchmark::kMillisecond);

@@ -51,7 +51,7 @@ public:
                         static_cast<Eigen::Index>(st),
                         static_cast<Eigen::Index>(mdp_.choice_action[static_cast<std::size_t>(c)]));
         }
-        solution_ = solve_backward(mdp_, order_, discount);
+        solve_backward(mdp_, order_, discount, solution_);
     }
 
     // The untried valid actions of a state with the best Q, ties included.

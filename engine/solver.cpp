@@ -21,6 +21,7 @@ inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
 // Q of a state's choices and its greedy choice, from V; returns the best Q (-inf if none).
 double back_up(const Mdp& m, std::uint64_t st, Solution& s, double discount) {
     double best = -std::numeric_limits<double>::infinity();
+    s.policy[st] = -1;
     for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
         s.q[c] = q_of(m, c, s.values, discount);
         if (s.q[c] > best) {
@@ -34,7 +35,7 @@ double back_up(const Mdp& m, std::uint64_t st, Solution& s, double discount) {
 // Fills Q and the greedy policy from V.
 void finish(const Mdp& m, Solution& s, double discount) {
     s.q.resize(m.choices());
-    s.policy.assign(m.states, -1);
+    s.policy.resize(m.states);
     for (std::uint64_t st = 0; st < m.states; ++st)
         back_up(m, st, s, discount);
 }
@@ -63,20 +64,21 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& m) {
 
 namespace {
 
-// One backward pass, states as `visit` gives them (successors before their states): V, Q and
-// the policy at once, so the pass is the only one over the transitions.
+// One backward pass, states as `visit` gives them (each state once, successors before their
+// states): V, Q and the policy at once, so the pass is the only one over the transitions, and
+// the only write of s's buffers (resizing keeps them when the sizes are the same).
 template <typename ForEachState>
-Solution backward(const Mdp& m, double discount, ForEachState for_each_state) {
-    Solution s;
-    s.values = Values::Zero(static_cast<Index>(m.states));
+void backward(const Mdp& m, double discount, ForEachState for_each_state, Solution& s) {
+    s.values.resize(static_cast<Index>(m.states));
     s.q.resize(m.choices());
-    s.policy.assign(m.states, -1);
+    s.policy.resize(m.states);
     for_each_state([&](std::uint64_t st) {
         const double best = back_up(m, st, s, discount);
-        if (s.policy[st] >= 0) s.values[static_cast<Index>(st)] = best; // terminal: V = 0
+        s.values[static_cast<Index>(st)] = s.policy[st] >= 0 ? best : 0; // terminal: V = 0
     });
     s.sweeps = s.iterations = 1;
-    return s;
+    s.residual = 0;
+    s.converged = true;
 }
 
 // Whether every transition leads to a state of higher index: then the reverse index order is
@@ -92,11 +94,21 @@ bool leads_upwards(const Mdp& m) {
 
 } // namespace
 
+void solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount,
+                    Solution& into) {
+    backward(
+        m, discount,
+        [&](auto visit) {
+            for (auto it = order.rbegin(); it != order.rend(); ++it)
+                visit(*it);
+        },
+        into);
+}
+
 Solution solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount) {
-    return backward(m, discount, [&](auto visit) {
-        for (auto it = order.rbegin(); it != order.rend(); ++it)
-            visit(*it);
-    });
+    Solution s;
+    solve_backward(m, order, discount, s);
+    return s;
 }
 
 Solution value_iteration(const Mdp& m, const SolverOptions& o) {
@@ -192,14 +204,25 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     return s;
 }
 
-Solution solve(const Mdp& m, const SolverOptions& o) {
+void solve(const Mdp& m, const SolverOptions& o, Solution& into) {
     if (leads_upwards(m))
-        return backward(m, o.discount, [&](auto visit) {
-            for (std::uint64_t st = m.states; st-- > 0;)
-                visit(st);
-        });
-    if (const auto order = topological_order(m)) return solve_backward(m, *order, o.discount);
-    return value_iteration(m, o);
+        backward(
+            m, o.discount,
+            [&](auto visit) {
+                for (std::uint64_t st = m.states; st-- > 0;)
+                    visit(st);
+            },
+            into);
+    else if (const auto order = topological_order(m))
+        solve_backward(m, *order, o.discount, into);
+    else
+        into = value_iteration(m, o);
+}
+
+Solution solve(const Mdp& m, const SolverOptions& o) {
+    Solution s;
+    solve(m, o, s);
+    return s;
 }
 
 std::vector<std::size_t> best_actions(const Mdp& m, const Solution& s, std::uint64_t state,

@@ -27,13 +27,17 @@ struct Solution {
 // States in an order where every successor comes after its state; nullopt if there is a cycle.
 std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& mdp);
 
-// Exact in one backward pass over a topological order (the paper's phase chain).
+// Exact in one backward pass over a topological order (the paper's phase chain). Solving into
+// an earlier Solution reuses its buffers: re-planning after every trace touches no new memory.
 Solution solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount);
+void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount,
+                    Solution& into);
 Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
 Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);
 
 // One backward pass when the MDP is acyclic, value iteration otherwise.
 Solution solve(const Mdp& mdp, const SolverOptions& options);
+void solve(const Mdp& mdp, const SolverOptions& options, Solution& into);
 
 // The actions whose Q is within `tolerance` of the best in a state, in declaration order:
 // ties, which the simulator breaks at random.

@@ -66,6 +66,33 @@ TEST_CASE("a tiny chain solved by hand") {
     CHECK(solve(m, o).sweeps == 1); // acyclic: one backward pass
 }
 
+TEST_CASE("solving into an earlier solution equals solving afresh") {
+    // Reused buffers hold another MDP's values, Q and policy, of other sizes; none may leak.
+    std::mt19937_64 rng(3);
+    Solution reused;
+    for (int round = 0; round < 20; ++round) {
+        const std::uint64_t states = 2 + rng() % 40;
+        MdpBuilder chain(states, 3);
+        for (std::uint64_t s = 0; s + 1 < states; ++s)
+            for (std::size_t a = 0; a < 3; ++a)
+                if (rng() % 3 != 0) // some states have no choice: V = 0, no policy
+                    chain.add_choice(s, a, static_cast<double>(rng() % 7) - 3,
+                                     {{s + 1 + rng() % (states - s - 1), 1.0}});
+        const Mdp m = chain.build();
+        const Solution fresh = solve(m, {});
+        solve(m, {}, reused);
+        CHECK(reused.values == fresh.values);
+        CHECK(reused.q == fresh.q);
+        CHECK(reused.policy == fresh.policy);
+        std::vector<std::uint64_t> order(states);
+        for (std::uint64_t s = 0; s < states; ++s)
+            order[s] = s;
+        solve_backward(m, order, 0.95, reused);
+        CHECK(reused.values == fresh.values);
+        CHECK(reused.policy == fresh.policy);
+    }
+}
+
 TEST_CASE("a cycle solved by hand") {
     //   stay (+1) loops on s0; go (+0) moves to s1, where loop (+2) loops.
     //   V(s1) = 2 / (1 - 0.9) = 20; Q(s0, go) = 0.9 * 20 = 18 > Q(s0, stay) = 1 / 0.1 = 10.
