@@ -463,11 +463,18 @@ public:
             if (m.answers == 0) continue;
             const Candidate& best = heaviest(a, weights[a]);
             if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
+            double liked = 0;
             for (const auto& [key, n] : best.cells) {
                 const double p = (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
-                // Four decimals are all a reader needs; the evidence itself is kept exactly.
-                base.statements.push_back(reward(a, cell_condition(best.attributes, key),
-                                                 std::round((2 * p - 1) * 1e4) / 1e4));
+                liked += p;
+                base.statements.push_back(
+                    reward(a, cell_condition(best.attributes, key), rounded(2 * p - 1)));
+            }
+            // A combination not yet seen is liked as often as the seen ones were: counted per
+            // combination, not per answer, as the robot repeats what is liked.
+            if (best.cells.size() < combinations(best.attributes)) {
+                const double p = (liked + 1) / (static_cast<double>(best.cells.size()) + 2);
+                base.statements.push_back(reward(a, Condition::any(schema_), rounded(2 * p - 1)));
             }
         }
         if (order == Order::canonical) base.normalize(schema_);
@@ -499,6 +506,16 @@ private:
         std::vector<double> log_evidence; // the log marginal likelihood of each one's counts
         std::uint64_t answers = 0;
     };
+
+    std::size_t combinations(const std::vector<std::size_t>& attributes) const {
+        std::size_t n = 1;
+        for (std::size_t x : attributes)
+            n *= schema_.cardinality(x);
+        return n;
+    }
+
+    // Four decimals are all a reader needs; the evidence itself is kept exactly.
+    static double rounded(double value) { return std::round(value * 1e4) / 1e4; }
 
     const Candidate& heaviest(std::size_t action, const std::vector<double>& weights) const {
         return models_[action].candidates[static_cast<std::size_t>(

@@ -372,6 +372,42 @@ TEST_CASE("robust: a single wrong answer never changes what a hundred consistent
     CHECK(after.statements[2].value < -0.9);
 }
 
+TEST_CASE("robust: an unseen combination is expected as often liked as the seen ones were") {
+    const Domain domain = read_domain(R"(
+profile { size: s | m | l | xl  colour: red | blue }
+feedback { good = +1  bad = -1 }
+activity show { phase pick: draw | paint }
+)");
+    const Schema schema(domain, 0);
+    auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+    // draw is liked in sizes s, m and l, paint only in s; nobody has answered for xl.
+    const char* sizes[] = {"s", "m", "l"};
+    const char* colours[] = {"red", "blue"};
+    for (int k = 0; k < 60; ++k) {
+        const std::string size = sizes[k % 3], colour = colours[(k / 3) % 2];
+        learner->consume(fr(schema, "draw", {size, colour}, +1));
+        learner->consume(fr(schema, "paint", {size, colour}, size == "s" ? +1 : -1));
+    }
+    const RuleBase learned = learner->rule_base();
+    INFO(grammar::print_rules(learned, domain));
+    const auto draw = *schema.activity().action_index("draw");
+    const auto paint = *schema.activity().action_index("paint");
+    const Situation xl = {3, 0};
+    const double draw_xl = decided(learned, draw, xl), paint_xl = decided(learned, paint, xl);
+    CHECK(draw_xl > 0);  // liked in 3 of 3 sizes seen
+    CHECK(paint_xl < 0); // in 1 of 3
+    // Below what the evidence supports, either way.
+    CHECK(draw_xl < decided(learned, draw, Situation{0, 0}));
+    CHECK(paint_xl > decided(learned, paint, Situation{1, 0}));
+    // Once every combination is seen, no rule for the unseen is left.
+    for (const char* colour : colours) {
+        learner->consume(fr(schema, "draw", {"xl", colour}, +1));
+        learner->consume(fr(schema, "paint", {"xl", colour}, -1));
+    }
+    for (const auto& s : learner->rule_base().statements)
+        CHECK(s.condition != Condition::any(schema));
+}
+
 TEST_CASE("learned dynamics: counts after accepted actions, a minimum count and a prior") {
     const Domain domain =
         read_domain("feedback { yes = +1 no = -1 }\nactivity a {\n"
