@@ -75,33 +75,36 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
                                     const Domain& domain) {
     const std::string content = to_json_line(trace);
     {
-        auto existing = db_.prepare("SELECT content FROM traces WHERE name = ?");
+        auto& existing = db_.cached("SELECT content FROM traces WHERE name = ?");
         existing.bind(1, trace.id);
-        if (existing.step())
-            return existing.text(0) == content ? AddOutcome::already_present : AddOutcome::conflict;
+        if (existing.step()) {
+            const bool same = existing.text(0) == content;
+            existing.reset();
+            return same ? AddOutcome::already_present : AddOutcome::conflict;
+        }
     }
-    auto user = db_.prepare(
+    auto& user = db_.cached(
         "INSERT INTO users (name) VALUES (?) ON CONFLICT (name) DO UPDATE SET name = name "
         "RETURNING id");
     user.bind(1, trace.user);
     user.step();
     const std::int64_t user_id = user.integer(0);
     user.reset();
-    auto profile = db_.prepare(
+    auto& profile = db_.cached(
         "INSERT INTO profiles (user_id, attributes) VALUES (?, ?) "
         "ON CONFLICT (user_id, attributes) DO UPDATE SET user_id = user_id RETURNING id");
     profile.bind_all(user_id, encode_pairs(trace.profile));
     profile.step();
     const std::int64_t profile_id = profile.integer(0);
     profile.reset();
-    db_.prepare("INSERT INTO traces (name, user_id, profile_id, activity, content) VALUES (?, ?, "
-                "?, ?, ?)")
+    db_.cached("INSERT INTO traces (name, user_id, profile_id, activity, content) VALUES (?, ?, "
+               "?, ?, ?)")
         .bind_all(trace.id, user_id, profile_id, trace.activity, content)
         .run();
     const std::int64_t trace_id = db_.last_insert_id();
-    auto obsel = db_.prepare(
-        "INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback, attrs) "
-        "VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
+    auto& obsel =
+        db_.cached("INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback, attrs) "
+                   "VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
     for (std::size_t k = 0; k < trace.obsels.size(); ++k) {
         const Obsel& o = trace.obsels[k];
         obsel.bind_all(trace_id, static_cast<std::int64_t>(k), kind_name(o.kind),
@@ -111,21 +114,22 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
                                                 : std::nullopt);
         obsel.run();
     }
-    auto reward = db_.prepare(
+    auto& reward = db_.cached(
         "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value, "
         "situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
     // Feedback rewards come in obsel order; find each one's obsel to record where it came from.
     std::size_t next = 0;
+    std::optional<Schema> schema;
     for (const auto& r : rewards) {
+        if (!schema || schema->activity_index() != r.activity) schema.emplace(domain, r.activity);
         const Activity& activity = domain.activities[r.activity];
         while (next < trace.obsels.size() &&
                !(trace.obsels[next].kind == ObselKind::user && next > 0 &&
                  trace.obsels[next - 1].kind == ObselKind::robot))
             ++next;
-        const Schema schema(domain, r.activity);
         reward.bind_all(trace_id, static_cast<std::int64_t>(next), activity.name,
                         activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value,
-                        encode_situation(r.situation, schema));
+                        encode_situation(r.situation, *schema));
         reward.run();
         ++next;
     }

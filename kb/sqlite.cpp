@@ -192,7 +192,15 @@ Database::Database(const std::string& path, OpenMode mode)
 }
 
 Database::~Database() {
+    cached_.clear(); // statements are finalised before their database is closed
     sqlite3_close(db_);
+}
+
+Statement& Database::cached(Sql sql) {
+    auto it = cached_.find(sql.data());
+    if (it == cached_.end()) it = cached_.emplace(sql.data(), Statement(db_, sql)).first;
+    it->second.reset();
+    return it->second;
 }
 
 void Database::exec(Sql text) {

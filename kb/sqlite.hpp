@@ -8,6 +8,7 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <unordered_map>
 
 struct sqlite3;
 struct sqlite3_stmt;
@@ -33,6 +34,7 @@ public:
     consteval Sql(const char* text)
         : text_(text) {}
     std::string_view text() const { return text_; }
+    const char* data() const { return text_; }
 
 private:
     const char* text_;
@@ -99,6 +101,9 @@ public:
 
     const std::string& path() const { return path_; }
     Statement prepare(Sql sql) { return Statement(db_, sql); }
+    // The same statement, prepared once per database and reset: for statements run per row of
+    // a bulk write, whose preparation would otherwise cost as much as the insert.
+    Statement& cached(Sql sql);
     // Runs one or more statements without parameters (schema changes, pragmas).
     void exec(Sql sql);
     std::int64_t last_insert_id() const;
@@ -108,6 +113,7 @@ private:
     std::string path_;
     sqlite3* db_ = nullptr;
     bool read_only_;
+    std::unordered_map<const char*, Statement> cached_; // by the address of the constant text
 };
 
 // BEGIN IMMEDIATE on construction (so a second writer waits at the start, not mid-way),

@@ -137,6 +137,20 @@ TEST_CASE("trace validation names the field") {
           ": JSON nested deeper than 16 levels");
 }
 
+TEST_CASE("a cached statement is prepared once and comes back reset") {
+    kb::Database db(":memory:", kb::OpenMode::create);
+    db.exec("CREATE TABLE t (x INTEGER); INSERT INTO t VALUES (1), (2)");
+    kb::Statement& first = db.cached("SELECT x FROM t ORDER BY x");
+    REQUIRE(first.step());
+    CHECK(first.integer(0) == 1);
+    REQUIRE(first.step()); // left mid-way, on the second row
+    kb::Statement& again = db.cached("SELECT x FROM t ORDER BY x");
+    CHECK(&again == &first);
+    REQUIRE(again.step());
+    CHECK(again.integer(0) == 1);
+    CHECK(&db.cached("SELECT x FROM t ORDER BY x DESC") != &first);
+}
+
 TEST_CASE("the same trace twice is a no-op, a different one under its id a conflict") {
     const Domain domain = the_domain();
     kb::KnowledgeBase kb(":memory:", kb::OpenMode::create);
