@@ -203,9 +203,11 @@ std::string print_rules(const RuleBase& rules, const Domain& domain) {
     std::vector<const Statement*> ordered;
     for (const auto& s : rules.statements)
         ordered.push_back(&s);
-    std::stable_sort(ordered.begin(), ordered.end(), [&](const Statement* a, const Statement* b) {
+    auto less = [&](const Statement* a, const Statement* b) {
         return canonical_less(schema, *a, *b);
-    });
+    };
+    if (!std::is_sorted(ordered.begin(), ordered.end(), less)) // as a normalized base is
+        std::stable_sort(ordered.begin(), ordered.end(), less);
     std::string out;
     put_before(out, rules.header_comments.before, 0);
     std::size_t begin = out.size();

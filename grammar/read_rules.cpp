@@ -9,8 +9,6 @@
 #include "grammar/rules_grammar.hpp"
 #include "rules/suggest.hpp"
 
-#include <map>
-#include <tuple>
 
 namespace rapport::grammar {
 
@@ -138,8 +136,7 @@ public:
     RuleBase lower(const RulesSyntax& syntax, const Schema& schema) {
         RuleBase base;
         base.activity = schema.activity_index();
-        std::map<std::tuple<StatementKind, std::size_t, std::vector<ValueMask>>, std::uint32_t>
-            seen;
+        std::vector<std::size_t> syntax_of; // per lowered statement, its syntax statement
         for (const auto& s : syntax.statements) {
             Statement out;
             out.kind = s.kind;
@@ -165,20 +162,10 @@ public:
                 out.value = unit_value(s.reward.value, "reward value").value_or(0);
             if (!valid) continue; // a repetition is only worth reporting between valid rules
             out.action = *action;
-            std::vector<ValueMask> key;
-            for (std::size_t i = 0; i < out.condition.size(); ++i)
-                key.push_back(out.condition.mask(i));
-            const auto [it, fresh] =
-                seen.emplace(std::make_tuple(s.kind, out.action, key), out.origin.line);
-            if (!fresh) {
-                error(s.node(),
-                      std::string("repeated ") + kind_name(s.kind) + " for action '" +
-                          s.action().name +
-                          (s.kind == StatementKind::important ? "'" : "' with the same condition") +
-                          " (line " + std::to_string(it->second) + ")");
-            }
+            syntax_of.push_back(static_cast<std::size_t>(&s - syntax.statements.data()));
             base.statements.push_back(std::move(out));
         }
+        report_repetitions(syntax, base, syntax_of);
         return base;
     }
 
@@ -192,6 +179,41 @@ public:
     }
 
 private:
+    // Two statements of one kind for one action with the same condition (any two `important`
+    // for one action): sorted so that repetitions are neighbours, the first in the file kept,
+    // and reported in file order. No map of keys: a rule file can hold a million statements.
+    void report_repetitions(const RulesSyntax& syntax, const RuleBase& base,
+                            const std::vector<std::size_t>& syntax_of) {
+        const auto& st = base.statements;
+        auto key_less = [&](std::size_t a, std::size_t b) {
+            if (st[a].kind != st[b].kind) return st[a].kind < st[b].kind;
+            if (st[a].action != st[b].action) return st[a].action < st[b].action;
+            for (std::size_t i = 0; i < st[a].condition.size(); ++i)
+                if (st[a].condition.mask(i) != st[b].condition.mask(i))
+                    return st[a].condition.mask(i) < st[b].condition.mask(i);
+            return false;
+        };
+        std::vector<std::size_t> order(st.size());
+        for (std::size_t i = 0; i < order.size(); ++i)
+            order[i] = i;
+        std::stable_sort(order.begin(), order.end(), key_less);
+        std::vector<std::pair<std::size_t, std::size_t>> repeated; // (statement, its first)
+        for (std::size_t k = 1, first = 0; k < order.size(); ++k) {
+            if (key_less(order[first], order[k]))
+                first = k;
+            else
+                repeated.emplace_back(order[k], order[first]);
+        }
+        std::sort(repeated.begin(), repeated.end());
+        for (const auto& [i, first] : repeated) {
+            const auto& s = syntax.statements[syntax_of[i]];
+            error(s.node(),
+                  std::string("repeated ") + kind_name(s.kind) + " for action '" + s.action().name +
+                      (s.kind == StatementKind::important ? "'" : "' with the same condition") +
+                      " (line " + std::to_string(st[first].origin.line) + ")");
+        }
+    }
+
     std::vector<std::size_t> important_attributes(const ast::Important& s, const Schema& schema) {
         std::vector<bool> named(schema.size(), false);
         for (const auto& a : s.attributes) {

@@ -12,9 +12,12 @@ bool canonical_less(const Schema& schema, const Statement& a, const Statement& b
 }
 
 void RuleBase::normalize(const Schema& schema) {
-    std::stable_sort(
-        statements.begin(), statements.end(),
-        [&](const Statement& a, const Statement& b) { return canonical_less(schema, a, b); });
+    auto less = [&](const Statement& a, const Statement& b) {
+        return canonical_less(schema, a, b);
+    };
+    // Rule files are kept canonical, so most are in order already: one pass instead of a sort.
+    if (!std::is_sorted(statements.begin(), statements.end(), less))
+        std::stable_sort(statements.begin(), statements.end(), less);
 }
 
 } // namespace rapport
