@@ -86,7 +86,9 @@ void parse_and_print(benchmark::State& state) {
     const std::size_t n = quick ? 10'000 : 100'000;
     const Domain domain = bench::make_domain(std::vector<std::size_t>(12, 6), 4, 2, 10);
     const Schema schema(domain, 0);
-    const RuleBase rules = bench::make_rules(schema, n, 5, 11);
+    // In canonical order, as every rule base Rapport prints is (read back or learned).
+    RuleBase rules = bench::make_rules(schema, n, 5, 11);
+    rules.normalize(schema);
     std::string text;
     double print_s = 0, parse_s = 0;
     for (auto _ : state) {

@@ -9,7 +9,6 @@
 #include "grammar/rules_grammar.hpp"
 #include "rules/suggest.hpp"
 
-
 namespace rapport::grammar {
 
 namespace {
@@ -165,7 +164,7 @@ public:
             syntax_of.push_back(static_cast<std::size_t>(&s - syntax.statements.data()));
             base.statements.push_back(std::move(out));
         }
-        report_repetitions(syntax, base, syntax_of);
+        report_repetitions(syntax, base, syntax_of, schema);
         return base;
     }
 
@@ -180,29 +179,32 @@ public:
 
 private:
     // Two statements of one kind for one action with the same condition (any two `important`
-    // for one action): sorted so that repetitions are neighbours, the first in the file kept,
-    // and reported in file order. No map of keys: a rule file can hold a million statements.
+    // for one action) are neighbours in canonical order, which a rule file usually has already:
+    // no map of keys, and no sort unless needed. The first in the file is kept; the others are
+    // reported in file order.
     void report_repetitions(const RulesSyntax& syntax, const RuleBase& base,
-                            const std::vector<std::size_t>& syntax_of) {
+                            const std::vector<std::size_t>& syntax_of, const Schema& schema) {
         const auto& st = base.statements;
-        auto key_less = [&](std::size_t a, std::size_t b) {
-            if (st[a].kind != st[b].kind) return st[a].kind < st[b].kind;
-            if (st[a].action != st[b].action) return st[a].action < st[b].action;
-            for (std::size_t i = 0; i < st[a].condition.size(); ++i)
-                if (st[a].condition.mask(i) != st[b].condition.mask(i))
-                    return st[a].condition.mask(i) < st[b].condition.mask(i);
-            return false;
-        };
         std::vector<std::size_t> order(st.size());
         for (std::size_t i = 0; i < order.size(); ++i)
             order[i] = i;
-        std::stable_sort(order.begin(), order.end(), key_less);
+        auto less = [&](std::size_t a, std::size_t b) {
+            return canonical_less(schema, st[a], st[b]);
+        };
+        if (!std::is_sorted(order.begin(), order.end(), less))
+            std::stable_sort(order.begin(), order.end(), less);
+        auto same = [&](const Statement& a, const Statement& b) {
+            return a.kind == b.kind && a.action == b.action &&
+                   (a.kind == StatementKind::important || a.condition == b.condition);
+        };
         std::vector<std::pair<std::size_t, std::size_t>> repeated; // (statement, its first)
-        for (std::size_t k = 1, first = 0; k < order.size(); ++k) {
-            if (key_less(order[first], order[k]))
-                first = k;
-            else
-                repeated.emplace_back(order[k], order[first]);
+        for (std::size_t begin = 0, end; begin < order.size(); begin = end) {
+            std::size_t first = order[begin];
+            for (end = begin + 1; end < order.size() && same(st[order[begin]], st[order[end]]);
+                 ++end)
+                first = std::min(first, order[end]);
+            for (std::size_t k = begin; k < end; ++k)
+                if (order[k] != first) repeated.emplace_back(order[k], first);
         }
         std::sort(repeated.begin(), repeated.end());
         for (const auto& [i, first] : repeated) {
