@@ -86,7 +86,8 @@ std::optional<std::size_t> SchemaLowering::value_index(const ast::Identifier& va
 std::optional<Condition> SchemaLowering::condition(const boost::optional<ast::Condition>& tests) {
     Condition c = Condition::any(schema_);
     if (!tests) return c;
-    std::vector<const ast::Test*> tested(schema_.size(), nullptr);
+    std::vector<const ast::Test*>& tested = tested_; // kept: one lowering, many conditions
+    tested.assign(schema_.size(), nullptr);
     bool ok = true;
     for (const auto& t : *tests) {
         const auto i = attribute_index(t.attribute);

@@ -55,6 +55,7 @@ private:
     Lowering& l_;
     const Domain& domain_;
     const Schema& schema_;
+    std::vector<const ast::Test*> tested_; // per attribute, in the condition being lowered
 };
 
 } // namespace rapport::grammar

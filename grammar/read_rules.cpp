@@ -136,11 +136,11 @@ public:
         RuleBase base;
         base.activity = schema.activity_index();
         std::vector<std::size_t> syntax_of; // per lowered statement, its syntax statement
+        SchemaLowering names(*this, domain_, schema);
         for (const auto& s : syntax.statements) {
             Statement out;
             out.kind = s.kind;
             out.origin = {source.file().name, source.line_of(span(s.node()).begin) + 1};
-            SchemaLowering names(*this, domain_, schema);
             const auto action = names.action_index(s.action());
             bool valid = action.has_value();
             if (s.kind == StatementKind::important) {
@@ -155,7 +155,7 @@ public:
             } else {
                 const auto c = names.condition(s.condition());
                 valid = valid && c;
-                out.condition = c.value_or(Condition::any(schema));
+                out.condition = c ? std::move(*c) : Condition::any(schema);
             }
             if (s.kind == StatementKind::reward)
                 out.value = unit_value(s.reward.value, "reward value").value_or(0);

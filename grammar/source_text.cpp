@@ -51,6 +51,13 @@ bool SourceText::check(Diagnostics& diagnostics) const {
                                  std::to_string(max_file_bytes >> 20) + " MiB");
         return false;
     }
+    // Most files are plain text: one pass that compilers vectorise shows nothing to report.
+    bool plain = true;
+    for (std::size_t i = start_; i < t.size(); ++i) {
+        const auto c = static_cast<unsigned char>(t[i]);
+        plain &= (c >= 0x20 && c < 0x80) | (c == '\n') | (c == '\r') | (c == '\t');
+    }
+    if (plain) return true;
     bool ok = true;
     std::size_t next_comment = 0;
     for (std::uint32_t i = start_; i < t.size(); ++i) {
