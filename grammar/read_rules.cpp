@@ -136,7 +136,9 @@ public:
         RuleBase base;
         base.activity = schema.activity_index();
         std::vector<std::size_t> syntax_of; // per lowered statement, its syntax statement
+        syntax_of.reserve(syntax.statements.size());
         SchemaLowering names(*this, domain_, schema);
+        base.statements.reserve(syntax.statements.size());
         for (const auto& s : syntax.statements) {
             Statement out;
             out.kind = s.kind;
