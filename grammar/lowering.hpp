@@ -20,7 +20,10 @@ public:
 
     Span span(const x3::position_tagged& node) const { return positions.of(node); }
     void error(const x3::position_tagged& node, std::string message) {
-        diagnostics.error(source.file(), span(node), std::move(message));
+        error(span(node), std::move(message));
+    }
+    void error(Span where, std::string message) {
+        diagnostics.error(source.file(), where, std::move(message));
         failed = true;
     }
     // Checks the length limit of a name; false (and an error) when it is too long.

@@ -37,32 +37,36 @@ struct StatementSyntax {
     }
 };
 
-struct RulesSyntax {
-    std::optional<ast::Header> header;
-    std::vector<StatementSyntax> statements;
-};
-
 void recover_at_statement(ParseDriver& driver) {
     driver.recover({"important", "reward", "forbid", "like", "after", "rules"});
 }
 
-RulesSyntax parse_rules_syntax(ParseDriver& driver) {
-    RulesSyntax syntax;
+// The `rules for ACTIVITY` header; nullopt (and an error) when it is missing or broken.
+std::optional<ast::Header> parse_header(ParseDriver& driver) {
+    std::optional<ast::Header> header;
     if (driver.at_end()) {
         driver.expected(driver.offset(), "'rules for ACTIVITY'");
-        return syntax;
+        return header;
     }
     if (driver.next_word() == "rules") {
-        if (!driver.parse(header_statement(), syntax.header.emplace())) {
-            syntax.header.reset();
+        if (!driver.parse(header_statement(), header.emplace())) {
+            header.reset();
             recover_at_statement(driver);
         }
     } else {
         driver.expected(driver.offset(), "'rules for ACTIVITY' at the start of a rule file");
         recover_at_statement(driver);
     }
+    return header;
+}
+
+// Parses the statements after the header one by one, handing each to `take` as soon as it is
+// parsed: only one statement's syntax tree is held at a time.
+template <typename Take>
+void parse_statements(ParseDriver& driver, Take take) {
+    std::size_t parsed = 0;
     while (!driver.at_end() && !driver.diagnostics().full()) {
-        if (syntax.statements.size() >= max_statements) {
+        if (parsed >= max_statements) {
             driver.expected(driver.offset(), "the end of the file: a rule file holds at most " +
                                                  std::to_string(max_statements) + " statements");
             break;
@@ -92,12 +96,12 @@ RulesSyntax parse_rules_syntax(ParseDriver& driver) {
             driver.expected(driver.offset(), "'important', 'reward', 'forbid', 'like' or 'after'");
         }
         if (ok) {
-            syntax.statements.push_back(std::move(s));
+            ++parsed;
+            take(s);
         } else {
             recover_at_statement(driver);
         }
     }
-    return syntax;
 }
 
 const char* kind_name(StatementKind k) {
@@ -132,60 +136,51 @@ public:
         return std::nullopt;
     }
 
-    RuleBase lower(const RulesSyntax& syntax, const Schema& schema) {
-        RuleBase base;
-        base.activity = schema.activity_index();
-        std::vector<std::size_t> syntax_of; // per lowered statement, its syntax statement
-        syntax_of.reserve(syntax.statements.size());
-        SchemaLowering names(*this, domain_, schema);
-        base.statements.reserve(syntax.statements.size());
-        for (const auto& s : syntax.statements) {
-            Statement out;
-            out.kind = s.kind;
-            out.origin = {source.file().name, source.line_of(span(s.node()).begin) + 1};
-            const auto action = names.action_index(s.action());
-            bool valid = action.has_value();
-            if (s.kind == StatementKind::important) {
-                out.attributes = important_attributes(s.important, schema);
-            } else if (s.kind == StatementKind::after) {
-                const auto lowered = names.after(s.after);
-                valid = valid && lowered;
-                if (lowered) {
-                    out.condition = lowered->condition;
-                    out.effects = lowered->effects;
-                }
-            } else {
-                const auto c = names.condition(s.condition());
-                valid = valid && c;
-                out.condition = c ? std::move(*c) : Condition::any(schema);
+    // Lowers one statement into `base`; a statement with an error is left out.
+    void add(const StatementSyntax& s, const Schema& schema, RuleBase& base) {
+        if (!names_) names_.emplace(*this, domain_, schema); // one schema per file
+        SchemaLowering& names = *names_;
+        Statement out;
+        out.kind = s.kind;
+        const Span where = span(s.node());
+        out.origin = {source.file().name, source.line_of(where.begin) + 1};
+        const auto action = names.action_index(s.action());
+        bool valid = action.has_value();
+        if (s.kind == StatementKind::important) {
+            out.attributes = important_attributes(s.important, schema);
+        } else if (s.kind == StatementKind::after) {
+            const auto lowered = names.after(s.after);
+            valid = valid && lowered;
+            if (lowered) {
+                out.condition = lowered->condition;
+                out.effects = lowered->effects;
             }
-            if (s.kind == StatementKind::reward)
-                out.value = unit_value(s.reward.value, "reward value").value_or(0);
-            if (!valid) continue; // a repetition is only worth reporting between valid rules
-            out.action = *action;
-            syntax_of.push_back(static_cast<std::size_t>(&s - syntax.statements.data()));
-            base.statements.push_back(std::move(out));
+        } else {
+            const auto c = names.condition(s.condition());
+            valid = valid && c;
+            out.condition = c ? std::move(*c) : Condition::any(schema);
         }
-        report_repetitions(syntax, base, syntax_of, schema);
-        return base;
+        if (s.kind == StatementKind::reward)
+            out.value = unit_value(s.reward.value, "reward value").value_or(0);
+        if (!valid) return; // a repetition is only worth reporting between valid rules
+        out.action = *action;
+        spans_.push_back(where);
+        base.statements.push_back(std::move(out));
     }
 
-    std::vector<CommentNode> comment_tree(const RulesSyntax& syntax, RuleBase& base) const {
+    std::vector<CommentNode> comment_tree(const ast::Header& header, RuleBase& base) const {
         std::vector<CommentNode> top;
-        top.push_back({span(*syntax.header), &base.header_comments, nullptr, {}});
-        for (std::size_t i = 0; i < syntax.statements.size(); ++i)
-            top.push_back(
-                {span(syntax.statements[i].node()), &base.statements[i].comments, nullptr, {}});
+        top.push_back({span(header), &base.header_comments, nullptr, {}});
+        for (std::size_t i = 0; i < base.statements.size(); ++i)
+            top.push_back({spans_[i], &base.statements[i].comments, nullptr, {}});
         return top;
     }
 
-private:
     // Two statements of one kind for one action with the same condition (any two `important`
     // for one action) are neighbours in canonical order, which a rule file usually has already:
     // no map of keys, and no sort unless needed. The first in the file is kept; the others are
     // reported in file order.
-    void report_repetitions(const RulesSyntax& syntax, const RuleBase& base,
-                            const std::vector<std::size_t>& syntax_of, const Schema& schema) {
+    void report_repetitions(const RuleBase& base, const Schema& schema) {
         const auto& st = base.statements;
         std::vector<std::size_t> order(st.size());
         for (std::size_t i = 0; i < order.size(); ++i)
@@ -209,15 +204,15 @@ private:
                 if (order[k] != first) repeated.emplace_back(order[k], first);
         }
         std::sort(repeated.begin(), repeated.end());
-        for (const auto& [i, first] : repeated) {
-            const auto& s = syntax.statements[syntax_of[i]];
-            error(s.node(),
-                  std::string("repeated ") + kind_name(s.kind) + " for action '" + s.action().name +
-                      (s.kind == StatementKind::important ? "'" : "' with the same condition") +
+        for (const auto& [i, first] : repeated)
+            error(spans_[i],
+                  std::string("repeated ") + kind_name(st[i].kind) + " for action '" +
+                      schema.activity().actions[st[i].action].name +
+                      (st[i].kind == StatementKind::important ? "'" : "' with the same condition") +
                       " (line " + std::to_string(st[first].origin.line) + ")");
-        }
     }
 
+private:
     std::vector<std::size_t> important_attributes(const ast::Important& s, const Schema& schema) {
         std::vector<bool> named(schema.size(), false);
         for (const auto& a : s.attributes) {
@@ -233,6 +228,8 @@ private:
     }
 
     const Domain& domain_;
+    std::vector<Span> spans_; // per lowered statement, where it is
+    std::optional<SchemaLowering> names_;
 };
 
 } // namespace
@@ -244,17 +241,24 @@ std::optional<RuleBase> read_rules(const SourceFile& file, const Domain& domain,
     const std::size_t errors_before = diagnostics.error_count();
     const DiagnosticsInOrder in_order(diagnostics);
     ParseDriver driver(source, diagnostics);
-    const RulesSyntax syntax = parse_rules_syntax(driver);
     RulesLowering lowering(source, driver.positions(), diagnostics, domain);
-    // Name errors are worth reporting even when some statement did not parse.
-    const auto activity = syntax.header ? lowering.activity(syntax.header->activity) : std::nullopt;
-    if (!activity) return std::nullopt;
-    const Schema schema(domain, *activity);
-    RuleBase base = lowering.lower(syntax, schema);
+    const auto header = parse_header(driver);
+    // Name errors are worth reporting even when some statement did not parse; without the
+    // activity, the statements are still parsed for their syntax errors.
+    const auto activity = header ? lowering.activity(header->activity) : std::nullopt;
+    std::optional<Schema> schema;
+    if (activity) schema.emplace(domain, *activity);
+    RuleBase base;
+    base.activity = activity.value_or(0);
+    parse_statements(driver, [&](const StatementSyntax& s) {
+        if (schema) lowering.add(s, *schema, base);
+    });
+    if (!schema) return std::nullopt;
+    lowering.report_repetitions(base, *schema);
     if (lowering.failed || diagnostics.error_count() > errors_before) return std::nullopt;
-    auto tree = lowering.comment_tree(syntax, base);
+    auto tree = lowering.comment_tree(*header, base);
     attach_comments(source, tree, base.end_comments);
-    base.normalize(schema);
+    base.normalize(*schema);
     return base;
 }
 
