@@ -1,4 +1,4 @@
-// Rule files: parsing statement by statement, then lowering against the domain with the
+// Rule files: each statement lowered against the domain as soon as it is parsed, with the
 // checks of DESIGN §3 and the foundation issue (unknown names with a did-you-mean, repeated
 // attributes and rules, values outside [-1, 1]).
 #include "grammar/attach_comments.hpp"
@@ -136,9 +136,15 @@ public:
         return std::nullopt;
     }
 
+    // The statements that follow are lowered over `schema` (the header's activity).
+    void use(const Schema& schema) {
+        schema_ = &schema;
+        names_.emplace(*this, domain_, schema);
+    }
+
     // Lowers one statement into `base`; a statement with an error is left out.
-    void add(const StatementSyntax& s, const Schema& schema, RuleBase& base) {
-        if (!names_) names_.emplace(*this, domain_, schema); // one schema per file
+    void add(const StatementSyntax& s, RuleBase& base) {
+        const Schema& schema = *schema_;
         SchemaLowering& names = *names_;
         Statement out;
         out.kind = s.kind;
@@ -147,7 +153,7 @@ public:
         const auto action = names.action_index(s.action());
         bool valid = action.has_value();
         if (s.kind == StatementKind::important) {
-            out.attributes = important_attributes(s.important, schema);
+            out.attributes = important_attributes(s.important);
         } else if (s.kind == StatementKind::after) {
             const auto lowered = names.after(s.after);
             valid = valid && lowered;
@@ -180,7 +186,8 @@ public:
     // for one action) are neighbours in canonical order, which a rule file usually has already:
     // no map of keys, and no sort unless needed. The first in the file is kept; the others are
     // reported in file order.
-    void report_repetitions(const RuleBase& base, const Schema& schema) {
+    void report_repetitions(const RuleBase& base) {
+        const Schema& schema = *schema_;
         const auto& st = base.statements;
         std::vector<std::size_t> order(st.size());
         for (std::size_t i = 0; i < order.size(); ++i)
@@ -213,10 +220,10 @@ public:
     }
 
 private:
-    std::vector<std::size_t> important_attributes(const ast::Important& s, const Schema& schema) {
-        std::vector<bool> named(schema.size(), false);
+    std::vector<std::size_t> important_attributes(const ast::Important& s) {
+        std::vector<bool> named(schema_->size(), false);
         for (const auto& a : s.attributes) {
-            const auto i = SchemaLowering(*this, domain_, schema).attribute_index(a);
+            const auto i = names_->attribute_index(a);
             if (!i) continue;
             if (named[*i]) error(a, "attribute '" + a.name + "' listed twice");
             named[*i] = true;
@@ -228,8 +235,9 @@ private:
     }
 
     const Domain& domain_;
-    std::vector<Span> spans_; // per lowered statement, where it is
+    const Schema* schema_ = nullptr;
     std::optional<SchemaLowering> names_;
+    std::vector<Span> spans_; // per lowered statement, where it is
 };
 
 } // namespace
@@ -247,14 +255,17 @@ std::optional<RuleBase> read_rules(const SourceFile& file, const Domain& domain,
     // activity, the statements are still parsed for their syntax errors.
     const auto activity = header ? lowering.activity(header->activity) : std::nullopt;
     std::optional<Schema> schema;
-    if (activity) schema.emplace(domain, *activity);
+    if (activity) {
+        schema.emplace(domain, *activity);
+        lowering.use(*schema);
+    }
     RuleBase base;
-    base.activity = activity.value_or(0);
     parse_statements(driver, [&](const StatementSyntax& s) {
-        if (schema) lowering.add(s, *schema, base);
+        if (schema) lowering.add(s, base);
     });
     if (!schema) return std::nullopt;
-    lowering.report_repetitions(base, *schema);
+    base.activity = *activity;
+    lowering.report_repetitions(base);
     if (lowering.failed || diagnostics.error_count() > errors_before) return std::nullopt;
     auto tree = lowering.comment_tree(*header, base);
     attach_comments(source, tree, base.end_comments);
