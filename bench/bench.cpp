@@ -423,11 +423,11 @@ void ingest(benchmark::State& state) {
         fs::remove(bare_path);
         fs::remove(bare_path.string() + "-wal");
         fs::remove(bare_path.string() + "-shm");
-        std::vector<std::pair<std::string, Trace>> parsed;
+        std::vector<Trace> parsed;
         {
             std::ifstream in(jsonl);
             for (std::string line; std::getline(in, line);)
-                parsed.emplace_back(line, std::get<Trace>(kb::parse_trace_line(line)));
+                parsed.push_back(std::get<Trace>(kb::parse_trace_line(line)));
         }
         start = Clock::now();
         {
@@ -440,14 +440,14 @@ void ingest(benchmark::State& state) {
                 db.prepare("INSERT INTO profiles (user_id, attributes) VALUES (?, ?) ON CONFLICT "
                            "(user_id, attributes) DO UPDATE SET attributes = attributes "
                            "RETURNING id");
-            auto trace = db.prepare("INSERT INTO traces (name, user_id, profile_id, activity, "
-                                    "content) VALUES (?, ?, ?, ?, ?)");
+            auto trace = db.prepare(
+                "INSERT INTO traces (name, user_id, profile_id, activity) VALUES (?, ?, ?, ?)");
             auto obsel = db.prepare("INSERT INTO obsels (trace_id, seq, kind, action, feedback, "
                                     "attrs) VALUES (?, ?, ?, ?, ?, ?)");
             auto reward = db.prepare(
                 "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, "
                 "value, situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
-            for (const auto& [line, tr] : parsed) {
+            for (const Trace& tr : parsed) {
                 std::string profile_text;
                 for (const auto& [k, v] : tr.profile)
                     profile_text += k + "=" + v + " ";
@@ -459,7 +459,7 @@ void ingest(benchmark::State& state) {
                 profile.step();
                 const std::int64_t profile_id = profile.integer(0);
                 profile.reset();
-                trace.bind_all(tr.id, user_id, profile_id, tr.activity, line).run();
+                trace.bind_all(tr.id, user_id, profile_id, tr.activity).run();
                 const std::int64_t trace_id = db.last_insert_id();
                 std::int64_t seq = 0;
                 for (const auto& o : tr.obsels) {

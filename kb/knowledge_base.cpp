@@ -1,7 +1,6 @@
 #include "kb/knowledge_base.hpp"
 
 #include "kb/schema.hpp"
-#include "kb/trace_json.hpp"
 
 #include <algorithm>
 #include <cstdlib>
@@ -55,6 +54,20 @@ std::optional<std::string> optional_text(const std::string& s) {
     return s.empty() ? std::nullopt : std::optional<std::string>(s);
 }
 
+// The id of the row that `find` finds, or else of the row that `insert` adds, both bound to
+// the same key. Not an upsert: that rewrites the existing row (a B-tree delete and insert)
+// every time, though most traces come from users and profiles already known.
+template <typename... Key>
+std::int64_t find_or_insert(Database& db, Statement& find, Statement& insert, const Key&... key) {
+    find.bind_all(key...);
+    const bool found = find.step();
+    const std::int64_t id = found ? find.integer(0) : 0;
+    find.reset();
+    if (found) return id;
+    insert.bind_all(key...).run();
+    return db.last_insert_id();
+}
+
 } // namespace
 
 std::string encode_situation(const Situation& situation, const Schema& schema) {
@@ -73,33 +86,24 @@ KnowledgeBase::KnowledgeBase(const std::string& path, OpenMode mode)
 
 AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
                                     const Domain& domain) {
-    const std::string content = to_json_line(trace);
     {
-        auto& existing = db_.cached("SELECT content FROM traces WHERE name = ?");
+        auto& existing = db_.cached("SELECT 1 FROM traces WHERE name = ?");
         existing.bind(1, trace.id);
-        if (existing.step()) {
-            const bool same = existing.text(0) == content;
-            existing.reset();
-            return same ? AddOutcome::already_present : AddOutcome::conflict;
-        }
+        const bool known = existing.step();
+        existing.reset();
+        if (known)
+            return this->trace(trace.id) == trace ? AddOutcome::already_present
+                                                  : AddOutcome::conflict;
     }
-    auto& user = db_.cached(
-        "INSERT INTO users (name) VALUES (?) ON CONFLICT (name) DO UPDATE SET name = name "
-        "RETURNING id");
-    user.bind(1, trace.user);
-    user.step();
-    const std::int64_t user_id = user.integer(0);
-    user.reset();
-    auto& profile = db_.cached(
-        "INSERT INTO profiles (user_id, attributes) VALUES (?, ?) "
-        "ON CONFLICT (user_id, attributes) DO UPDATE SET user_id = user_id RETURNING id");
-    profile.bind_all(user_id, encode_pairs(trace.profile));
-    profile.step();
-    const std::int64_t profile_id = profile.integer(0);
-    profile.reset();
-    db_.cached("INSERT INTO traces (name, user_id, profile_id, activity, content) VALUES (?, ?, "
-               "?, ?, ?)")
-        .bind_all(trace.id, user_id, profile_id, trace.activity, content)
+    const std::int64_t user_id =
+        find_or_insert(db_, db_.cached("SELECT id FROM users WHERE name = ?"),
+                       db_.cached("INSERT INTO users (name) VALUES (?)"), trace.user);
+    const std::int64_t profile_id = find_or_insert(
+        db_, db_.cached("SELECT id FROM profiles WHERE user_id = ? AND attributes = ?"),
+        db_.cached("INSERT INTO profiles (user_id, attributes) VALUES (?, ?)"), user_id,
+        encode_pairs(trace.profile));
+    db_.cached("INSERT INTO traces (name, user_id, profile_id, activity) VALUES (?, ?, ?, ?)")
+        .bind_all(trace.id, user_id, profile_id, trace.activity)
         .run();
     const std::int64_t trace_id = db_.last_insert_id();
     auto& obsel =

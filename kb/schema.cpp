@@ -10,7 +10,7 @@ namespace {
 // Each step moves the schema from version i to i + 1 and ends by setting user_version (a
 // pragma takes no bound parameter, so the number is part of the step's text). Never edit a
 // released step: add one.
-constexpr std::array<Sql, 4> migrations = {
+constexpr std::array<Sql, 5> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -103,6 +103,27 @@ constexpr std::array<Sql, 4> migrations = {
         no INTEGER NOT NULL,
         PRIMARY KEY (rule_file_id, rule));
     PRAGMA user_version = 4;
+    )sql",
+    // 5: faster ingest. A trace's JSON is no longer kept beside its rows (the rows hold all of
+    // it, and the copy doubled the file); the kind check compares with each kind in turn, since
+    // SQLite evaluates an IN list of three or more by building a temporary index for every row.
+    R"sql(
+    CREATE TABLE obsels_5 (
+        trace_id INTEGER NOT NULL REFERENCES traces(id),
+        seq INTEGER NOT NULL,
+        kind TEXT NOT NULL CHECK (kind = 'env' OR kind = 'robot' OR kind = 'user'),
+        at TEXT,
+        subject TEXT,
+        action TEXT,
+        feedback TEXT,
+        attrs TEXT,
+        PRIMARY KEY (trace_id, seq)) WITHOUT ROWID;
+    INSERT INTO obsels_5 SELECT trace_id, seq, kind, at, subject, action, feedback, attrs
+        FROM obsels;
+    DROP TABLE obsels;
+    ALTER TABLE obsels_5 RENAME TO obsels;
+    ALTER TABLE traces DROP COLUMN content;
+    PRAGMA user_version = 5;
     )sql",
 
 };

@@ -10,6 +10,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <unistd.h>
 
 using namespace rapport;
@@ -156,22 +157,34 @@ TEST_CASE("the same trace twice is a no-op, a different one under its id a confl
     kb::KnowledgeBase kb(":memory:", kb::OpenMode::create);
     Trace t =
         parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
-        {"kind":"env","attrs":{"light":"dim","noise":"low"}},{"kind":"robot","action":"kitchen"},
-        {"kind":"user","feedback":"yes"}]})");
+        {"kind":"env","attrs":{"light":"dim","noise":"low"}},
+        {"kind":"robot","action":"kitchen","at":"2026-01-02T10:00:00Z"},
+        {"kind":"user","feedback":"yes","subject":"u"}]})");
     kb::canonicalize(t, domain);
     const auto rewards = extract_feedback_rewards(t, domain);
     CHECK(kb.add_trace(t, rewards, domain) == kb::AddOutcome::added);
     // The same trace with its keys in another order is the same trace.
     Trace reordered =
         parse(R"({"user":"u","trace":"t1","activity":"watch","profile":{"age":"adult"},"obsels":[
-        {"kind":"env","attrs":{"noise":"low","light":"dim"}},{"kind":"robot","action":"kitchen"},
-        {"kind":"user","feedback":"yes"}]})");
+        {"kind":"env","attrs":{"noise":"low","light":"dim"}},
+        {"at":"2026-01-02T10:00:00Z","kind":"robot","action":"kitchen"},
+        {"kind":"user","subject":"u","feedback":"yes"}]})");
     kb::canonicalize(reordered, domain);
     CHECK(kb.add_trace(reordered, rewards, domain) == kb::AddOutcome::already_present);
-    Trace other = t;
-    other.obsels.back().feedback = "no";
-    CHECK(kb.add_trace(other, extract_feedback_rewards(other, domain), domain) ==
-          kb::AddOutcome::conflict);
+    // Any difference is a conflict, down to an obsel's time or subject.
+    for (auto change : std::vector<std::function<void(Trace&)>>{
+             [](Trace& x) { x.obsels.back().feedback = "no"; },
+             [](Trace& x) { x.obsels[1].at = "2026-01-02T10:00:01Z"; },
+             [](Trace& x) { x.obsels[2].subject.clear(); },
+             [](Trace& x) { x.obsels[0].attrs.pop_back(); },
+             [](Trace& x) { x.profile.clear(); },
+             [](Trace& x) { x.user = "v"; },
+         }) {
+        Trace other = t;
+        change(other);
+        CHECK(kb.add_trace(other, extract_feedback_rewards(other, domain), domain) ==
+              kb::AddOutcome::conflict);
+    }
     const auto stats = kb.stats();
     CHECK(stats.traces == 1);
     CHECK(stats.feedback_rewards == 1);
@@ -264,6 +277,44 @@ TEST_CASE("a version 1 knowledge base is upgraded in place, its content kept") {
     CHECK(kb.stats().users == 1);
     const auto state = kb.register_rule_file("/x/learned.rules", "watch", "direct");
     CHECK(state.consumed_through == 0);
+}
+
+TEST_CASE("a version 4 knowledge base with traces is upgraded: the traces kept, their JSON copy "
+          "dropped") {
+    const Domain domain = the_domain();
+    Scratch scratch;
+    const std::string path = scratch.file("v4.db");
+    {
+        kb::Database db(path, kb::OpenMode::create);
+        kb::migrate(db, 4);
+        db.exec(R"sql(
+            INSERT INTO users (id, name) VALUES (1, 'u');
+            INSERT INTO profiles (id, user_id, attributes) VALUES (1, 1, 'age=adult');
+            INSERT INTO traces (id, name, user_id, profile_id, activity, content)
+                VALUES (1, 't1', 1, 1, 'watch', '{"trace":"t1"}');
+            INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback, attrs) VALUES
+                (1, 0, 'env', NULL, NULL, NULL, NULL, 'noise=low light=dim'),
+                (1, 1, 'robot', '2026-01-02T10:00:00Z', NULL, 'kitchen', NULL, NULL),
+                (1, 2, 'user', NULL, 'u', NULL, 'yes', NULL);
+        )sql");
+    }
+    kb::KnowledgeBase kb(path, kb::OpenMode::read_write);
+    CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
+    Trace t =
+        parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
+        {"kind":"env","attrs":{"noise":"low","light":"dim"}},
+        {"kind":"robot","action":"kitchen","at":"2026-01-02T10:00:00Z"},
+        {"kind":"user","feedback":"yes","subject":"u"}]})");
+    kb::canonicalize(t, domain);
+    CHECK(kb.trace("t1") == t);
+    CHECK(kb.add_trace(t, extract_feedback_rewards(t, domain), domain) ==
+          kb::AddOutcome::already_present);
+    CHECK_THROWS_AS(kb.database().prepare("SELECT content FROM traces"), kb::DatabaseError);
+    // The rewritten kind check still refuses an unknown kind.
+    CHECK_THROWS_AS(kb.database()
+                        .prepare("INSERT INTO obsels (trace_id, seq, kind) VALUES (1, 3, 'sky')")
+                        .run(),
+                    kb::DatabaseError);
 }
 
 TEST_CASE("evidence: replaced per rule file, the divided rules the most divided first") {
