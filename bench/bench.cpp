@@ -18,6 +18,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -544,6 +545,14 @@ void judge(const Collector& collector) {
     struct Row {
         std::string path, measured, target;
         bool met;
+        std::vector<std::string> needs; // the benchmarks that measure it
+    };
+    // A --benchmark_filter may leave some out: their rows say so instead of judging zeros.
+    auto ran = [&](const Row& r) {
+        return std::all_of(r.needs.begin(), r.needs.end(), [&](const std::string& prefix) {
+            return std::any_of(collector.seconds.begin(), collector.seconds.end(),
+                               [&](const auto& run) { return run.first.rfind(prefix, 0) == 0; });
+        });
     };
     auto fmt = [](const char* format, double x) {
         char buffer[64];
@@ -552,39 +561,76 @@ void judge(const Collector& collector) {
     };
     const double vi_share = figure["VI sweep GB/s"] / figure["stream GB/s"];
     const std::vector<Row> rows = {
-        {"parse + lower", fmt("%.1f MB/s", figure["parse MB/s"]), ">= 20 MB/s",
-         figure["parse MB/s"] >= 20},
-        {"print", fmt("%.1f MB/s", figure["print MB/s"]), ">= 50 MB/s", figure["print MB/s"] >= 50},
-        {"compile", fmt("%.2fx fill", figure["compile / fill @" + at]), "<= 3x fill",
-         figure["compile / fill @" + at] <= 3},
-        {"compile memory", fmt("%.2fx table", figure["compile peak / table"]), "<= 1.5x table",
-         figure["compile peak / table"] <= 1.5},
+        {"parse + lower",
+         fmt("%.1f MB/s", figure["parse MB/s"]),
+         ">= 20 MB/s",
+         figure["parse MB/s"] >= 20,
+         {"parse_and_print"}},
+        {"print",
+         fmt("%.1f MB/s", figure["print MB/s"]),
+         ">= 50 MB/s",
+         figure["print MB/s"] >= 50,
+         {"parse_and_print"}},
+        {"compile",
+         fmt("%.2fx fill", figure["compile / fill @" + at]),
+         "<= 3x fill",
+         figure["compile / fill @" + at] <= 3,
+         {"compile/"}},
+        {"compile memory",
+         fmt("%.2fx table", figure["compile peak / table"]),
+         "<= 1.5x table",
+         figure["compile peak / table"] <= 1.5,
+         {"compile_memory"}},
         {"solve, acyclic",
          fmt("%.3f ms", figure["acyclic solve ms"]) + fmt(", %.0f sweep", figure["acyclic sweeps"]),
-         "1 sweep, <= 1 ms", figure["acyclic sweeps"] == 1 && figure["acyclic solve ms"] <= 1},
-        {"solve, cyclic VI", fmt("%.0f%% of streaming", 100 * vi_share), ">= 30%", vi_share >= 0.3},
-        {"solve, cyclic PI", fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]), ">= 5x",
-         figure["VI s"] / figure["PI s"] >= 5},
+         "1 sweep, <= 1 ms",
+         figure["acyclic sweeps"] == 1 && figure["acyclic solve ms"] <= 1,
+         {"solve_acyclic"}},
+        {"solve, cyclic VI",
+         fmt("%.0f%% of streaming", 100 * vi_share),
+         ">= 30%",
+         vi_share >= 0.3,
+         {"solve_cyclic_vi", "streaming_read"}},
+        {"solve, cyclic PI",
+         fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]),
+         ">= 5x",
+         figure["VI s"] / figure["PI s"] >= 5,
+         {"solve_cyclic_vi", "solve_cyclic_pi"}},
         {"solve, large",
          fmt("%.2fx plain CSR", figure["solve / plain CSR @" + at]) +
              fmt(" (cold %.2fx)", figure["cold solve / plain CSR @" + at]),
-         "<= 1.5x", figure["solve / plain CSR @" + at] <= 1.5},
+         "<= 1.5x",
+         figure["solve / plain CSR @" + at] <= 1.5,
+         {"solve_large"}},
         {"learn",
          fmt("%.2f s", figure["learn s"]) + fmt(", last/first %.2f", figure["learn last / first"]),
-         "<= 10 s, <= 1.5", figure["learn s"] <= 10 && figure["learn last / first"] <= 1.5},
+         "<= 10 s, <= 1.5",
+         figure["learn s"] <= 10 && figure["learn last / first"] <= 1.5,
+         {"learn"}},
         {"ingest",
          fmt("%.0f obsels/s", figure["ingest obsels/s"]) +
              fmt(", %.0f%% of bare", 100 * figure["ingest / bare"]),
          ">= 200k/s, >= 50%",
-         figure["ingest obsels/s"] >= 200'000 && figure["ingest / bare"] >= 0.5},
-        {"policy query", fmt("%.2f ms", figure["policy query ms"]), "<= 10 ms",
-         figure["policy query ms"] <= 10},
-        {"simulate", fmt("%.2f s", figure["simulate s"]), "<= 2 s", figure["simulate s"] <= 2},
+         figure["ingest obsels/s"] >= 200'000 && figure["ingest / bare"] >= 0.5,
+         {"ingest"}},
+        {"policy query",
+         fmt("%.2f ms", figure["policy query ms"]),
+         "<= 10 ms",
+         figure["policy query ms"] <= 10,
+         {"policy_query"}},
+        {"simulate",
+         fmt("%.2f s", figure["simulate s"]),
+         "<= 2 s",
+         figure["simulate s"] <= 2,
+         {"simulate_readme"}},
     };
     std::printf("\n%-18s %-36s %-20s %s\n", "path", "measured", "target", "");
     for (const auto& r : rows)
-        std::printf("%-18s %-36s %-20s %s\n", r.path.c_str(), r.measured.c_str(), r.target.c_str(),
-                    r.met ? "met" : "MISSED");
+        std::printf("%-18s %-36s %-20s %s\n", r.path.c_str(),
+                    ran(r) ? r.measured.c_str() : "not run", r.target.c_str(),
+                    !ran(r) ? ""
+                    : r.met ? "met"
+                            : "MISSED");
     std::printf("\ngrowth (seconds)\n");
     for (const char* what : {"compile s @", "solve s @", "learn s @"})
         for (const auto& [name, value] : figure)
