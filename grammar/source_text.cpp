@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <cstring>
 
 namespace rapport::grammar {
 
@@ -17,20 +18,27 @@ SourceText::SourceText(const SourceFile& file)
     : file_(&file) {
     const std::string_view t = file.text;
     if (t.starts_with("\xEF\xBB\xBF")) start_ = 3;
+    // Line by line with memchr, which reads many bytes at a step: this runs over every file.
     line_starts_.push_back(0);
-    for (std::uint32_t i = 0; i < t.size(); ++i) {
-        if (t[i] == '\n') {
-            line_starts_.push_back(i + 1);
-        } else if (t[i] == '#' && i >= start_) {
-            std::uint32_t end = i;
-            while (end < t.size() && t[end] != '\n')
-                ++end;
-            std::uint32_t last = end;
-            while (last > i && (t[last - 1] == '\r' || t[last - 1] == ' ' || t[last - 1] == '\t'))
-                --last;
-            comments_.push_back({i, std::string(t.substr(i, last - i))});
-            i = end - 1; // the loop's ++i lands on the '\n', which starts the next line
-        }
+    const char* const text = t.data();
+    const std::size_t size = t.size();
+    for (std::size_t line = 0; line < size;) {
+        const void* nl = std::memchr(text + line, '\n', size - line);
+        const std::size_t end =
+            nl ? static_cast<std::size_t>(static_cast<const char*>(nl) - text) : size;
+        const std::size_t from = std::max<std::size_t>(line, start_);
+        if (from < end)
+            if (const void* hash = std::memchr(text + from, '#', end - from)) {
+                const auto at = static_cast<std::uint32_t>(static_cast<const char*>(hash) - text);
+                std::size_t last = end;
+                while (last > at &&
+                       (t[last - 1] == '\r' || t[last - 1] == ' ' || t[last - 1] == '\t'))
+                    --last;
+                comments_.push_back({at, std::string(t.substr(at, last - at))});
+            }
+        if (!nl) break;
+        line = end + 1;
+        line_starts_.push_back(static_cast<std::uint32_t>(line));
     }
 }
 
@@ -51,13 +59,15 @@ bool SourceText::check(Diagnostics& diagnostics) const {
                                  std::to_string(max_file_bytes >> 20) + " MiB");
         return false;
     }
-    // Most files are plain text: one pass that compilers vectorise shows nothing to report.
-    bool plain = true;
-    for (std::size_t i = start_; i < t.size(); ++i) {
-        const auto c = static_cast<unsigned char>(t[i]);
-        plain &= (c >= 0x20 && c < 0x80) | (c == '\n') | (c == '\r') | (c == '\t');
+    // Most files are plain text: one pass that compilers vectorise shows nothing to report
+    // (byte-wide operations only, so that it runs 16 bytes at a step).
+    unsigned char unusual = 0;
+    for (const char ch : t.substr(start_)) {
+        const auto c = static_cast<unsigned char>(ch);
+        unusual |= static_cast<unsigned char>(static_cast<unsigned char>(c - 0x20) >= 0x60) &
+                   (c != '\n') & (c != '\r') & (c != '\t');
     }
-    if (plain) return true;
+    if (unusual == 0) return true;
     bool ok = true;
     std::size_t next_comment = 0;
     for (std::uint32_t i = start_; i < t.size(); ++i) {

@@ -1,5 +1,6 @@
 // Hostile input gets a diagnostic, never a crash, a hang or unbounded memory.
 #include "grammar/limits.hpp"
+#include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 
 #include <doctest/doctest.h>
@@ -102,6 +103,23 @@ TEST_CASE("line ends, byte-order mark, tabs and UTF-8") {
           "unexpected byte 0xFF; only comments may hold text beyond ASCII");
     CHECK(first_error(std::string("rules for a\0 like go", 20), true) ==
           "unexpected byte 0x00; this is not a text file");
+}
+
+TEST_CASE("positions and comments after a byte-order mark, CR LF and a last line without end") {
+    const Domain domain = the_domain();
+    const std::string head = "\xEF\xBB\xBF# head \r\nrules for a\r\n\r\nlike go # why  \r\n";
+    Diagnostics d;
+    CHECK_FALSE(grammar::read_rules({"p.rules", head + "like  nothing"}, domain, d));
+    REQUIRE(d.items().size() == 1);
+    CHECK(d.items().front().line == 5);
+    CHECK(d.items().front().column == 7);
+    CHECK(d.items().front().source_line == "like  nothing");
+    // Comments keep their text, without the spaces and CR that end their line.
+    Diagnostics ok;
+    const auto rules = grammar::read_rules({"p.rules", head + "like stop # last"}, domain, ok);
+    REQUIRE(rules);
+    CHECK(grammar::print_rules(*rules, domain) ==
+          "# head\nrules for a\n\nlike go  # why\nlike stop  # last\n");
 }
 
 TEST_CASE("numbers out of range or malformed") {
