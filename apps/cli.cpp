@@ -24,6 +24,14 @@ std::size_t choose_activity(const Domain& domain, const std::string& name, const
     throw UsageError(why + ": give --activity NAME");
 }
 
+kb::UpgradeNotice upgrade_notice(const std::string& path) {
+    return [path](int from, int to) {
+        std::fprintf(stderr,
+                     "rapport: upgrading the knowledge base %s from schema %d to %d (once)\n",
+                     path.c_str(), from, to);
+    };
+}
+
 std::optional<Domain> load_domain(const std::string& path, Diagnostics& diagnostics) {
     const auto file = grammar::load_source(path, diagnostics);
     if (!file) return std::nullopt;

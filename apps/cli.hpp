@@ -1,6 +1,7 @@
 // What every command shares: exit codes, printing diagnostics, loading the inputs.
 #pragma once
 
+#include "kb/knowledge_base.hpp"
 #include "rules/diagnostic.hpp"
 #include "rules/domain.hpp"
 #include "rules/rule_base.hpp"
@@ -28,6 +29,10 @@ std::optional<RuleBase> load_rule_base(const std::vector<std::string>& paths, co
                                        Diagnostics& diagnostics);
 
 bool is_domain_path(const std::string& path);
+
+// What every command passes when it opens a knowledge base: a line on stderr before an older
+// schema is upgraded in place, since a large file takes a while.
+kb::UpgradeNotice upgrade_notice(const std::string& path);
 
 // The activity named by --activity, or the domain's only one; UsageError otherwise, saying
 // `why` one is needed.

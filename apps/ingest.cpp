@@ -42,7 +42,7 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
         streams.push_back(std::make_unique<std::ifstream>(path, std::ios::binary));
         if (!*streams.back()) throw IoError(path + ": cannot open: " + std::strerror(errno));
     }
-    kb::KnowledgeBase kb(kb_path, kb::OpenMode::create);
+    kb::KnowledgeBase kb(kb_path, kb::OpenMode::create, upgrade_notice(kb_path));
     kb::Transaction transaction(kb.database());
     IngestCounts counts;
     Progress progress("ingest", "lines");

@@ -141,7 +141,7 @@ int run_learn(const Options& o) {
                              "'; learn takes direct, generalised or robust");
     }
     const fs::path path = fs::weakly_canonical(fs::absolute(o.rules));
-    kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_write);
+    kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_write, upgrade_notice(o.kb));
     FolderLock lock(path.parent_path());
 
     // The rule file as it is: the learner's state. A file with errors stops everything.

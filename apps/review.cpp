@@ -517,7 +517,8 @@ struct Options {
 
 int run_review(const Options& o) {
     kb::KnowledgeBase kb(o.kb,
-                         o.list || o.divided ? kb::OpenMode::read_only : kb::OpenMode::read_write);
+                         o.list || o.divided ? kb::OpenMode::read_only : kb::OpenMode::read_write,
+                         upgrade_notice(o.kb));
     std::string rule_file;
     if (!o.rules.empty()) rule_file = fs::weakly_canonical(fs::absolute(o.rules)).string();
     // --list and --divided: records as a JSON array or one line each.

@@ -286,7 +286,7 @@ int run_simulate(const Options& o) {
     std::unique_ptr<kb::KnowledgeBase> kb;
     std::unique_ptr<kb::Transaction> transaction;
     if (!o.kb.empty()) {
-        kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create);
+        kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create, upgrade_notice(o.kb));
         transaction = std::make_unique<kb::Transaction>(kb->database());
     }
     std::vector<engine::SimulationResult> results;

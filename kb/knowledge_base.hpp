@@ -2,6 +2,7 @@
 // feedback rewards taken from them, and what each rule file's learner made of them.
 #pragma once
 
+#include "kb/schema.hpp"
 #include "kb/sqlite.hpp"
 #include "rules/domain.hpp"
 #include "rules/trace.hpp"
@@ -80,7 +81,7 @@ class KnowledgeBase {
 public:
     // Opens (read_only: an existing file, never written) or creates a knowledge base, and
     // brings its schema up to date. Throws DatabaseError (exit 3).
-    KnowledgeBase(const std::string& path, OpenMode mode);
+    KnowledgeBase(const std::string& path, OpenMode mode, const UpgradeNotice& notice = {});
 
     Database& database() { return db_; }
 

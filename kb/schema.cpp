@@ -140,7 +140,7 @@ int schema_version(Database& db) {
     return static_cast<int>(s.integer(0));
 }
 
-void migrate(Database& db, int target) {
+void migrate(Database& db, int target, const UpgradeNotice& notice) {
     if (target < 0) target = current_schema_version();
     int version = schema_version(db);
     if (version > current_schema_version())
@@ -152,6 +152,7 @@ void migrate(Database& db, int target) {
         throw DatabaseError(
             0, db.path() + ": knowledge base has schema version " + std::to_string(version) +
                    " and must be upgraded: run a writing command (such as ingest) on it first");
+    if (version > 0 && notice) notice(version, target); // a new file has nothing to upgrade
     while (version < target) {
         Transaction t(db);
         db.exec(migrations[static_cast<std::size_t>(version)]);

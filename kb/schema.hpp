@@ -3,13 +3,17 @@
 
 #include "kb/sqlite.hpp"
 
+#include <functional>
+
 namespace rapport::kb {
 
 // The schema version this build writes.
 int current_schema_version();
+// Told (from, to) before an existing knowledge base is upgraded: a large one takes a while.
+using UpgradeNotice = std::function<void(int from, int to)>;
 // Brings the database up to `target` (default: current) in one transaction per step; a newer
 // database than this build knows is an error.
-void migrate(Database& db, int target = -1);
+void migrate(Database& db, int target = -1, const UpgradeNotice& notice = {});
 int schema_version(Database& db);
 
 } // namespace rapport::kb

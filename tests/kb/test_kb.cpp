@@ -298,8 +298,15 @@ TEST_CASE("a version 4 knowledge base with traces is upgraded: the traces kept, 
                 (1, 2, 'user', NULL, 'u', NULL, 'yes', NULL);
         )sql");
     }
-    kb::KnowledgeBase kb(path, kb::OpenMode::read_write);
+    std::vector<std::pair<int, int>> told;
+    auto notice = [&](int from, int to) { told.emplace_back(from, to); };
+    kb::KnowledgeBase kb(path, kb::OpenMode::read_write, notice);
     CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
+    // Told once, before the upgrade; neither a new file nor a current one is news.
+    CHECK(told == std::vector<std::pair<int, int>>{{4, kb::current_schema_version()}});
+    kb::KnowledgeBase again(path, kb::OpenMode::read_write, notice);
+    kb::KnowledgeBase fresh(scratch.file("new.db"), kb::OpenMode::create, notice);
+    CHECK(told.size() == 1);
     Trace t =
         parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
         {"kind":"env","attrs":{"noise":"low","light":"dim"}},
