@@ -172,8 +172,10 @@ void compile_memory(benchmark::State& state) {
     const auto states = static_cast<std::uint64_t>(state.range(0));
     double ratio = 0;
     for (auto _ : state) {
-        const std::string command = "'" + fs::read_symlink("/proc/self/exe").string() +
-                                    "' --compile-memory-child " + std::to_string(states);
+        // Appended piece by piece: g++ 12 warns (-Wrestrict, a false positive) on "'" + path.
+        std::string command = "'";
+        command += fs::read_symlink("/proc/self/exe").string();
+        command += "' --compile-memory-child " + std::to_string(states);
         FILE* child = ::popen(command.c_str(), "r");
         if (!child || std::fscanf(child, "%lf", &ratio) != 1) state.SkipWithError("child failed");
         if (child) ::pclose(child);
