@@ -264,7 +264,7 @@ std::optional<RuleBase> read_rules(const SourceFile& file, const Domain& domain,
         if (schema) lowering.add(s, base);
     });
     if (!schema) return std::nullopt;
-    base.activity = *activity;
+    base.activity = schema->activity_index();
     lowering.report_repetitions(base);
     if (lowering.failed || diagnostics.error_count() > errors_before) return std::nullopt;
     auto tree = lowering.comment_tree(*header, base);
