@@ -48,6 +48,17 @@ std::string first_error(const std::string& line, const Domain& domain) {
     return errors.empty() ? "" : errors.front().field + ": " + errors.front().message;
 }
 
+// One canonical trace with every kind of obsel, a time and a subject.
+Trace watched_t1(const Domain& domain) {
+    Trace t =
+        parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
+        {"kind":"env","attrs":{"light":"dim","noise":"low"}},
+        {"kind":"robot","action":"kitchen","at":"2026-01-02T10:00:00Z"},
+        {"kind":"user","feedback":"yes","subject":"u"}]})");
+    kb::canonicalize(t, domain);
+    return t;
+}
+
 // A scratch folder removed at the end of the test.
 struct Scratch {
     fs::path dir = fs::temp_directory_path() /
@@ -155,12 +166,7 @@ TEST_CASE("a cached statement is prepared once and comes back reset") {
 TEST_CASE("the same trace twice is a no-op, a different one under its id a conflict") {
     const Domain domain = the_domain();
     kb::KnowledgeBase kb(":memory:", kb::OpenMode::create);
-    Trace t =
-        parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
-        {"kind":"env","attrs":{"light":"dim","noise":"low"}},
-        {"kind":"robot","action":"kitchen","at":"2026-01-02T10:00:00Z"},
-        {"kind":"user","feedback":"yes","subject":"u"}]})");
-    kb::canonicalize(t, domain);
+    const Trace t = watched_t1(domain);
     const auto rewards = extract_feedback_rewards(t, domain);
     CHECK(kb.add_trace(t, rewards, domain) == kb::AddOutcome::added);
     // The same trace with its keys in another order is the same trace.
@@ -307,12 +313,7 @@ TEST_CASE("a version 4 knowledge base with traces is upgraded: the traces kept, 
     kb::KnowledgeBase again(path, kb::OpenMode::read_write, notice);
     kb::KnowledgeBase fresh(scratch.file("new.db"), kb::OpenMode::create, notice);
     CHECK(told.size() == 1);
-    Trace t =
-        parse(R"({"trace":"t1","user":"u","activity":"watch","profile":{"age":"adult"},"obsels":[
-        {"kind":"env","attrs":{"noise":"low","light":"dim"}},
-        {"kind":"robot","action":"kitchen","at":"2026-01-02T10:00:00Z"},
-        {"kind":"user","feedback":"yes","subject":"u"}]})");
-    kb::canonicalize(t, domain);
+    const Trace t = watched_t1(domain);
     CHECK(kb.trace("t1") == t);
     CHECK(kb.add_trace(t, extract_feedback_rewards(t, domain), domain) ==
           kb::AddOutcome::already_present);
