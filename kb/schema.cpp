@@ -105,8 +105,8 @@ constexpr std::array<Sql, 5> migrations = {
     PRAGMA user_version = 4;
     )sql",
     // 5: faster ingest. A trace's JSON is no longer kept beside its rows (the rows hold all of
-    // it, and the copy doubled the file); the kind check compares with each kind in turn, since
-    // SQLite evaluates an IN list of three or more by building a temporary index for every row.
+    // it; the copy was a third of the file); the kind check compares with each kind in turn,
+    // since SQLite evaluates an IN list of three or more through a temporary index, every row.
     R"sql(
     CREATE TABLE obsels_5 (
         trace_id INTEGER NOT NULL REFERENCES traces(id),
