@@ -149,7 +149,8 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
     t.user = user;
     t.activity = activity;
     t.profile = decode_pairs(profile);
-    auto obsels = db.prepare(
+    // Cached: ingest rebuilds every trace it meets again, to compare it with the new one.
+    auto& obsels = db.cached(
         "SELECT kind, at, subject, action, feedback, attrs FROM obsels WHERE trace_id = ? "
         "ORDER BY seq");
     obsels.bind(1, id);
@@ -183,10 +184,12 @@ void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visi
 }
 
 std::optional<Trace> KnowledgeBase::trace(const std::string& id) {
-    auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "WHERE t.name = ?");
+    auto& s = db_.cached(RAPPORT_TRACE_COLUMNS "WHERE t.name = ?");
     s.bind(1, id);
     if (!s.step()) return std::nullopt;
-    return trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4));
+    Trace t = trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4));
+    s.reset();
+    return t;
 }
 
 void KnowledgeBase::for_each_feedback_reward(
