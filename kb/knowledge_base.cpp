@@ -86,15 +86,9 @@ KnowledgeBase::KnowledgeBase(const std::string& path, OpenMode mode, const Upgra
 
 AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
                                     const Domain& domain) {
-    {
-        auto& existing = db_.cached("SELECT 1 FROM traces WHERE name = ?");
-        existing.bind(1, trace.id);
-        const bool known = existing.step();
-        existing.reset();
-        if (known)
-            return this->trace(trace.id) == trace ? AddOutcome::already_present
-                                                  : AddOutcome::conflict;
-    }
+    // A trace met again is rebuilt from its rows and compared: one lookup by name either way.
+    if (const auto stored = this->trace(trace.id))
+        return *stored == trace ? AddOutcome::already_present : AddOutcome::conflict;
     const std::int64_t user_id =
         find_or_insert(db_, db_.cached("SELECT id FROM users WHERE name = ?"),
                        db_.cached("INSERT INTO users (name) VALUES (?)"), trace.user);
