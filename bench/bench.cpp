@@ -437,12 +437,12 @@ void ingest(benchmark::State& state) {
             kb::KnowledgeBase kb(bare_path.string(), kb::OpenMode::create);
             kb::Database& db = kb.database();
             kb::Transaction t(db);
-            auto user = db.prepare("INSERT INTO users (name) VALUES (?) ON CONFLICT (name) DO "
-                                   "UPDATE SET name = name RETURNING id");
-            auto profile =
-                db.prepare("INSERT INTO profiles (user_id, attributes) VALUES (?, ?) ON CONFLICT "
-                           "(user_id, attributes) DO UPDATE SET attributes = attributes "
-                           "RETURNING id");
+            // The loop knows its own users and profiles, so it inserts each once, the tightest
+            // bound there is for those rows.
+            auto user = db.prepare("INSERT INTO users (name) VALUES (?)");
+            auto profile = db.prepare("INSERT INTO profiles (user_id, attributes) VALUES (?, ?)");
+            std::map<std::string, std::int64_t> user_ids;
+            std::map<std::pair<std::int64_t, std::string>, std::int64_t> profile_ids;
             auto trace = db.prepare(
                 "INSERT INTO traces (name, user_id, profile_id, activity) VALUES (?, ?, ?, ?)");
             auto obsel = db.prepare("INSERT INTO obsels (trace_id, seq, kind, action, feedback, "
@@ -454,14 +454,18 @@ void ingest(benchmark::State& state) {
                 std::string profile_text;
                 for (const auto& [k, v] : tr.profile)
                     profile_text += k + "=" + v + " ";
-                user.bind_all(tr.user);
-                user.step();
-                const std::int64_t user_id = user.integer(0);
-                user.reset();
-                profile.bind_all(user_id, profile_text);
-                profile.step();
-                const std::int64_t profile_id = profile.integer(0);
-                profile.reset();
+                auto [u, new_user] = user_ids.try_emplace(tr.user, 0);
+                if (new_user) {
+                    user.bind_all(tr.user).run();
+                    u->second = db.last_insert_id();
+                }
+                const std::int64_t user_id = u->second;
+                auto [p, new_profile] = profile_ids.try_emplace({user_id, profile_text}, 0);
+                if (new_profile) {
+                    profile.bind_all(user_id, profile_text).run();
+                    p->second = db.last_insert_id();
+                }
+                const std::int64_t profile_id = p->second;
                 trace.bind_all(tr.id, user_id, profile_id, tr.activity).run();
                 const std::int64_t trace_id = db.last_insert_id();
                 std::int64_t seq = 0;
