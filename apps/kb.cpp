@@ -11,7 +11,7 @@ namespace rapport::cli {
 namespace {
 
 int run_stats(const std::string& path) {
-    kb::KnowledgeBase kb(path, kb::OpenMode::read_only, upgrade_notice(path));
+    kb::KnowledgeBase kb(path, kb::OpenMode::read_only);
     const kb::Stats s = kb.stats();
     std::printf("users             %lld\n", static_cast<long long>(s.users));
     std::printf("traces            %lld\n", static_cast<long long>(s.traces));
@@ -44,7 +44,7 @@ int run_stats(const std::string& path) {
 int run_export(const std::string& path, const std::string& format) {
     if (format != "jsonl")
         throw UsageError("unknown export format '" + format + "'; the format is jsonl");
-    kb::KnowledgeBase kb(path, kb::OpenMode::read_only, upgrade_notice(path));
+    kb::KnowledgeBase kb(path, kb::OpenMode::read_only);
     kb.for_each_trace([](const Trace& t) {
         const std::string line = kb::to_json_line(t) + "\n";
         std::fwrite(line.data(), 1, line.size(), stdout);

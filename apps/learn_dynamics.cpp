@@ -27,7 +27,7 @@ int run_learn_dynamics(const Options& o) {
     }
     const Schema schema(*domain,
                         choose_activity(*domain, o.activity, "the domain has several activities"));
-    kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_only, upgrade_notice(o.kb));
+    kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_only);
     DynamicsCounts counts(schema);
     std::size_t traces = 0;
     // Every trace, every time: the counts do not depend on their order, so this equals an
