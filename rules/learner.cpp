@@ -403,7 +403,10 @@ private:
 // (so that many large sets do not outweigh few small ones) and that leans towards the sets
 // explaining the other actions of the same phase, as a phase's actions usually depend on the
 // same attributes. The heaviest set is the action's `important` statement, with a reward 2p - 1
-// per combination seen, p the posterior chance of a yes. Everything is a function of the counts,
+// per combination seen, p the posterior chance of a yes. Where the evidence is still divided
+// between sets, a combination of all their attributes on which their average chance differs
+// from the heaviest set's gets a reward of its own, the average: the robot does not stake a
+// situation on one reading of few answers. Everything is a function of the counts,
 // which do not depend on the order of the feedback: learning incrementally equals a rebuild, one
 // wrong answer weighs as one answer, and the chosen set changes when the evidence does.
 
@@ -417,6 +420,14 @@ public:
     static constexpr double prior_weight = 0.1;
     // The share of a set's prior that follows the posterior of the phase's other actions.
     static constexpr double phase_share = 0.9;
+    // Sets under this posterior weight are left out of the average chance of a yes.
+    static constexpr double plausible_weight = 0.01;
+    // A combination gets a reward of its own where the average differs from the heaviest set's
+    // reward by more than this (on the scale of rewards, -1 to +1).
+    static constexpr double divided_margin = 0.2;
+    // The average is taken over the combinations of the plausible sets' attributes together;
+    // a set that would take their number past this bound is left out.
+    static constexpr std::size_t max_averaged_combinations = 1024;
 
     RobustLearner(const Schema& schema, const RuleBase&)
         : schema_(schema) {
@@ -463,19 +474,17 @@ public:
             if (m.answers == 0) continue;
             const Candidate& best = heaviest(a, weights[a]);
             if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
-            double liked = 0;
+            // Where each cell's rule is, in case a divided combination is that very cell.
+            std::unordered_map<std::uint32_t, std::size_t> cell_rule;
             for (const auto& [key, n] : best.cells) {
-                const double p = (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
-                liked += p;
+                cell_rule.emplace(key, base.statements.size());
                 base.statements.push_back(
-                    reward(a, cell_condition(best.attributes, key), rounded(2 * p - 1)));
+                    reward(a, cell_condition(best.attributes, key), rounded(2 * chance(n) - 1)));
             }
-            // A combination not yet seen is liked as often as the seen ones were: counted per
-            // combination, not per answer, as the robot repeats what is liked.
-            if (best.cells.size() < combinations(best.attributes)) {
-                const double p = (liked + 1) / (static_cast<double>(best.cells.size()) + 2);
-                base.statements.push_back(reward(a, Condition::any(schema_), rounded(2 * p - 1)));
-            }
+            if (best.cells.size() < combinations(best.attributes))
+                base.statements.push_back(
+                    reward(a, Condition::any(schema_), rounded(2 * unseen_chance(best) - 1)));
+            add_divided(base, a, best, weights[a], cell_rule);
         }
         if (order == Order::canonical) base.normalize(schema_);
         return base;
@@ -512,6 +521,96 @@ private:
         for (std::size_t x : attributes)
             n *= schema_.cardinality(x);
         return n;
+    }
+
+    // The posterior chance of a yes in a combination seen with these counts.
+    static double chance(Counts n) {
+        return (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
+    }
+
+    // A combination not yet seen is liked as often as the seen ones were: counted per
+    // combination, not per answer, as the robot repeats what is liked.
+    static double unseen_chance(const Candidate& c) {
+        double liked = 0;
+        for (const auto& [key, n] : c.cells)
+            liked += chance(n);
+        return (liked + 1) / (static_cast<double>(c.cells.size()) + 2);
+    }
+
+    double chance_in(const Candidate& c, double unseen, const Situation& s) const {
+        const auto it = c.cells.find(key_of(c.attributes, s));
+        return it == c.cells.end() ? unseen : chance(it->second);
+    }
+
+    // The rewards of the combinations on which the plausible sets, averaged by weight, expect a
+    // yes more or less often than the heaviest set does: each over all their attributes, so
+    // that the most specific rule (the compiler's) lets it decide there.
+    void add_divided(RuleBase& base, std::size_t action, const Candidate& best,
+                     std::vector<double> log_weights,
+                     const std::unordered_map<std::uint32_t, std::size_t>& cell_rule) const {
+        const Model& m = models_[action];
+        normalise_log(log_weights);
+        std::vector<std::size_t> order(m.candidates.size());
+        for (std::size_t i = 0; i < order.size(); ++i)
+            order[i] = i;
+        std::stable_sort(order.begin(), order.end(), [&](std::size_t i, std::size_t j) {
+            return log_weights[i] > log_weights[j];
+        });
+        struct Plausible {
+            const Candidate* set;
+            double weight, unseen;
+        };
+        std::vector<Plausible> plausible;
+        std::vector<bool> used(schema_.size(), false);
+        std::size_t together = 1; // the combinations of the used attributes
+        double total = 0;
+        for (const std::size_t i : order) {
+            const double w = std::exp(log_weights[i]);
+            if (w < plausible_weight && !plausible.empty()) break;
+            const Candidate& c = m.candidates[i];
+            std::size_t more = together;
+            for (const std::size_t x : c.attributes)
+                if (!used[x]) more *= schema_.cardinality(x);
+            if (more > max_averaged_combinations) {
+                if (plausible.empty()) return; // the heaviest set alone is past the bound
+                continue;
+            }
+            together = more;
+            for (const std::size_t x : c.attributes)
+                used[x] = true;
+            plausible.push_back({&c, w, unseen_chance(c)});
+            total += w;
+        }
+        if (plausible.size() < 2) return;
+        std::vector<std::size_t> attributes;
+        for (std::size_t x = 0; x < used.size(); ++x)
+            if (used[x]) attributes.push_back(x);
+        const bool same_cells = attributes == best.attributes;
+        const double best_unseen = unseen_chance(best);
+        Situation s(schema_.size(), 0);
+        for (std::size_t k = 0; k < attributes.size();) {
+            double average = 0;
+            for (const auto& p : plausible)
+                average += p.weight / total * chance_in(*p.set, p.unseen, s);
+            if (std::abs(2 * (average - chance_in(best, best_unseen, s))) > divided_margin) {
+                const double value = rounded(2 * average - 1);
+                const auto cell =
+                    same_cells ? cell_rule.find(key_of(attributes, s)) : cell_rule.end();
+                if (cell != cell_rule.end()) {
+                    base.statements[cell->second].value = value;
+                } else {
+                    Condition c = Condition::any(schema_);
+                    for (const std::size_t x : attributes)
+                        c.set_mask(x, ValueMask{1} << s[x]);
+                    base.statements.push_back(reward(action, std::move(c), value));
+                }
+            }
+            // The next combination, the first attribute the lowest digit.
+            for (k = 0; k < attributes.size(); ++k) {
+                if (++s[attributes[k]] < schema_.cardinality(attributes[k])) break;
+                s[attributes[k]] = 0;
+            }
+        }
     }
 
     // Four decimals are all a reader needs; the evidence itself is kept exactly.

@@ -408,6 +408,41 @@ activity show { phase pick: draw | paint }
         CHECK(s.condition != Condition::any(schema));
 }
 
+TEST_CASE("robust: where the evidence is divided between sets, their average decides") {
+    const Domain domain = read_domain(R"(
+profile { a: a0 | a1  b: b0 | b1  c: c0 | c1  d: d0 | d1 }
+feedback { good = +1  bad = -1 }
+activity show { phase pick: draw }
+)");
+    const Schema schema(domain, 0);
+    auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+    // Liked where a = a0 and b = b0, disliked where a = a1 and b = b1: a alone or b alone
+    // explains it equally well, and nobody has answered where they disagree.
+    learner->consume(fr(schema, "draw", {"a0", "b0", "c0", "d0"}, +1));
+    learner->consume(fr(schema, "draw", {"a0", "b0", "c1", "d1"}, +1));
+    learner->consume(fr(schema, "draw", {"a1", "b1", "c0", "d1"}, -1));
+    learner->consume(fr(schema, "draw", {"a1", "b1", "c1", "d0"}, -1));
+    const RuleBase learned = learner->rule_base();
+    INFO(grammar::print_rules(learned, domain));
+    REQUIRE(learned.statements[0].kind == StatementKind::important);
+    CHECK(learned.statements[0].attributes == std::vector<std::size_t>{0}); // a, the first
+    CHECK(decided(learned, 0, {0, 0, 1, 0}) > 0.5);                         // both sets say yes
+    CHECK(decided(learned, 0, {1, 1, 0, 0}) < -0.5);                        // both say no
+    // Where a and b disagree, the heaviest set alone would stake all on a.
+    for (const Situation& split : {Situation{0, 1, 0, 0}, Situation{1, 0, 1, 1}}) {
+        CHECK(decided(learned, 0, split) > -0.5);
+        CHECK(decided(learned, 0, split) < 0.5);
+    }
+    // Once the answers tell a from b, one reward per value of a is left.
+    for (int k = 0; k < 8; ++k) {
+        learner->consume(fr(schema, "draw", {"a0", "b1", k % 2 ? "c0" : "c1", "d0"}, +1));
+        learner->consume(fr(schema, "draw", {"a1", "b0", "c1", k % 2 ? "d1" : "d0"}, -1));
+    }
+    CHECK(grammar::print_rules(learner->rule_base(), domain) ==
+          "rules for show\n\nimportant draw: a\n\n"
+          "reward draw when a = a0 => +0.9901\nreward draw when a = a1 => -0.9901\n");
+}
+
 TEST_CASE("learned dynamics: counts after accepted actions, a minimum count and a prior") {
     const Domain domain =
         read_domain("feedback { yes = +1 no = -1 }\nactivity a {\n"
