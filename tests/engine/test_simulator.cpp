@@ -1,6 +1,8 @@
 // The experiment of paper §VII: the protocol of DESIGN §6 and the paper's headline shape.
 #include "engine/simulator.hpp"
+#include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
+#include "rules/generate.hpp"
 
 #include <doctest/doctest.h>
 
@@ -13,10 +15,10 @@ using namespace rapport::engine;
 
 namespace {
 
-struct World {
+struct VideoWorld {
     Domain domain;
     RuleBase users;
-    World() {
+    VideoWorld() {
         auto slurp = [](const char* name) {
             std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
                              name);
@@ -37,7 +39,7 @@ double median(std::vector<double> v) {
 } // namespace
 
 TEST_CASE("simulated users answer exactly as their like rules say") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     const SimulatedUsers users(schema, w.users);
     SimulationOptions o;
@@ -67,7 +69,7 @@ TEST_CASE("simulated users answer exactly as their like rules say") {
 }
 
 TEST_CASE("every algorithm sees the same users and contexts; a seed gives the same run") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 300;
@@ -101,7 +103,7 @@ TEST_CASE("every algorithm sees the same users and contexts; a seed gives the sa
 }
 
 TEST_CASE("the oracle reaches a block with no negative action") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 500;
@@ -113,7 +115,7 @@ TEST_CASE("the oracle reaches a block with no negative action") {
 
 TEST_CASE(
     "the paper's headline: generalised makes fewer negative actions early and converges sooner") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     std::vector<double> first_direct, first_generalised, conv_direct, conv_generalised;
     for (std::uint64_t seed = 1; seed <= 5; ++seed) {
@@ -139,7 +141,7 @@ TEST_CASE(
 }
 
 TEST_CASE("noise flips answers and a phase that runs out of actions counts as failed") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 400;
@@ -161,7 +163,7 @@ TEST_CASE("noise flips answers and a phase that runs out of actions counts as fa
 }
 
 TEST_CASE("the omniscient baseline makes no negative action without noise, and some with it") {
-    const World w;
+    const VideoWorld w;
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 300;
@@ -174,4 +176,121 @@ TEST_CASE("the omniscient baseline makes no negative action without noise, and s
     for (const auto& b : noisy.blocks)
         negative += b.negative_actions;
     CHECK(negative > 0);
+}
+
+namespace {
+
+// Every situation of a schema, the first attribute the lowest digit.
+std::vector<Situation> all_situations(const Schema& schema) {
+    std::vector<Situation> out;
+    Situation s(schema.size(), 0);
+    for (;;) {
+        out.push_back(s);
+        std::size_t i = 0;
+        while (i < s.size() && ++s[i] == schema.cardinality(i))
+            s[i++] = 0;
+        if (i == s.size()) return out;
+    }
+}
+
+// The negative actions of one run's first block and per block from the third block on.
+struct RunFigures {
+    double first_block_pct = 0, later_per_block = 0;
+    std::optional<std::size_t> converged_after;
+};
+
+RunFigures figures(const SimulationResult& r) {
+    RunFigures f;
+    const auto& first = r.blocks.front();
+    f.first_block_pct =
+        100.0 * static_cast<double>(first.negative_actions) / static_cast<double>(first.actions);
+    double later = 0;
+    for (std::size_t b = 2; b < r.blocks.size(); ++b)
+        later += static_cast<double>(r.blocks[b].negative_actions);
+    f.later_per_block = later / static_cast<double>(r.blocks.size() - 2);
+    f.converged_after = r.converged_after;
+    return f;
+}
+
+} // namespace
+
+TEST_CASE("gen world: one to three deciding attributes and one liked action per phase") {
+    for (std::uint64_t seed = 1; seed <= 6; ++seed) {
+        WorldOptions o;
+        o.seed = seed;
+        const World w = generate_world(o);
+        // Deterministic for a seed.
+        const World again = generate_world(o);
+        CHECK(grammar::print_rules(w.users, w.domain) ==
+              grammar::print_rules(again.users, again.domain));
+        const Schema schema(w.domain, 0);
+        const SimulatedUsers users(schema, w.users);
+        const auto situations = all_situations(schema);
+        for (const Phase& phase : schema.activity().phases) {
+            // The attributes that some like rule of the phase tests.
+            std::set<std::size_t> deciding;
+            for (const auto& st : w.users.statements)
+                if (std::find(phase.actions.begin(), phase.actions.end(), st.action) !=
+                    phase.actions.end())
+                    for (std::size_t x = 0; x < schema.size(); ++x)
+                        if (!st.condition.is_any(schema, x)) deciding.insert(x);
+            CHECK(deciding.size() >= 1);
+            CHECK(deciding.size() <= 3);
+            for (const Situation& s : situations) {
+                std::size_t liked = 0;
+                for (const std::size_t a : phase.actions)
+                    liked += users.likes(a, s);
+                CHECK(liked == 1);
+            }
+        }
+    }
+    // And another seed, another world.
+    WorldOptions one, two;
+    two.seed = 2;
+    const World first = generate_world(one), second = generate_world(two);
+    CHECK(grammar::print_rules(first.users, first.domain) !=
+          grammar::print_rules(second.users, second.domain));
+}
+
+// A few of the worlds that scripts/random-worlds judges twenty of (docs/experiment.md): the
+// robust learner converges, stays near the oracle early, and sits at the omniscient floor
+// under noise.
+TEST_CASE("robust on generated worlds: near the oracle early, at the floor under noise") {
+    std::vector<double> early_ratio, noisy_ratio;
+    for (std::uint64_t world = 1; world <= 4; ++world) {
+        WorldOptions wo;
+        wo.seed = world;
+        const World w = generate_world(wo);
+        const Schema schema(w.domain, 0);
+        std::vector<double> robust_first, oracle_first, robust_noisy, floor_noisy;
+        for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+            SimulationOptions o;
+            o.seed = seed;
+            o.traces = 600;
+            const auto robust = figures(simulate(schema, w.users, Algorithm::robust, o));
+            const auto oracle = figures(simulate(schema, w.users, Algorithm::oracle, o));
+            const auto floor = figures(simulate(schema, w.users, Algorithm::omniscient, o));
+            INFO("world " << world << ", seed " << seed);
+            REQUIRE(robust.converged_after);
+            CHECK(*robust.converged_after <= 200);
+            CHECK(floor.first_block_pct == 0);
+            robust_first.push_back(robust.first_block_pct);
+            oracle_first.push_back(oracle.first_block_pct);
+            o.noise = 0.1;
+            robust_noisy.push_back(
+                figures(simulate(schema, w.users, Algorithm::robust, o)).later_per_block);
+            floor_noisy.push_back(
+                figures(simulate(schema, w.users, Algorithm::omniscient, o)).later_per_block);
+        }
+        early_ratio.push_back(median(robust_first) / median(oracle_first));
+        noisy_ratio.push_back(median(robust_noisy) / median(floor_noisy));
+    }
+    INFO("robust / oracle, first block, per world: " << early_ratio[0] << " " << early_ratio[1]
+                                                     << " " << early_ratio[2] << " "
+                                                     << early_ratio[3]);
+    INFO("robust / omniscient under noise 0.1: " << noisy_ratio[0] << " " << noisy_ratio[1] << " "
+                                                 << noisy_ratio[2] << " " << noisy_ratio[3]);
+    // Looser than the 1.2 of twenty worlds and ten seeds: four worlds and three seeds are few.
+    CHECK(median(early_ratio) <= 1.5);
+    CHECK(median(noisy_ratio) <= 1.1);
 }
