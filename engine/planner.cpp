@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <map>
+#include <string>
 
 namespace rapport::engine {
 
@@ -25,7 +26,7 @@ public:
 
     double value(const Situation& s, std::size_t phase) {
         if (phase == schema_.activity().phases.size()) return 0;
-        const auto key = std::make_pair(s, phase);
+        const auto key = std::make_pair(std::string(s.begin(), s.end()), phase);
         if (const auto it = memo_.find(key); it != memo_.end()) return it->second;
         double best = -std::numeric_limits<double>::infinity();
         for (const auto& a : evaluate_phase(schema_, rules_, s, phase, combine_))
@@ -49,7 +50,9 @@ private:
     Combine combine_;
     double discount_;
     Dynamics dynamics_;
-    std::map<std::pair<Situation, std::size_t>, double> memo_;
+    // Keyed by the situation's bytes as a string: GCC 12 at -O3 warns falsely
+    // (-Wstringop-overread) on comparing vectors of bytes inside a map.
+    std::map<std::pair<std::string, std::size_t>, double> memo_;
 };
 
 } // namespace
