@@ -481,10 +481,11 @@ public:
                 base.statements.push_back(
                     reward(a, cell_condition(best.attributes, key), rounded(2 * chance(n) - 1)));
             }
+            const double unseen = unseen_chance(best);
             if (best.cells.size() < combinations(best.attributes))
                 base.statements.push_back(
-                    reward(a, Condition::any(schema_), rounded(2 * unseen_chance(best) - 1)));
-            add_divided(base, a, best, weights[a], cell_rule);
+                    reward(a, Condition::any(schema_), rounded(2 * unseen - 1)));
+            add_divided(base, a, best, unseen, weights[a], cell_rule);
         }
         if (order == Order::canonical) base.normalize(schema_);
         return base;
@@ -545,7 +546,7 @@ private:
     // The rewards of the combinations on which the plausible sets, averaged by weight, expect a
     // yes more or less often than the heaviest set does: each over all their attributes, so
     // that the most specific rule (the compiler's) lets it decide there.
-    void add_divided(RuleBase& base, std::size_t action, const Candidate& best,
+    void add_divided(RuleBase& base, std::size_t action, const Candidate& best, double best_unseen,
                      std::vector<double> log_weights,
                      const std::unordered_map<std::uint32_t, std::size_t>& cell_rule) const {
         const Model& m = models_[action];
@@ -586,7 +587,6 @@ private:
         for (std::size_t x = 0; x < used.size(); ++x)
             if (used[x]) attributes.push_back(x);
         const bool same_cells = attributes == best.attributes;
-        const double best_unseen = unseen_chance(best);
         Situation s(schema_.size(), 0);
         for (std::size_t k = 0; k < attributes.size();) {
             double average = 0;
