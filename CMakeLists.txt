@@ -20,7 +20,7 @@ find_package(Threads REQUIRED)
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 # Every folder is one library; the build enforces that dependencies point one way:
-# rules <- grammar <- {kb, engine} <- apps.
+# rules <- grammar <- kb <- learn <- engine <- apps.
 include(GNUInstallDirs)
 function(rapport_library name)
     add_library(${name} ${ARGN})
@@ -33,6 +33,7 @@ endfunction()
 add_subdirectory(rules)
 add_subdirectory(grammar)
 add_subdirectory(kb)
+add_subdirectory(learn)
 add_subdirectory(engine)
 add_subdirectory(apps)
 if(RAPPORT_BUILD_BENCH)
@@ -43,7 +44,7 @@ endif()
 # find_package(Rapport) gives Rapport::rules, Rapport::grammar, Rapport::kb, Rapport::engine.
 include(GNUInstallDirs)
 include(CMakePackageConfigHelpers)
-set(rapport_libraries rapport_rules rapport_grammar rapport_kb rapport_engine)
+set(rapport_libraries rapport_rules rapport_grammar rapport_kb rapport_learn rapport_engine)
 foreach(lib ${rapport_libraries})
     string(REPLACE "rapport_" "" export_name ${lib})
     set_target_properties(${lib} PROPERTIES EXPORT_NAME ${export_name})
@@ -52,7 +53,7 @@ install(TARGETS ${rapport_libraries} EXPORT RapportTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS rapport RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(DIRECTORY rules grammar kb engine DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/rapport
+install(DIRECTORY rules grammar kb learn engine DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/rapport
         FILES_MATCHING PATTERN "*.hpp")
 install(EXPORT RapportTargets NAMESPACE Rapport:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
 configure_package_config_file(cmake/RapportConfig.cmake.in ${PROJECT_BINARY_DIR}/RapportConfig.cmake

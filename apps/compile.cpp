@@ -163,36 +163,6 @@ fs::path folder_path(const std::string& text) {
     return p;
 }
 
-// Holds an exclusive flock on the folder's own descriptor (no lock file is left behind); a
-// second compile into the same folder says so on stderr and waits for the first.
-class FolderLock {
-public:
-    explicit FolderLock(const fs::path& folder) {
-        fd_ = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
-        if (fd_ < 0) throw IoError(folder.string() + ": cannot open folder: " + errno_text(errno));
-        if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) return;
-        if (errno == EWOULDBLOCK) {
-            std::fprintf(stderr,
-                         "rapport: %s: another rapport compile is writing here; waiting for it\n",
-                         printable(folder.string()).c_str());
-            int r;
-            while ((r = ::flock(fd_, LOCK_EX)) != 0 && errno == EINTR) {}
-            if (r == 0) return;
-        }
-        const int error = errno;
-        ::close(fd_);
-        throw IoError(folder.string() + ": cannot lock folder: " + errno_text(error));
-    }
-    ~FolderLock() { ::close(fd_); }
-    FolderLock(const FolderLock&) = delete;
-    FolderLock& operator=(const FolderLock&) = delete;
-
-    int fd() const { return fd_; }
-
-private:
-    int fd_ = -1;
-};
-
 // One output, written to a temporary file beside it in pieces and renamed over it by
 // commit(): the file is never seen half-written, and never held whole in memory.
 class OutputFile {
@@ -486,7 +456,10 @@ void remove_stale_temporaries(const fs::path& out) {
 
 void compile_one(const Options& o, const fs::path& each_real, Job& job) {
     prepare_folder(job.out, true);
-    const FolderLock lock(job.out);
+    const grammar::FolderLock lock(job.out.string(), [&] {
+        std::fprintf(stderr, "rapport: %s: another rapport compile is writing here; waiting for it\n",
+                     printable(job.out.string()).c_str());
+    });
     const auto started = std::chrono::steady_clock::now();
 
     // Every input read once, under the lock: what is hashed is what is compiled.

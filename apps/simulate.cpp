@@ -49,15 +49,15 @@ struct Options {
 };
 
 // "all" (the paper's two and the oracle), or a comma-separated list.
-std::vector<Algorithm> algorithms_of(const std::string& names) {
-    if (names == "all") return {Algorithm::direct, Algorithm::generalised, Algorithm::oracle};
-    std::vector<Algorithm> out;
+std::vector<learn::Method> algorithms_of(const std::string& names) {
+    if (names == "all") return {learn::Method::direct, learn::Method::generalised, learn::Method::oracle};
+    std::vector<learn::Method> out;
     std::size_t at = 0;
     while (at <= names.size()) {
         std::size_t end = names.find(',', at);
         if (end == std::string::npos) end = names.size();
         const std::string name = names.substr(at, end - at);
-        const auto a = algorithm_named(name);
+        const auto a = learn::method_named(name);
         if (!a)
             throw UsageError(
                 "--algorithm: expected direct, generalised, oracle, robust, omniscient, a "
@@ -93,7 +93,7 @@ void print_table(const std::vector<engine::SimulationResult>& results) {
     char cell[96];
     std::string head = "        ", sub = "  traces";
     for (const auto& r : results) {
-        std::snprintf(cell, sizeof cell, "  %-23s", algorithm_name(r.algorithm));
+        std::snprintf(cell, sizeof cell, "  %-23s", learn::method_name(r.method));
         head += cell;
         sub += "   negative    positive";
     }
@@ -126,7 +126,7 @@ std::string csv_of(const std::vector<engine::SimulationResult>& results) {
         for (const auto& f : r.blocks) {
             char pct[32];
             std::snprintf(pct, sizeof pct, "%.2f", percent(f.negative_actions, f.actions));
-            out += std::string(algorithm_name(r.algorithm)) + "," + std::to_string(f.block_end) +
+            out += std::string(learn::method_name(r.method)) + "," + std::to_string(f.block_end) +
                    "," + std::to_string(f.traces) + "," + std::to_string(f.actions) + "," +
                    std::to_string(f.negative_actions) + "," + pct + "," +
                    std::to_string(f.positive_traces) + "\n";
@@ -154,7 +154,7 @@ std::string plot_script(const std::vector<engine::SimulationResult>& results, bo
     script += "set output\nset multiplot layout 2,1 title " + gnuplot_quoted(title) +
               "\nset grid\nset key outside right\n";
     for (const auto& r : results) {
-        script += std::string("$") + algorithm_name(r.algorithm) + " << EOD\n";
+        script += std::string("$") + learn::method_name(r.method) + " << EOD\n";
         for (const auto& f : r.blocks)
             script += std::to_string(f.block_end) + " " +
                       fixed1(percent(f.negative_actions, f.actions)) + " " +
@@ -164,9 +164,9 @@ std::string plot_script(const std::vector<engine::SimulationResult>& results, bo
     auto curves = [&](int column) {
         std::string s = "plot ";
         for (std::size_t i = 0; i < results.size(); ++i)
-            s += std::string(i ? ", " : "") + "$" + algorithm_name(results[i].algorithm) +
+            s += std::string(i ? ", " : "") + "$" + learn::method_name(results[i].method) +
                  " using 1:" + std::to_string(column) + " with linespoints title " +
-                 gnuplot_quoted(algorithm_name(results[i].algorithm));
+                 gnuplot_quoted(learn::method_name(results[i].method));
         return s + "\n";
     };
     script += "set ylabel 'negative actions (%)'\nset yrange [0:*]\n" + curves(2);
@@ -437,8 +437,8 @@ int run_simulate(const Options& o) {
     if (o.seeds > 1) {
         std::printf("medians over %zu seeds  %-18s %-18s %-18s %s\n", o.seeds, "negative, block 1",
                     "positive, block 1", "no negative after", "negative actions per block, 3rd on");
-        const RuleBase truth = true_important_attributes(*users, schema);
-        for (const Algorithm a : algorithms) {
+        const RuleBase truth = learn::true_important_attributes(*users, schema);
+        for (const learn::Method a : algorithms) {
             std::vector<double> neg, pos, conv, later;
             std::size_t unconverged = 0, exact_sets = 0;
             for (std::size_t k = 0; k < o.seeds; ++k) {
@@ -470,13 +470,13 @@ int run_simulate(const Options& o) {
             const double c = median(conv);
             // The direct learner marks no attribute important, the omniscient baseline learns
             // nothing: for them there is nothing to compare.
-            const std::string attributes = a == Algorithm::direct || a == Algorithm::omniscient
+            const std::string attributes = a == learn::Method::direct || a == learn::Method::omniscient
                                                ? ""
                                                : "; the true important attributes, exactly, in " +
                                                      std::to_string(exact_sets) + " of " +
                                                      std::to_string(o.seeds);
             std::printf(
-                "%-22s %17s%% %18s  %-18s %-8s (%zu of %zu converged%s)\n", algorithm_name(a),
+                "%-22s %17s%% %18s  %-18s %-8s (%zu of %zu converged%s)\n", learn::method_name(a),
                 fixed1(median(neg)).c_str(), fixed1(median(pos)).c_str(),
                 std::isinf(c) ? "not yet" : std::to_string(static_cast<std::size_t>(c)).c_str(),
                 fixed1(median(later)).c_str(), o.seeds - unconverged, o.seeds, attributes.c_str());
@@ -496,7 +496,7 @@ int run_simulate(const Options& o) {
     }
     std::vector<engine::SimulationResult> results;
     std::size_t offset = 0;
-    for (const Algorithm a : algorithms) {
+    for (const learn::Method a : algorithms) {
         std::size_t done = 0;
         results.push_back(engine::simulate(
             schema, *users, a, o.sim,
@@ -523,12 +523,12 @@ int run_simulate(const Options& o) {
     // What the learner that had to find them learned: the generalised one, if it ran.
     const auto reported =
         std::find_if(results.begin(), results.end(), [](const engine::SimulationResult& r) {
-            return r.algorithm == Algorithm::generalised;
+            return r.method == learn::Method::generalised;
         });
     const auto& shown = reported != results.end() ? *reported : results.front();
     std::printf(
-        "\n%s: %s", algorithm_name(shown.algorithm),
-        important_report(shown.learned, true_important_attributes(*users, schema), schema).c_str());
+        "\n%s: %s", learn::method_name(shown.method),
+        important_report(shown.learned, learn::true_important_attributes(*users, schema), schema).c_str());
     std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
                  algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
     // The plot first: when gnuplot fails, no output has been written yet.
@@ -545,7 +545,7 @@ int run_simulate(const Options& o) {
         grammar::ensure_folder(o.rules_out);
         for (const auto& r : results)
             grammar::write_file_atomically(
-                (fs::path(o.rules_out) / (std::string(algorithm_name(r.algorithm)) + ".rules"))
+                (fs::path(o.rules_out) / (std::string(learn::method_name(r.method)) + ".rules"))
                     .string(),
                 grammar::print_rules(r.learned, *domain));
     }

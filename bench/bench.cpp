@@ -14,7 +14,7 @@
 #include "kb/knowledge_base.hpp"
 #include "kb/sqlite.hpp"
 #include "kb/trace_json.hpp"
-#include "rules/learner.hpp"
+#include "learn/baselines.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -189,7 +189,7 @@ void compile_memory(benchmark::State& state) {
 void solve_acyclic(benchmark::State& state) {
     const Example example;
     const Schema schema(example.domain, example.users.activity);
-    const RuleBase rules = make_learner(Algorithm::omniscient, schema, example.users)->rule_base();
+    const RuleBase rules = learn::make_omniscient(schema, example.users)->rule_base();
     const engine::StateSpace space(schema);
     const auto compiled = engine::compile_rewards(space, rules, engine::Combine::most_specific);
     const engine::Mdp mdp = engine::build_phase_mdp(space, compiled);
@@ -342,7 +342,7 @@ void solve_large(benchmark::State& state) {
 
 // ---- learn ------------------------------------------------------------------------------
 
-void learn(benchmark::State& state) {
+void learn_feedback(benchmark::State& state) {
     const std::size_t n = quick ? 100'000 : 1'000'000;
     const Example example;
     const Schema schema(example.domain, example.users.activity);
@@ -361,7 +361,7 @@ void learn(benchmark::State& state) {
     }
     const std::size_t chunk = n / 10;
     for (auto _ : state) {
-        auto learner = make_learner(Algorithm::generalised, schema, RuleBase{});
+        auto learner = learn::make_learner(learn::Algorithm::generalised, schema, RuleBase{});
         const auto start = Clock::now();
         double first = 0, last = 0, before_last = 0;
         for (std::size_t k = 0; k < n; ++k) {
@@ -396,7 +396,7 @@ std::string write_traces(std::size_t traces, std::size_t& obsels) {
     const fs::path path = scratch / "traces.jsonl";
     std::ofstream out(path);
     obsels = 0;
-    engine::simulate(schema, example.users, Algorithm::direct, options, [&](const Trace& trace) {
+    engine::simulate(schema, example.users, learn::Method::direct, options, [&](const Trace& trace) {
         obsels += trace.obsels.size();
         out << kb::to_json_line(trace) << '\n';
     });
@@ -687,7 +687,7 @@ int main(int argc, char** argv) {
             ->Arg(n)
             ->Iterations(4) // the first is cold
             ->Unit(benchmark::kMillisecond);
-    RegisterBenchmark("learn", learn)->Iterations(1)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("learn", learn_feedback)->Iterations(1)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("ingest", ingest)->Iterations(1)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("policy_query", policy_query)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("simulate_readme", simulate_readme)

@@ -3,6 +3,7 @@
 #include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
+#include "learn/session.hpp"
 #include "rules/learn_dynamics.hpp"
 
 #include <algorithm>
@@ -84,18 +85,15 @@ private:
 
 } // namespace
 
-SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm algorithm,
+SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Method method,
                           const SimulationOptions& options,
                           const std::function<void(const Trace&)>& on_trace,
                           const std::function<void(std::size_t)>& on_progress) {
     const Activity& activity = schema.activity();
     const StateSpace space(schema);
     const SimulatedUsers answers(schema, users);
-    const RuleBase start = algorithm == Algorithm::oracle ? true_important_attributes(users, schema)
-                           : algorithm == Algorithm::omniscient ? users
-                                                                : RuleBase{};
-
-    auto learner = make_learner(algorithm, schema, start);
+    // Simulated contradictions go to no expert: the session keeps none.
+    learn::Session session(schema, learn::make_contender(method, schema, users), {}, false);
     const Domain& domain = schema.domain();
     // Feedback values: the domain's most and least favourable, for yes and no.
     std::size_t yes = 0, no = 0;
@@ -111,7 +109,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
     std::bernoulli_distribution flip(options.noise);
 
     SimulationResult result;
-    result.algorithm = algorithm;
+    result.method = method;
     // In a simulation the domain's `after` statements are the world's truth, and the robot
     // plans with them.
     const Dynamics world(schema, RuleBase{});
@@ -128,7 +126,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
     DynamicsCounts observed(fixed_schema);
     RuleBase learned_dynamics;
     std::unique_ptr<Dynamics> learned;
-    plan.replan(learner->rule_base(Learner::Order::any), options.discount);
+    plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
     for (std::size_t t = 1; t <= options.traces; ++t) {
@@ -151,7 +149,6 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
             env.attrs.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
         trace.obsels.push_back(env);
 
-        std::vector<FeedbackReward> feedback;
         bool positive_trace = true;
         for (std::size_t p = 0; p < activity.phases.size(); ++p) {
             const std::uint64_t sit = space.index(s);
@@ -174,8 +171,6 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
                 reply.feedback = domain.feedback[answer ? yes : no].name;
                 trace.obsels.push_back(std::move(robot));
                 trace.obsels.push_back(std::move(reply));
-                feedback.push_back({schema.activity_index(), s, a, answer ? yes : no,
-                                    domain.feedback[answer ? yes : no].value, trace.id, 0});
                 if (answer) {
                     accepted = true;
                     // The accepted action moves the context; the robot observes the change.
@@ -207,9 +202,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
         }
         block.positive_traces += positive_trace;
         ++block.traces;
-        for (const auto& f : feedback)
-            learner->consume(f);
-        learner->take_contradictions();
+        session.consume(trace);
         if (on_trace) on_trace(trace);
         if (options.learn_dynamics) observed.add(trace);
         if (t % options.replan_every == 0) {
@@ -221,7 +214,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
                     plan.use(*learned);
                 }
             }
-            plan.replan(learner->rule_base(Learner::Order::any), options.discount);
+            plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
         }
         if (block.traces == options.block || t == options.traces) {
             block.block_end = t;
@@ -230,7 +223,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm
         }
         if (on_progress) on_progress(t);
     }
-    result.learned = learner->rule_base();
+    result.learned = session.learner().rule_base();
     // The end of the last block with a negative action; none if that is the final block.
     std::size_t last_bad = 0;
     for (const auto& b : result.blocks)

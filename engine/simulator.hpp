@@ -3,7 +3,7 @@
 #pragma once
 
 #include "engine/compiler.hpp"
-#include "rules/learner.hpp"
+#include "learn/baselines.hpp"
 
 #include <functional>
 #include <optional>
@@ -37,7 +37,7 @@ struct BlockFigures {
 };
 
 struct SimulationResult {
-    Algorithm algorithm = Algorithm::direct;
+    learn::Method method = learn::Method::direct;
     std::vector<BlockFigures> blocks;
     RuleBase learned; // the final rule base
     // The end of the block after which no negative action happened again (0: none at all);
@@ -55,8 +55,8 @@ private:
     std::vector<std::vector<Condition>> likes_; // per action
 };
 
-// Runs one algorithm. `on_trace` (optional) sees every simulated trace, in order.
-SimulationResult simulate(const Schema& schema, const RuleBase& users, Algorithm algorithm,
+// Runs one method. `on_trace` (optional) sees every simulated trace, in order.
+SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Method method,
                           const SimulationOptions& options,
                           const std::function<void(const Trace&)>& on_trace = {},
                           const std::function<void(std::size_t)>& on_progress = {});

@@ -225,4 +225,23 @@ std::string content_hash(std::string_view content) {
     return hex;
 }
 
+FolderLock::FolderLock(const std::string& folder, const std::function<void()>& on_wait) {
+    fd_ = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd_ < 0) throw IoError(folder + ": cannot open folder: " + std::strerror(errno));
+    if (::flock(fd_, LOCK_EX | LOCK_NB) == 0) return;
+    if (errno == EWOULDBLOCK) {
+        if (on_wait) on_wait();
+        int rc;
+        while ((rc = ::flock(fd_, LOCK_EX)) != 0 && errno == EINTR) {}
+        if (rc == 0) return;
+    }
+    const int error = errno;
+    ::close(fd_);
+    throw IoError(folder + ": cannot lock the folder: " + std::strerror(error));
+}
+
+FolderLock::~FolderLock() {
+    ::close(fd_);
+}
+
 } // namespace rapport::grammar

@@ -2,6 +2,7 @@
 // path, however odd, replaces something it should not.
 #pragma once
 
+#include <functional>
 #include <string>
 #include <string_view>
 
@@ -23,6 +24,23 @@ void write_file_atomically(const std::string& path, std::string_view content);
 // Makes sure `path` is a folder that can be written into, creating it and its parents if
 // needed. Throws IoError naming the path: not a folder, a dangling link, cannot create.
 void ensure_folder(const std::string& path);
+
+// An exclusive flock on a folder's own descriptor, held while the object lives: writers of one
+// folder (learn, compile) go one at a time, and no lock file is left behind (the lock goes with
+// the process, even a killed one). When another process holds it, `on_wait` is called once and
+// the lock is waited for, without a bound: the wait ends when that writer does. Throws IoError.
+class FolderLock {
+public:
+    FolderLock(const std::string& folder, const std::function<void()>& on_wait);
+    ~FolderLock();
+    FolderLock(const FolderLock&) = delete;
+    FolderLock& operator=(const FolderLock&) = delete;
+
+    int fd() const { return fd_; }
+
+private:
+    int fd_ = -1;
+};
 
 // A short fingerprint of a file's content (FNV-1a, 64 bits, in hex): tells whether a file is
 // the one a recorded state belongs to. Not for security.

@@ -6,7 +6,6 @@ rapport_library(rapport_rules
     domain.cpp
     generate.cpp
     learn_dynamics.cpp
-    learner.cpp
     printable.cpp
     rule_base.cpp
     suggest.cpp

@@ -46,7 +46,7 @@ TEST_CASE("simulated users answer exactly as their like rules say") {
     SimulationOptions o;
     o.traces = 200;
     std::size_t yes = 0, no = 0;
-    simulate(schema, w.users, Algorithm::generalised, o, [&](const Trace& t) {
+    simulate(schema, w.users, learn::Method::generalised, o, [&](const Trace& t) {
         Situation s(schema.size());
         for (const auto& [k, v] : t.profile)
             s[*schema.find(k)] =
@@ -77,7 +77,7 @@ TEST_CASE("every algorithm sees the same users and contexts; a seed gives the sa
     o.seed = 7;
     std::vector<std::vector<std::string>> seen(3);
     int k = 0;
-    for (const Algorithm a : {Algorithm::direct, Algorithm::generalised, Algorithm::oracle}) {
+    for (const learn::Method a : {learn::Method::direct, learn::Method::generalised, learn::Method::oracle}) {
         simulate(schema, w.users, a, o, [&](const Trace& t) {
             std::string who = t.user;
             for (const auto& [name, value] : t.obsels[0].attrs)
@@ -90,13 +90,13 @@ TEST_CASE("every algorithm sees the same users and contexts; a seed gives the sa
     CHECK(seen[1] == seen[2]);
     CHECK(std::set<std::string>(seen[0].begin(), seen[0].end()).size() >
           100); // really drawn at random
-    const auto a = simulate(schema, w.users, Algorithm::generalised, o);
-    const auto b = simulate(schema, w.users, Algorithm::generalised, o);
+    const auto a = simulate(schema, w.users, learn::Method::generalised, o);
+    const auto b = simulate(schema, w.users, learn::Method::generalised, o);
     REQUIRE(a.blocks.size() == b.blocks.size());
     for (std::size_t i = 0; i < a.blocks.size(); ++i)
         CHECK(a.blocks[i].negative_actions == b.blocks[i].negative_actions);
     o.seed = 8;
-    const auto c = simulate(schema, w.users, Algorithm::generalised, o);
+    const auto c = simulate(schema, w.users, learn::Method::generalised, o);
     std::size_t differ = 0;
     for (std::size_t i = 0; i < a.blocks.size(); ++i)
         differ += a.blocks[i].negative_actions != c.blocks[i].negative_actions;
@@ -108,7 +108,7 @@ TEST_CASE("the oracle reaches a block with no negative action") {
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 500;
-    const auto r = simulate(schema, w.users, Algorithm::oracle, o);
+    const auto r = simulate(schema, w.users, learn::Method::oracle, o);
     CHECK(std::any_of(r.blocks.begin(), r.blocks.end(),
                       [](const BlockFigures& b) { return b.negative_actions == 0; }));
     REQUIRE(r.converged_after);
@@ -122,8 +122,8 @@ TEST_CASE(
     for (std::uint64_t seed = 1; seed <= 5; ++seed) {
         SimulationOptions o;
         o.seed = seed;
-        const auto d = simulate(schema, w.users, Algorithm::direct, o);
-        const auto g = simulate(schema, w.users, Algorithm::generalised, o);
+        const auto d = simulate(schema, w.users, learn::Method::direct, o);
+        const auto g = simulate(schema, w.users, learn::Method::generalised, o);
         first_direct.push_back(static_cast<double>(d.blocks[0].negative_actions));
         first_generalised.push_back(static_cast<double>(g.blocks[0].negative_actions));
         conv_direct.push_back(d.converged_after ? static_cast<double>(*d.converged_after) : 1e9);
@@ -147,7 +147,7 @@ TEST_CASE("noise flips answers and a phase that runs out of actions counts as fa
     SimulationOptions o;
     o.traces = 400;
     o.noise = 0.3;
-    const auto r = simulate(schema, w.users, Algorithm::direct, o);
+    const auto r = simulate(schema, w.users, learn::Method::direct, o);
     std::size_t failed = 0, negative = 0;
     for (const auto& b : r.blocks) {
         failed += b.failed_phases;
@@ -156,7 +156,7 @@ TEST_CASE("noise flips answers and a phase that runs out of actions counts as fa
     CHECK(failed > 0); // the single-action phase `start` fails whenever its yes is flipped
     CHECK_FALSE(r.converged_after);
     o.noise = 0;
-    const auto clean = simulate(schema, w.users, Algorithm::direct, o);
+    const auto clean = simulate(schema, w.users, learn::Method::direct, o);
     std::size_t clean_failed = 0;
     for (const auto& b : clean.blocks)
         clean_failed += b.failed_phases;
@@ -168,11 +168,11 @@ TEST_CASE("the omniscient baseline makes no negative action without noise, and s
     const Schema schema(w.domain, 0);
     SimulationOptions o;
     o.traces = 300;
-    const auto clean = simulate(schema, w.users, Algorithm::omniscient, o);
+    const auto clean = simulate(schema, w.users, learn::Method::omniscient, o);
     for (const auto& b : clean.blocks)
         CHECK(b.negative_actions == 0);
     o.noise = 0.1;
-    const auto noisy = simulate(schema, w.users, Algorithm::omniscient, o);
+    const auto noisy = simulate(schema, w.users, learn::Method::omniscient, o);
     std::size_t negative = 0;
     for (const auto& b : noisy.blocks)
         negative += b.negative_actions;
@@ -268,9 +268,9 @@ TEST_CASE("robust on generated worlds: near the oracle early, at the floor under
             SimulationOptions o;
             o.seed = seed;
             o.traces = 600;
-            const auto robust = figures(simulate(schema, w.users, Algorithm::robust, o));
-            const auto oracle = figures(simulate(schema, w.users, Algorithm::oracle, o));
-            const auto floor = figures(simulate(schema, w.users, Algorithm::omniscient, o));
+            const auto robust = figures(simulate(schema, w.users, learn::Method::robust, o));
+            const auto oracle = figures(simulate(schema, w.users, learn::Method::oracle, o));
+            const auto floor = figures(simulate(schema, w.users, learn::Method::omniscient, o));
             INFO("world " << world << ", seed " << seed);
             REQUIRE(robust.converged_after);
             CHECK(*robust.converged_after <= 200);
@@ -279,9 +279,9 @@ TEST_CASE("robust on generated worlds: near the oracle early, at the floor under
             oracle_first.push_back(oracle.first_block_pct);
             o.noise = 0.1;
             robust_noisy.push_back(
-                figures(simulate(schema, w.users, Algorithm::robust, o)).later_per_block);
+                figures(simulate(schema, w.users, learn::Method::robust, o)).later_per_block);
             floor_noisy.push_back(
-                figures(simulate(schema, w.users, Algorithm::omniscient, o)).later_per_block);
+                figures(simulate(schema, w.users, learn::Method::omniscient, o)).later_per_block);
         }
         early_ratio.push_back(median(robust_first) / median(oracle_first));
         noisy_ratio.push_back(median(robust_noisy) / median(floor_noisy));

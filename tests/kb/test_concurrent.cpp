@@ -119,7 +119,7 @@ TEST_CASE("two learns on two rule files of one folder wait for each other and wr
             testing::spawn(learn(kb, folder / "b.rules", "generalised"), (dir / "out-b").string());
         // Both reach the lock and say they wait (slow starters too: a sanitizer build takes
         // seconds), and neither gives up.
-        const std::string notice = "rapport: waiting for another learn writing in ";
+        const std::string notice = "learn: waiting for another learn writing in ";
         for (int tries = 0; tries < 2400; ++tries) {
             if (slurp(dir / "out-a").find(notice) != std::string::npos &&
                 slurp(dir / "out-b").find(notice) != std::string::npos)
@@ -136,7 +136,7 @@ TEST_CASE("two learns on two rule files of one folder wait for each other and wr
         if (!b_ended) CHECK(testing::wait_for(b) == 0);
         INFO(slurp(dir / "out-a"), slurp(dir / "out-b"));
         CHECK(slurp(dir / "out-a")
-                  .find("rapport: waiting for another learn writing in " + folder.string() +
+                  .find("learn: waiting for another learn writing in " + folder.string() +
                         "\n") != std::string::npos);
         CHECK(slurp(folder / "a.rules") == expected_a);
         CHECK(slurp(folder / "b.rules") == expected_b);

@@ -3,7 +3,8 @@
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "rules/learn_dynamics.hpp"
-#include "rules/learner.hpp"
+#include "learn/baselines.hpp"
+#include "learn/robust.hpp"
 #include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
@@ -13,6 +14,7 @@
 #include <sstream>
 
 using namespace rapport;
+using namespace rapport::learn;
 
 namespace {
 
@@ -33,7 +35,7 @@ FeedbackReward fr(const Schema& schema, const std::string& action, std::vector<s
     return r;
 }
 
-std::string learn(Algorithm algorithm, const Domain& domain, const std::vector<FeedbackReward>& frs,
+std::string learned(Algorithm algorithm, const Domain& domain, const std::vector<FeedbackReward>& frs,
                   std::vector<Contradiction>* found = nullptr) {
     const Schema schema(domain, 0);
     auto learner = make_learner(algorithm, schema, RuleBase{});
@@ -55,7 +57,7 @@ TEST_CASE("direct: new situations, averaging, contradictions") {
     const Domain domain = read_domain(shapes);
     const Schema schema(domain, 0);
     std::vector<Contradiction> found;
-    const std::string out = learn(Algorithm::direct, domain,
+    const std::string out = learned(Algorithm::direct, domain,
                                   {fr(schema, "draw", {"yes", "red", "yes"}, +1),
                                    fr(schema, "draw", {"yes", "red", "yes"}, +0.5),
                                    fr(schema, "draw", {"no", "red", "yes"}, -1),
@@ -90,10 +92,10 @@ TEST_CASE("generalised: the paper's Fig. 3, a contradiction reveals a second imp
     const Schema schema(domain, 0);
     std::vector<FeedbackReward> frs = {fr(schema, "draw", {"yes", "red", "yes"}, +1)};
     // After the first feedback reward: one reward, generalised to * everywhere.
-    CHECK(learn(Algorithm::generalised, domain, frs) == "rules for show\n\nreward draw => +1\n");
+    CHECK(learned(Algorithm::generalised, domain, frs) == "rules for show\n\nreward draw => +1\n");
     // A pentagon-less drawing is disliked: the pentagon is what differs.
     frs.push_back(fr(schema, "draw", {"no", "red", "yes"}, -1));
-    CHECK(learn(Algorithm::generalised, domain, frs) ==
+    CHECK(learned(Algorithm::generalised, domain, frs) ==
           "rules for show\n\nimportant draw: pentagon\n\n"
           "reward draw when pentagon = yes => +1\nreward draw when pentagon = no => -1\n");
     // A pentagon without a star, another colour, is disliked: the related backup (the liked
@@ -101,7 +103,7 @@ TEST_CASE("generalised: the paper's Fig. 3, a contradiction reveals a second imp
     // colour would leave a mixed cell behind (red pentagons liked and disliked), so: the star.
     frs.push_back(fr(schema, "draw", {"yes", "red", "no"}, -1));
     frs.push_back(fr(schema, "draw", {"yes", "blue", "no"}, -1));
-    CHECK(learn(Algorithm::generalised, domain, frs) ==
+    CHECK(learned(Algorithm::generalised, domain, frs) ==
           "rules for show\n\nimportant draw: pentagon, star\n\n"
           "reward draw when pentagon = yes and star = yes => +1\n"
           "reward draw when pentagon = yes and star = no => -1\n"
@@ -115,7 +117,7 @@ TEST_CASE("generalised: a falsely marked attribute is unmarked") {
                                        fr(schema, "draw", {"no", "red", "yes"}, -1),
                                        // colour and star both tell these apart; colour comes first
                                        fr(schema, "draw", {"yes", "blue", "no"}, -1)};
-    CHECK(learn(Algorithm::generalised, domain, frs) ==
+    CHECK(learned(Algorithm::generalised, domain, frs) ==
           "rules for show\n\nimportant draw: pentagon, colour\n\n"
           "reward draw when pentagon = yes and colour = red => +1\n"
           "reward draw when pentagon = yes and colour = blue => -1\n"
@@ -123,7 +125,7 @@ TEST_CASE("generalised: a falsely marked attribute is unmarked") {
     // A blue pentagon with a star is liked: the star is marked; then the two liked pentagons
     // with a star, one red and one blue, show the colour does not matter.
     frs.push_back(fr(schema, "draw", {"yes", "blue", "yes"}, +1));
-    CHECK(learn(Algorithm::generalised, domain, frs) ==
+    CHECK(learned(Algorithm::generalised, domain, frs) ==
           "rules for show\n\nimportant draw: pentagon, star\n\n"
           "reward draw when pentagon = yes and star = yes => +1\n"
           "reward draw when pentagon = yes and star = no => -1\n"
@@ -134,7 +136,7 @@ TEST_CASE("generalised: the same situation answered both ways goes to EC") {
     const Domain domain = read_domain(shapes);
     const Schema schema(domain, 0);
     std::vector<Contradiction> found;
-    const std::string out = learn(Algorithm::generalised, domain,
+    const std::string out = learned(Algorithm::generalised, domain,
                                   {fr(schema, "draw", {"yes", "red", "yes"}, +1),
                                    fr(schema, "draw", {"yes", "red", "yes"}, -1)},
                                   &found);
@@ -235,12 +237,13 @@ TEST_CASE("incremental learning equals a rebuild, for every learner") {
     const ExampleWorld world;
     const Schema schema(world.domain, 0);
     const auto frs = world.random_feedback(3000, 9);
-    for (const Algorithm algorithm :
-         {Algorithm::direct, Algorithm::generalised, Algorithm::oracle, Algorithm::robust}) {
-        const RuleBase start = algorithm == Algorithm::oracle
-                                   ? true_important_attributes(world.users, schema)
-                                   : RuleBase{};
-        auto whole = make_learner(algorithm, schema, start);
+    for (const Method method : {Method::direct, Method::generalised, Method::oracle, Method::robust}) {
+        const bool oracle = method == Method::oracle;
+        const RuleBase start = oracle ? true_important_attributes(world.users, schema) : RuleBase{};
+        auto make = [&](const RuleBase& from) {
+            return oracle ? make_oracle(schema, from) : make_learner(*algorithm_of(method), schema, from);
+        };
+        auto whole = make(start);
         for (const auto& f : frs)
             whole->consume(f);
         const std::string rebuilt = grammar::print_rules(whole->rule_base(), world.domain);
@@ -249,7 +252,7 @@ TEST_CASE("incremental learning equals a rebuild, for every learner") {
         std::size_t done = 0;
         for (const std::size_t until : {std::size_t{700}, std::size_t{1900}, frs.size()}) {
             const RuleBase read = read_rules(file, world.domain);
-            auto part = make_learner(algorithm, schema, read);
+            auto part = make(read);
             for (std::size_t i = 0; i < done; ++i)
                 part->restore(frs[i]);
             for (std::size_t i = done; i < until; ++i)
@@ -257,7 +260,7 @@ TEST_CASE("incremental learning equals a rebuild, for every learner") {
             file = grammar::print_rules(part->rule_base(), world.domain);
             done = until;
         }
-        INFO(algorithm_name(algorithm));
+        INFO(method_name(method));
         CHECK(file == rebuilt);
         // A learned file is in canonical form: formatting leaves it unchanged.
         CHECK(grammar::print_rules(read_rules(file, world.domain), world.domain) == file);
@@ -272,7 +275,7 @@ TEST_CASE("the oracle learns one reward per combination of the true important at
     CHECK(written.find("important move_living_room: age, daytime\n") != std::string::npos);
     CHECK(written.find("important set_volume_low: noise\n") != std::string::npos);
     CHECK(written.find("start_projecting") == std::string::npos);
-    auto oracle = make_learner(Algorithm::oracle, schema, truth);
+    auto oracle = make_oracle(schema, truth);
     for (const auto& f : world.random_feedback(3000, 4))
         oracle->consume(f);
     std::size_t rewards_of_volume_low = 0;
@@ -531,7 +534,7 @@ TEST_CASE("robust: a domain or feedback past the memory bound is refused, not sw
     const ExampleWorld world;
     const Schema example(world.domain, 0);
     const std::size_t limit = std::size_t{256} << 10;
-    auto learner = make_learner(Algorithm::robust, example, RuleBase{}, limit);
+    auto learner = make_robust_learner(example, RuleBase{}, limit);
     std::size_t fed = 0;
     bool refused = false;
     for (const auto& f : world.random_feedback(100000, 3)) {

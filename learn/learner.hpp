@@ -1,5 +1,7 @@
-// The learners of paper §VI: each consumes feedback rewards one at a time, in trace order, and
-// rewrites a rule base of `important` statements and `reward` rules.
+// The learners a user picks (paper §VI, and Rapport's robust one): each consumes feedback
+// rewards one at a time, in trace order, and rewrites a rule base of `important` statements and
+// `reward` rules. The experiment's baselines are apart, in learn/baselines.hpp; the protocol
+// that feeds a learner and keeps its rule file is learn/session.hpp.
 #pragma once
 
 #include "rules/rule_base.hpp"
@@ -12,14 +14,16 @@
 #include <string_view>
 #include <vector>
 
-namespace rapport {
+namespace rapport::learn {
 
-// omniscient is a baseline for experiments: it is given the simulated users' `like` rules and
-// learns nothing, so its negative actions come only from wrong answers.
-enum class Algorithm { direct, generalised, oracle, robust, omniscient };
+// direct: the paper's Algorithm 1; generalised: its Algorithm 2; robust: Rapport's own.
+enum class Algorithm { direct, generalised, robust };
 
+// The name a rule file's `learned by` line, the knowledge base and --algorithm use.
 std::optional<Algorithm> algorithm_named(std::string_view name);
 const char* algorithm_name(Algorithm algorithm);
+// "direct, generalised or robust", for messages.
+const char* algorithm_names();
 
 // A feedback reward that contradicts a learned reward (the set EC of Algorithm 1).
 struct Contradiction {
@@ -79,33 +83,11 @@ public:
     using std::runtime_error::runtime_error;
 };
 
-// The robust learner's memory model. It keeps, per action and candidate set of at most three
-// attributes, a table of counts (robust_bytes_per_set, its weight included), which takes
-// robust_bytes_per_used_table more once the action's feedback reaches it, and in it one entry
-// per combination of the set's values that the feedback has shown (robust_bytes_per_cell); the
-// figures are measured (glibc, libstdc++), with a margin. make_learner throws LearnerLimitError
-// when the tables alone would pass robust_memory_limit (a domain of many attributes: the sets
-// grow with the cube of their number), and consume or restore when the entries would; memory
-// then grows with the feedback, never past the bound (`memory_limit`, for tests).
-constexpr std::size_t robust_memory_limit = std::size_t{1} << 30;
-constexpr std::size_t robust_bytes_per_set = 80;
-constexpr std::size_t robust_bytes_per_used_table = 120;
-constexpr std::size_t robust_bytes_per_cell = 40;
-// The number of candidate sets of a domain of `attributes` attributes (at most three each,
-// the empty set included), and the bytes of their tables for `actions` actions.
-double robust_candidate_sets(std::size_t attributes);
-double robust_table_bytes(std::size_t attributes, std::size_t actions);
-
 // A learner over one activity, starting from `initial` (a learned rule file read back: its
-// `reward` rules for direct, its `important` statements for generalised). The oracle is given
-// the true important attributes of each action instead, as `important` statements. The robust
-// learner's state is its evidence: it is restored from the backups alone.
+// `reward` rules for direct, its `important` statements for generalised). The robust learner's
+// state is its evidence: it is restored from the backups alone. Throws LearnerLimitError when
+// the robust learner's tables would pass its memory bound (learn/robust.hpp).
 std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
-                                      const RuleBase& initial,
-                                      std::size_t memory_limit = robust_memory_limit);
+                                      const RuleBase& initial);
 
-// The true important attributes of a simulated-user model: for each action, the attributes
-// its `like` rules test. As `important` statements, the input of the oracle.
-RuleBase true_important_attributes(const RuleBase& users, const Schema& schema);
-
-} // namespace rapport
+} // namespace rapport::learn

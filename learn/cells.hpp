@@ -1,8 +1,9 @@
 // The backups of one action and their partition into cells by a set of attributes: the
-// machinery shared by the generalised and oracle learners.
+// machinery shared by the generalised and oracle learners; and the statements learners write.
 #pragma once
 
 #include "rules/domain.hpp"
+#include "rules/statement.hpp"
 #include "rules/trace.hpp"
 
 #include <cstddef>
@@ -11,7 +12,25 @@
 #include <unordered_map>
 #include <vector>
 
-namespace rapport {
+namespace rapport::learn {
+
+// The statements learners write.
+inline Statement important(std::size_t action, std::vector<std::size_t> attributes) {
+    Statement s;
+    s.kind = StatementKind::important;
+    s.action = action;
+    s.attributes = std::move(attributes);
+    return s;
+}
+
+inline Statement reward(std::size_t action, Condition condition, double value) {
+    Statement s;
+    s.kind = StatementKind::reward;
+    s.action = action;
+    s.condition = std::move(condition);
+    s.value = value;
+    return s;
+}
 
 inline bool positive(double value) {
     return value >= 0;
@@ -111,4 +130,4 @@ private:
     std::size_t mixed_ = 0;
 };
 
-} // namespace rapport
+} // namespace rapport::learn

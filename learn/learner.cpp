@@ -1,0 +1,44 @@
+#include "learn/learner.hpp"
+
+#include "learn/learners.hpp"
+#include "learn/robust.hpp"
+
+namespace rapport::learn {
+
+std::optional<Algorithm> algorithm_named(std::string_view name) {
+    if (name == "direct") return Algorithm::direct;
+    if (name == "generalised") return Algorithm::generalised;
+    if (name == "robust") return Algorithm::robust;
+    return std::nullopt;
+}
+
+const char* algorithm_name(Algorithm a) {
+    switch (a) {
+    case Algorithm::direct:
+        return "direct";
+    case Algorithm::generalised:
+        return "generalised";
+    case Algorithm::robust:
+        return "robust";
+    }
+    return "";
+}
+
+const char* algorithm_names() {
+    return "direct, generalised or robust";
+}
+
+std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
+                                      const RuleBase& initial) {
+    switch (algorithm) {
+    case Algorithm::direct:
+        return make_direct_learner(schema, initial);
+    case Algorithm::generalised:
+        return make_generalised_learner(schema, initial);
+    case Algorithm::robust:
+        return make_robust_learner(schema, initial);
+    }
+    return nullptr;
+}
+
+} // namespace rapport::learn

@@ -1,0 +1,32 @@
+// Rapport's robust learner: its memory model, which bounds what it may keep.
+#pragma once
+
+#include "learn/learner.hpp"
+
+#include <cstddef>
+#include <memory>
+
+namespace rapport::learn {
+
+// The robust learner's memory model. It keeps, per action and candidate set of at most three
+// attributes, a table of counts (robust_bytes_per_set, its weight included), which takes
+// robust_bytes_per_used_table more once the action's feedback reaches it, and in it one entry
+// per combination of the set's values that the feedback has shown (robust_bytes_per_cell); the
+// figures are measured (glibc, libstdc++), with a margin. make_learner throws LearnerLimitError
+// when the tables alone would pass robust_memory_limit (a domain of many attributes: the sets
+// grow with the cube of their number), and consume or restore when the entries would; memory
+// then grows with the feedback, never past the bound (`memory_limit`, for tests).
+constexpr std::size_t robust_memory_limit = std::size_t{1} << 30;
+constexpr std::size_t robust_bytes_per_set = 80;
+constexpr std::size_t robust_bytes_per_used_table = 120;
+constexpr std::size_t robust_bytes_per_cell = 40;
+// The number of candidate sets of a domain of `attributes` attributes (at most three each,
+// the empty set included), and the bytes of their tables for `actions` actions.
+double robust_candidate_sets(std::size_t attributes);
+double robust_table_bytes(std::size_t attributes, std::size_t actions);
+
+// The robust learner with another bound than robust_memory_limit (for tests).
+std::unique_ptr<Learner> make_robust_learner(const Schema& schema, const RuleBase& initial,
+                                             std::size_t memory_limit = robust_memory_limit);
+
+} // namespace rapport::learn

@@ -1,0 +1,334 @@
+#include "learn/session.hpp"
+
+#include "grammar/file_io.hpp"
+#include "grammar/printer.hpp"
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "rules/error.hpp"
+
+#include <algorithm>
+#include <filesystem>
+#include <map>
+#include <set>
+#include <tuple>
+
+namespace rapport::learn {
+
+Session::Session(const Schema& schema, std::unique_ptr<Learner> learner, Verdicts verdicts,
+                 bool record_contradictions)
+    : schema_(schema)
+    , learner_(std::move(learner))
+    , verdicts_(std::move(verdicts))
+    , record_(record_contradictions)
+    , fed_(record_contradictions ? schema.activity().actions.size() : 0) {}
+
+std::pair<bool, const Verdict*> Session::verdict_of(const FeedbackReward& f) const {
+    if (verdicts_.empty()) return {true, nullptr};
+    const auto v = verdicts_.find(f.id);
+    if (v == verdicts_.end()) return {true, nullptr};
+    return {v->second.has_value(), v->second ? &*v->second : nullptr};
+}
+
+void Session::restore(const FeedbackReward& f) {
+    const auto [fed, verdict] = verdict_of(f);
+    if (!fed) return;
+    learner_->restore(f, verdict);
+    if (record_) fed_[f.action].push_back(f);
+}
+
+void Session::consume(const FeedbackReward& f) {
+    const auto [fed, verdict] = verdict_of(f);
+    if (!fed) return;
+    learner_->consume(f, verdict);
+    ++consumed_;
+    auto found = learner_->take_contradictions();
+    if (!record_) return;
+    for (auto& c : found) {
+        // The support is counted here, once, over what was fed before this feedback reward.
+        std::int64_t support = 0;
+        for (const auto& b : fed_[c.action])
+            support += c.rule.matches(b.situation) && (b.value >= 0) == (c.rule_value >= 0);
+        found_.push_back({std::move(c), support});
+    }
+    fed_[f.action].push_back(f);
+}
+
+void Session::consume(const Trace& trace) {
+    for (const auto& f : extract_feedback_rewards(trace, schema_.domain()))
+        if (f.activity == schema_.activity_index()) consume(f);
+}
+
+namespace {
+
+namespace fs = std::filesystem;
+
+bool learned_kind(const Statement& s) {
+    return s.kind == StatementKind::important || s.kind == StatementKind::reward;
+}
+
+using Key =
+    std::tuple<StatementKind, std::size_t, std::vector<ValueMask>, std::vector<std::size_t>>;
+Key key_of(const Statement& s) {
+    std::vector<ValueMask> masks;
+    for (std::size_t i = 0; i < s.condition.size(); ++i)
+        masks.push_back(s.condition.mask(i));
+    return {s.kind, s.action, masks,
+            s.kind == StatementKind::important ? s.attributes : std::vector<std::size_t>{}};
+}
+
+std::set<Key> keys_of(const RuleBase& rules) {
+    std::set<Key> keys;
+    for (const auto& s : rules.statements)
+        if (learned_kind(s)) keys.insert(key_of(s));
+    return keys;
+}
+
+// The learner's rules with what it does not own kept from the old file: statements of other
+// kinds, and the comments of statements that are still there.
+RuleBase merge(const RuleBase& old, RuleBase learned_rules, const Schema& schema) {
+    std::map<Key, const Comments*> comments;
+    for (const auto& s : old.statements)
+        if (learned_kind(s) && !s.comments.empty()) comments[key_of(s)] = &s.comments;
+    for (auto& s : learned_rules.statements)
+        if (const auto it = comments.find(key_of(s)); it != comments.end())
+            s.comments = *it->second;
+    for (const auto& s : old.statements)
+        if (!learned_kind(s)) learned_rules.statements.push_back(s);
+    learned_rules.header_comments = old.header_comments;
+    learned_rules.end_comments = old.end_comments;
+    learned_rules.normalize(schema);
+    return learned_rules;
+}
+
+// What changed between two rule bases, one line each.
+std::vector<std::string> changes(const RuleBase& before, const RuleBase& after,
+                                 const Schema& schema) {
+    std::map<Key, const Statement*> old_rules, new_rules;
+    std::map<std::size_t, std::vector<std::size_t>> old_important, new_important;
+    for (const auto& s : before.statements) {
+        if (s.kind == StatementKind::reward) old_rules[key_of(s)] = &s;
+        if (s.kind == StatementKind::important) old_important[s.action] = s.attributes;
+    }
+    for (const auto& s : after.statements) {
+        if (s.kind == StatementKind::reward) new_rules[key_of(s)] = &s;
+        if (s.kind == StatementKind::important) new_important[s.action] = s.attributes;
+    }
+    std::vector<std::string> out;
+    const auto& actions = schema.activity().actions;
+    for (std::size_t a = 0; a < actions.size(); ++a) {
+        const auto& was = old_important[a];
+        const auto& now = new_important[a];
+        for (const std::size_t x : now)
+            if (std::find(was.begin(), was.end(), x) == was.end())
+                out.push_back("marked important: " + schema.attribute(x).name + " for " +
+                              actions[a].name);
+        for (const std::size_t x : was)
+            if (std::find(now.begin(), now.end(), x) == now.end())
+                out.push_back("unmarked important: " + schema.attribute(x).name + " for " +
+                              actions[a].name);
+    }
+    auto covered_by_new = [&](const Statement& s) {
+        for (const auto& [k, n] : new_rules)
+            if (n->action == s.action && n->condition.contains(s.condition) && !old_rules.count(k))
+                return true;
+        return false;
+    };
+    for (const auto& [k, s] : new_rules) {
+        const auto it = old_rules.find(k);
+        if (it == old_rules.end())
+            out.push_back("added: " + grammar::print_statement(*s, schema));
+        else if (it->second->value != s->value)
+            out.push_back("updated: " + grammar::print_statement(*s, schema) + " (was " +
+                          grammar::format_number(it->second->value) + ")");
+    }
+    for (const auto& [k, s] : old_rules)
+        if (!new_rules.count(k))
+            out.push_back((covered_by_new(*s) ? "generalised: " : "removed: ") +
+                          grammar::print_statement(*s, schema));
+    return out;
+}
+
+// The resolutions that change learning, and their fingerprint: when it differs from the one
+// the file was learned with, every feedback reward is fed again.
+std::pair<Verdicts, std::string> resolutions(kb::KnowledgeBase& kb, std::int64_t rule_file,
+                                             const Schema& schema) {
+    Verdicts verdicts;
+    std::string fingerprint;
+    for (const auto& [id, resolution] : kb.verdicts(rule_file)) {
+        fingerprint += std::to_string(id) + " " + resolution.first + " " + resolution.second + "\n";
+        if (resolution.first == "keep-rule") {
+            verdicts[id] = std::nullopt;
+        } else if (resolution.first == "keep-feedback") {
+            verdicts[id] = Verdict{Verdict::Kind::keep_feedback, 0};
+        } else if (const auto x = schema.find(resolution.second)) {
+            verdicts[id] = Verdict{Verdict::Kind::split, *x};
+        }
+    }
+    return {std::move(verdicts), std::move(fingerprint)};
+}
+
+std::string printed_reward(std::size_t action, const Condition& rule, double value,
+                           const Schema& schema) {
+    Statement s;
+    s.kind = StatementKind::reward;
+    s.action = action;
+    s.condition = rule;
+    s.value = value;
+    return grammar::print_statement(s, schema);
+}
+
+} // namespace
+
+LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
+                            const LearnRequest& request, Diagnostics& diagnostics) {
+    LearnResult result;
+    auto refuse = [&](Refusal why, std::string message) {
+        diagnostics.add_file(Severity::error, request.rules, std::move(message));
+        result.refusal = why;
+        return result;
+    };
+    auto notice = [&](const std::string& text) {
+        if (request.notice) request.notice(text);
+    };
+    const fs::path path = fs::weakly_canonical(fs::absolute(request.rules));
+    const fs::path given_folder = fs::path(request.rules).parent_path();
+    const std::string shown_folder = given_folder.empty() ? "." : given_folder.string();
+    const grammar::FolderLock lock(path.parent_path().string(), [&] {
+        notice("waiting for another learn writing in " + shown_folder);
+    });
+
+    // The rule file as it is: the learner's state. A file with errors stops everything.
+    RuleBase old;
+    std::string old_text;
+    const bool exists = fs::exists(path);
+    if (exists) {
+        const auto file = grammar::load_source(request.rules, diagnostics);
+        const auto rules = file ? grammar::read_rules(*file, domain, diagnostics) : std::nullopt;
+        if (!rules) {
+            result.refusal = Refusal::input;
+            return result;
+        }
+        old = *rules;
+        old_text = file->text;
+    } else if (!request.activity.empty()) {
+        const auto a = domain.activity_index(request.activity);
+        if (!a) return refuse(Refusal::request, "unknown activity '" + request.activity + "'");
+        old.activity = *a;
+    } else if (domain.activities.size() == 1) {
+        old.activity = 0;
+    } else {
+        return refuse(Refusal::request, "a new rule file needs its activity: give --activity NAME");
+    }
+    if (!request.activity.empty() && domain.activities[old.activity].name != request.activity)
+        return refuse(Refusal::request, "holds rules for '" + domain.activities[old.activity].name +
+                                            "', not '" + request.activity + "'");
+    const Schema schema(domain, old.activity);
+
+    auto state = kb.rule_file(path.string());
+    if (state && !state->pending_hash.empty()) {
+        // A crash between recording a state and making it current: the file decides.
+        kb::Transaction t(kb.database());
+        kb.resolve_pending(state->id, grammar::content_hash(old_text));
+        t.commit();
+        state = kb.rule_file(path.string());
+    }
+    const auto recorded = state ? algorithm_named(state->algorithm) : std::nullopt;
+    const Algorithm algorithm = request.algorithm ? *request.algorithm
+                                : recorded        ? *recorded
+                                                  : Algorithm::generalised;
+    result.report.algorithm = algorithm;
+    if (state && state->algorithm != algorithm_name(algorithm) && !request.rebuild)
+        return refuse(Refusal::request, "was learned with " + state->algorithm +
+                                            "; give --rebuild to relearn it with " +
+                                            algorithm_name(algorithm));
+    const bool edited = state && exists && !state->content_hash.empty() &&
+                        state->content_hash != grammar::content_hash(old_text);
+    if (edited && !request.rebuild)
+        notice(request.rules +
+               " was edited since it was learned; reading it as the learner's state");
+
+    // Experts' resolutions change what past feedback means: when they changed since this file
+    // was learned, everything is replayed with them applied.
+    auto [verdicts, fingerprint] =
+        state ? resolutions(kb, state->id, schema) : std::pair<Verdicts, std::string>{};
+    const bool replay =
+        state && !request.rebuild && fingerprint != kb.resolutions_applied(state->id);
+    if (replay)
+        notice("applying " + std::to_string(verdicts.size()) + " expert resolution" +
+               (verdicts.size() == 1 ? "" : "s") + ": replaying every feedback reward");
+    const bool from_scratch = request.rebuild || replay;
+    result.report.from_scratch = from_scratch;
+    const std::int64_t consumed = from_scratch || !state ? 0 : state->consumed_through;
+    const std::int64_t last = kb.last_feedback_reward_id();
+    result.report.total = last;
+
+    RuleBase start = from_scratch ? RuleBase{} : old;
+    start.activity = old.activity;
+    std::unique_ptr<Learner> learner;
+    try {
+        learner = make_learner(algorithm, schema, start);
+    } catch (const LearnerLimitError& e) {
+        return refuse(Refusal::input, e.what());
+    }
+    Session session(schema, std::move(learner), std::move(verdicts));
+    std::vector<kb::NewContradiction> found;
+    try {
+        // The direct learner's state is its rules: the feedback they reflect is only needed
+        // for the support of contradictions.
+        if (algorithm != Algorithm::direct || consumed > 0)
+            kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
+                                        [&](const FeedbackReward& f) { session.restore(f); });
+        kb.for_each_feedback_reward(
+            domain, old.activity, consumed, last, [&](const FeedbackReward& f) {
+                session.consume(f);
+                for (const auto& c : session.take_contradictions())
+                    found.push_back({schema.activity().actions[c.contradiction.action].name,
+                                     printed_reward(c.contradiction.action, c.contradiction.rule,
+                                                    c.contradiction.rule_value, schema),
+                                     c.support, c.contradiction.feedback.id});
+            });
+    } catch (const LearnerLimitError& e) {
+        return refuse(Refusal::input, e.what());
+    }
+    result.report.consumed = session.consumed();
+
+    const RuleBase after = merge(
+        from_scratch ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
+        session.learner().rule_base(), schema);
+    const std::string text = grammar::print_rules(after, domain);
+    std::vector<kb::EvidenceRecord> evidence;
+    for (const auto& e : session.learner().evidence()) {
+        // The rule as the file reads it, without its value (the evidence gives it).
+        const std::string& action = schema.activity().actions[e.action].name;
+        std::string rule = "reward " + action;
+        if (!(e.rule == Condition::any(schema)))
+            rule += " when " + grammar::print_condition(e.rule, schema);
+        evidence.push_back(
+            {{}, action, rule, static_cast<std::int64_t>(e.yes), static_cast<std::int64_t>(e.no)});
+    }
+    const std::string hash = grammar::content_hash(text);
+
+    // Record, replace, confirm: see KnowledgeBase::set_pending.
+    {
+        kb::Transaction t(kb.database());
+        const auto registered =
+            kb.register_rule_file(path.string(), schema.activity().name, algorithm_name(algorithm));
+        result.report.new_contradictions = kb.add_contradictions(registered.id, found);
+        kb.set_pending(registered.id, hash, last, algorithm_name(algorithm), fingerprint);
+        t.commit();
+        state = registered;
+    }
+    result.report.written = text != old_text || !exists;
+    if (result.report.written) grammar::write_file_atomically(path.string(), text);
+    {
+        kb::Transaction t(kb.database());
+        kb.make_pending_current(state->id);
+        kb.set_evidence(state->id, evidence);
+        t.commit();
+    }
+    result.report.changes =
+        changes(request.rebuild ? RuleBase{old.activity, {}, {}, {}} : old, after, schema);
+    return result;
+}
+
+} // namespace rapport::learn

@@ -1,0 +1,2 @@
+rapport_test(test_learn test_learner.cpp test_session.cpp)
+target_link_libraries(test_learn PRIVATE rapport_learn rapport_kb rapport_grammar)

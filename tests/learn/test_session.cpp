@@ -1,0 +1,238 @@
+// The learning session as a library call, against a temporary knowledge base: batches, experts'
+// resolutions, and a crash between recording the pending state and making it current.
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+#include "learn/session.hpp"
+#include "tests/support/random_traces.hpp"
+#include "tests/support/read_models.hpp"
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <random>
+#include <sstream>
+#include <unistd.h>
+
+using namespace rapport;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Scratch {
+    fs::path dir;
+    explicit Scratch(const std::string& name)
+        : dir(fs::temp_directory_path() /
+              ("rapport-session-" + name + "-" + std::to_string(::getpid()))) {
+        fs::remove_all(dir);
+        fs::create_directories(dir);
+    }
+    ~Scratch() { fs::remove_all(dir); }
+    std::string operator/(const std::string& name) const { return (dir / name).string(); }
+};
+
+const Domain& example_domain() {
+    static const Domain domain = [] {
+        Diagnostics d;
+        const auto source =
+            grammar::load_source(RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain", d);
+        return *grammar::read_domain(*source, d);
+    }();
+    return domain;
+}
+
+// Traces [from, to) of one seeded sequence: the same ids and answers whatever the batches.
+std::vector<Trace> traces(std::size_t from, std::size_t to) {
+    std::mt19937_64 rng(7);
+    std::vector<Trace> out;
+    for (std::size_t i = 0; i < to; ++i) {
+        Trace t = testing::random_trace(example_domain(), rng, "t" + std::to_string(i));
+        if (i >= from) out.push_back(std::move(t));
+    }
+    return out;
+}
+
+void ingest(kb::KnowledgeBase& kb, const std::vector<Trace>& batch) {
+    kb::Transaction t(kb.database());
+    for (const auto& trace : batch)
+        REQUIRE(kb.add_trace(trace, extract_feedback_rewards(trace, example_domain()),
+                             example_domain()) == kb::AddOutcome::added);
+    t.commit();
+}
+
+learn::LearnReport learn_file(kb::KnowledgeBase& kb, const std::string& rules,
+                              std::optional<learn::Algorithm> algorithm, bool rebuild = false) {
+    learn::LearnRequest request;
+    request.rules = rules;
+    request.algorithm = algorithm;
+    request.rebuild = rebuild;
+    Diagnostics diagnostics;
+    const auto result = learn::learn_rule_file(kb, example_domain(), request, diagnostics);
+    for (const auto& d : diagnostics.items())
+        INFO(render(d));
+    REQUIRE(result.refusal == learn::Refusal::none);
+    return result.report;
+}
+
+std::string read_file(const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream s;
+    s << in.rdbuf();
+    return s.str();
+}
+
+} // namespace
+
+TEST_CASE("the same feedback in two batches learns what it learns in one") {
+    for (const auto algorithm :
+         {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
+        INFO(learn::algorithm_name(algorithm));
+        Scratch s(std::string("batches-") + learn::algorithm_name(algorithm));
+        kb::KnowledgeBase one(s / "one.kb", kb::OpenMode::create);
+        ingest(one, traces(0, 400));
+        const auto whole = learn_file(one, s / "one.rules", algorithm);
+        CHECK(whole.consumed > 0);
+
+        kb::KnowledgeBase two(s / "two.kb", kb::OpenMode::create);
+        ingest(two, traces(0, 150));
+        const auto first = learn_file(two, s / "two.rules", algorithm);
+        ingest(two, traces(150, 400));
+        const auto second = learn_file(two, s / "two.rules", algorithm);
+        CHECK_FALSE(second.from_scratch);
+        CHECK(first.consumed + second.consumed == whole.consumed);
+        CHECK(read_file(s / "two.rules") == read_file(s / "one.rules"));
+        // The contradictions found are the same ones, with the same support.
+        const auto a = one.contradictions();
+        const auto b = two.contradictions();
+        REQUIRE(a.size() == b.size());
+        for (std::size_t i = 0; i < a.size(); ++i) {
+            CHECK(a[i].feedback_reward_id == b[i].feedback_reward_id);
+            CHECK(a[i].rule == b[i].rule);
+            CHECK(a[i].support == b[i].support);
+        }
+        // Nothing new: nothing fed, nothing written.
+        const auto again = learn_file(two, s / "two.rules", std::nullopt);
+        CHECK(again.consumed == 0);
+        CHECK_FALSE(again.written);
+        CHECK(again.algorithm == algorithm);
+    }
+}
+
+TEST_CASE("experts' resolutions are applied: every feedback reward fed again with them") {
+    Scratch s("resolutions");
+    kb::KnowledgeBase kb(s / "kb", kb::OpenMode::create);
+    ingest(kb, traces(0, 300));
+    const std::string rules = s / "direct.rules";
+    learn_file(kb, rules, learn::Algorithm::direct);
+    const std::string before = read_file(rules);
+    const auto found = kb.contradictions();
+    REQUIRE(found.size() >= 2);
+
+    // keep-feedback: the contradicted rule goes, the feedback counts, so the file now has a
+    // reward for that very situation with the feedback's sign.
+    const auto& c = found.front();
+    REQUIRE(kb.resolve(c.id, "keep-feedback", "", "tester", "") == kb::ResolveOutcome::resolved);
+    const auto replayed = learn_file(kb, rules, std::nullopt);
+    CHECK(replayed.from_scratch);
+    const std::string after = read_file(rules);
+    CHECK(after != before);
+    Diagnostics d;
+    const auto source = grammar::load_source(rules, d);
+    const auto learned = grammar::read_rules(*source, example_domain(), d);
+    REQUIRE(learned);
+    const Schema schema(example_domain(), learned->activity);
+    const auto action = *schema.activity().action_index(c.action);
+    Situation situation(schema.size());
+    for (const auto& [name, value] : c.profile)
+        situation[*schema.find(name)] =
+            static_cast<std::uint8_t>(*schema.attribute(*schema.find(name)).value_index(value));
+    for (const auto& [name, value] : c.context)
+        situation[*schema.find(name)] =
+            static_cast<std::uint8_t>(*schema.attribute(*schema.find(name)).value_index(value));
+    std::size_t agreeing = 0, opposing = 0;
+    for (const auto& st : learned->statements)
+        if (st.kind == StatementKind::reward && st.action == action &&
+            st.condition.matches(situation))
+            ++((st.value >= 0) == (c.value >= 0) ? agreeing : opposing);
+    CHECK(agreeing >= 1);
+    CHECK(opposing == 0);
+
+    // Applied once: the next learn feeds nothing again.
+    const auto next = learn_file(kb, rules, std::nullopt);
+    CHECK_FALSE(next.from_scratch);
+    CHECK(next.consumed == 0);
+    CHECK(read_file(rules) == after);
+    // Taking the resolution back replays again, to the file learned without it.
+    REQUIRE(kb.unresolve(c.id, "tester", kb.contradiction(c.id)->resolved_at));
+    CHECK(learn_file(kb, rules, std::nullopt).from_scratch);
+    CHECK(read_file(rules) == before);
+}
+
+TEST_CASE("a crash between the pending state and the current one is recovered from the file") {
+    Scratch s("crash");
+    const std::string reference_rules = s / "reference.rules";
+    {
+        kb::KnowledgeBase reference(s / "reference.kb", kb::OpenMode::create);
+        ingest(reference, traces(0, 300));
+        learn_file(reference, reference_rules, learn::Algorithm::direct);
+    }
+    const std::string rules = s / "learned.rules";
+    const std::string key = fs::weakly_canonical(rules).string();
+    kb::KnowledgeBase kb(s / "kb", kb::OpenMode::create);
+    ingest(kb, traces(0, 100));
+    learn_file(kb, rules, learn::Algorithm::direct);
+    const auto first = *kb.rule_file(key);
+    ingest(kb, traces(100, 300));
+
+    SUBCASE("the new state recorded, the file not replaced") {
+        {
+            kb::Transaction t(kb.database());
+            kb.set_pending(first.id, "0123456789abcdef", kb.last_feedback_reward_id(), "direct",
+                           "");
+            t.commit();
+        }
+        const auto report = learn_file(kb, rules, std::nullopt);
+        CHECK(report.consumed > 0); // the pending state was dropped: the feedback is fed now
+    }
+    SUBCASE("the file replaced, the new state not made current") {
+        learn_file(kb, rules, std::nullopt);
+        const auto done = *kb.rule_file(key);
+        // Back to the moment before the confirmation: the old state current, the new pending.
+        {
+            kb::Transaction t(kb.database());
+            kb.set_pending(done.id, done.content_hash, done.consumed_through, "direct", "");
+            auto rewind = kb.database().prepare(
+                "UPDATE rule_files SET consumed_through = ?, content_hash = ? WHERE id = ?");
+            rewind.bind_all(first.consumed_through, first.content_hash, first.id).run();
+            t.commit();
+        }
+        const auto report = learn_file(kb, rules, std::nullopt);
+        CHECK(report.consumed == 0); // the file holds it already: nothing fed twice
+        CHECK_FALSE(report.written);
+    }
+    CHECK(read_file(rules) == read_file(reference_rules));
+    CHECK(kb.rule_file(key)->pending_hash.empty());
+}
+
+TEST_CASE("refusals are diagnostics: another learner without --rebuild, another activity") {
+    Scratch s("refusals");
+    kb::KnowledgeBase kb(s / "kb", kb::OpenMode::create);
+    ingest(kb, traces(0, 50));
+    const std::string rules = s / "learned.rules";
+    learn_file(kb, rules, learn::Algorithm::direct);
+    learn::LearnRequest request;
+    request.rules = rules;
+    request.algorithm = learn::Algorithm::generalised;
+    Diagnostics diagnostics;
+    const std::string before = read_file(rules);
+    CHECK(learn::learn_rule_file(kb, example_domain(), request, diagnostics).refusal ==
+          learn::Refusal::request);
+    REQUIRE(diagnostics.has_errors());
+    CHECK(diagnostics.items().front().message.find("--rebuild") != std::string::npos);
+    CHECK(read_file(rules) == before);
+    request.rebuild = true;
+    Diagnostics none;
+    CHECK(learn::learn_rule_file(kb, example_domain(), request, none).refusal ==
+          learn::Refusal::none);
+    CHECK(learn_file(kb, rules, std::nullopt).algorithm == learn::Algorithm::generalised);
+}
