@@ -76,13 +76,6 @@ Key key_of(const Statement& s) {
             s.kind == StatementKind::important ? s.attributes : std::vector<std::size_t>{}};
 }
 
-std::set<Key> keys_of(const RuleBase& rules) {
-    std::set<Key> keys;
-    for (const auto& s : rules.statements)
-        if (learned_kind(s)) keys.insert(key_of(s));
-    return keys;
-}
-
 // The learner's rules with what it does not own kept from the old file: statements of other
 // kinds, and the comments of statements that are still there.
 RuleBase merge(const RuleBase& old, RuleBase learned_rules, const Schema& schema) {
