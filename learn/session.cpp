@@ -236,6 +236,9 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                                             algorithm_name(algorithm));
     const bool edited = state && exists && !state->content_hash.empty() &&
                         state->content_hash != grammar::content_hash(old_text);
+    // Statements the learner may not have written: the file was edited, or was never learned
+    // here (written by hand, or copied in).
+    const bool maybe_hand_written = exists && (!state || edited);
     if (edited && !request.rebuild)
         notice(request.rules +
                " was edited since it was learned; reading it as the learner's state");
@@ -265,12 +268,16 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     }
     Session session(schema, std::move(learner), std::move(verdicts));
     std::vector<kb::NewContradiction> found;
+    std::set<Key> learners_own; // what the learner's state writes before the new feedback
     try {
         // The direct learner's state is its rules: the feedback they reflect is only needed
         // for the support of contradictions.
         if (algorithm != Algorithm::direct || consumed > 0)
             kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
                                         [&](const FeedbackReward& f) { session.restore(f); });
+        if (maybe_hand_written && !from_scratch)
+            for (const auto& st : session.learner().rule_base(Learner::Order::any).statements)
+                learners_own.insert(key_of(st));
         kb.for_each_feedback_reward(
             domain, old.activity, consumed, last, [&](const FeedbackReward& f) {
                 session.consume(f);
@@ -288,6 +295,30 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const RuleBase after = merge(
         from_scratch ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
         session.learner().rule_base(), schema);
+    // A hand-written `important` or `reward` line in a learned file is the learner's to
+    // rewrite: kept when the learner keeps it, never dropped without a word.
+    if (maybe_hand_written && !from_scratch) {
+        std::set<Key> kept;
+        for (const auto& st : after.statements)
+            kept.insert(key_of(st));
+        for (const auto& st : old.statements)
+            if (learned_kind(st) && !learners_own.count(key_of(st)) && !kept.count(key_of(st)))
+                diagnostics.add_line(
+                    Severity::error, st.origin.file.empty() ? request.rules : st.origin.file,
+                    st.origin.line,
+                    std::string("this ") +
+                        (st.kind == StatementKind::reward ? "reward" : "important") +
+                        " statement was not written by the " + algorithm_name(algorithm) +
+                        " learner, which would drop it: move it to a rule file of its own "
+                        "(compile and policy take several), or delete it");
+        if (diagnostics.has_errors()) {
+            result.refusal = Refusal::input;
+            return result;
+        }
+    } else if (maybe_hand_written && from_scratch) {
+        notice(request.rules + ": its learned statements are all rewritten from the feedback; " +
+               "hand-written reward and important lines in it are not kept");
+    }
     const std::string text = grammar::print_rules(after, domain);
     std::vector<kb::EvidenceRecord> evidence;
     for (const auto& e : session.learner().evidence()) {
