@@ -16,7 +16,6 @@
 #include <bit>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -27,8 +26,6 @@
 namespace rapport::cli {
 
 namespace {
-
-namespace fs = std::filesystem;
 
 const std::vector<std::string> commands = {
     "help",          "list",  "divided",           "show", "next", "traces",  "keep-rule",
@@ -47,13 +44,37 @@ std::string join(const std::vector<std::pair<std::string, std::string>>& pairs) 
     return s;
 }
 
+// The rule as its rule file had it, from the record alone (no domain needed), as
+// grammar::print_statement prints it: `a = v` for one value, `a != v` for all but one of three
+// or more, else `a in {v, w}`.
+std::string print_rule(const kb::LearnedRule& rule) {
+    std::string s = "reward " + rule.action;
+    const char* before = " when ";
+    for (const auto& t : rule.condition) {
+        s += before + t.attribute;
+        before = " and ";
+        const std::size_t n = t.allowed.size() + t.excluded.size();
+        if (t.allowed.size() == 1) {
+            s += " = " + t.allowed.front();
+        } else if (t.excluded.size() == 1 && (t.allowed.empty() || n >= 3)) {
+            s += " != " + t.excluded.front();
+        } else {
+            s += " in {";
+            for (std::size_t k = 0; k < t.allowed.size(); ++k)
+                s += (k ? ", " : "") + t.allowed[k];
+            s += '}';
+        }
+    }
+    return s + " => " + grammar::format_number(rule.value);
+}
+
 nlohmann::ordered_json json_of(const kb::ContradictionRecord& c) {
     nlohmann::ordered_json j;
     j["id"] = c.id;
-    j["status"] = c.status;
+    j["status"] = kb::status_name(c.status);
     j["activity"] = c.activity;
-    j["action"] = c.action;
-    j["rule"] = c.rule;
+    j["action"] = c.rule.action;
+    j["rule"] = print_rule(c.rule);
     j["support"] = c.support;
     j["rule_file"] = c.rule_file;
     j["found_at"] = c.found_at;
@@ -68,8 +89,8 @@ nlohmann::ordered_json json_of(const kb::ContradictionRecord& c) {
     fr["value"] = c.value;
     fr["trace"] = c.trace;
     j["feedback"] = fr;
-    if (c.status == "resolved") {
-        j["resolution"] = c.resolution;
+    if (c.status == kb::Status::resolved) {
+        j["resolution"] = kb::resolution_name(*c.resolution);
         if (!c.argument.empty()) j["argument"] = c.argument;
         j["reviewer"] = c.reviewer;
         j["at"] = c.resolved_at;
@@ -80,10 +101,12 @@ nlohmann::ordered_json json_of(const kb::ContradictionRecord& c) {
 
 // Everything from the knowledge base goes through printable(): a KB is a file anyone can write.
 std::string one_line(const kb::ContradictionRecord& c) {
-    return "#" + std::to_string(c.id) + "  " + printable(c.status) +
-           (c.status == "resolved" ? " (" + printable(c.resolution) + ")" : "") + "  " +
-           printable(c.rule) + "  <>  " + grammar::format_number(c.value) + " (" +
-           printable(c.feedback) + ") in " + printable(c.trace);
+    return "#" + std::to_string(c.id) + "  " + kb::status_name(c.status) +
+           (c.status == kb::Status::resolved
+                ? " (" + std::string(kb::resolution_name(*c.resolution)) + ")"
+                : "") +
+           "  " + printable(print_rule(c.rule)) + "  <>  " + grammar::format_number(c.value) +
+           " (" + printable(c.feedback) + ") in " + printable(c.trace);
 }
 
 // A robust learner's file has no contradictions: its divided evidence is what to review.
@@ -103,18 +126,11 @@ nlohmann::ordered_json json_of(const kb::EvidenceRecord& e) {
 }
 
 // The learned rule of a contradiction as a condition of its activity, or nullopt when it does
-// not read against this domain.
+// not read against this domain (an activity, action, attribute or value it does not declare).
 std::optional<Condition> rule_condition(const Domain& domain, const kb::ContradictionRecord& c) {
-    Diagnostics d;
-    const auto rules =
-        grammar::read_rules({"<review>", "rules for " + c.activity + "\n" + c.rule}, domain, d);
-    if (!rules || rules->statements.empty()) return std::nullopt;
-    return rules->statements.front().condition;
-}
-
-double value_of_rule(const std::string& rule) {
-    const auto arrow = rule.rfind("=> ");
-    return arrow == std::string::npos ? 0 : std::atof(rule.c_str() + arrow + 3);
+    const auto activity = domain.activity_index(c.activity);
+    if (!activity || !domain.activities[*activity].action_index(c.rule.action)) return std::nullopt;
+    return kb::condition_of(c.rule.condition, Schema(domain, *activity));
 }
 
 // The feedback rewards that support the rule: same action and direction, inside it, before the
@@ -122,9 +138,9 @@ double value_of_rule(const std::string& rule) {
 std::vector<FeedbackReward> support(kb::KnowledgeBase& kb, const Schema& schema,
                                     const kb::ContradictionRecord& c, const Condition& rule) {
     std::vector<FeedbackReward> out;
-    const auto action = schema.activity().action_index(c.action);
+    const auto action = schema.activity().action_index(c.rule.action);
     if (!action) return out;
-    const double rule_value = value_of_rule(c.rule);
+    const double rule_value = c.rule.value;
     kb.for_each_feedback_reward(schema.domain(), schema.activity_index(), 0,
                                 c.feedback_reward_id - 1, [&](const FeedbackReward& f) {
                                     if (f.action == *action && rule.matches(f.situation) &&
@@ -172,14 +188,14 @@ bool differs(const Schema& schema, std::size_t i, const std::vector<FeedbackRewa
 //   A rule with no feedback behind it (written by hand) can be split on any attribute it
 //   leaves open: the expert's judgement is all there is.
 std::optional<std::string> refusal(kb::KnowledgeBase& kb, const Domain& domain,
-                                   const kb::ContradictionRecord& c, const std::string& resolution,
+                                   const kb::ContradictionRecord& c, kb::Resolution resolution,
                                    const std::string& argument) {
-    if (resolution == "missing-attribute") {
+    if (resolution == kb::Resolution::missing_attribute) {
         if (argument.find_first_not_of(" \t") == std::string::npos)
             return "missing-attribute needs a description of what the domain lacks";
         return std::nullopt;
     }
-    if (resolution != "split") return std::nullopt;
+    if (resolution != kb::Resolution::split) return std::nullopt;
     if (argument.empty()) return "split needs an attribute: split ATTRIBUTE [NOTE]";
     const auto activity = domain.activity_index(c.activity);
     if (!activity)
@@ -241,9 +257,9 @@ public:
         const auto list = all();
         std::size_t open = 0;
         for (const auto& c : list) {
-            if (c.status != "open") continue;
+            if (c.status != kb::Status::open) continue;
             ++open;
-            auto& [n, oldest] = per_action[c.action];
+            auto& [n, oldest] = per_action[c.rule.action];
             ++n;
             if (!oldest) oldest = &c;
         }
@@ -296,11 +312,11 @@ public:
         else if (command == "traces")
             traces(rest.empty() ? current_ : parse_id(rest));
         else if (command == "keep-rule" || command == "keep-feedback" || command == "skip")
-            resolve(command, "", rest);
+            resolve(*kb::resolution_named(command), "", rest);
         else if (command == "split")
             split(rest);
         else if (command == "missing-attribute")
-            resolve(command, rest, "");
+            resolve(kb::Resolution::missing_attribute, rest, "");
         else if (command == "undo")
             undo();
         else if (command == "history")
@@ -372,7 +388,7 @@ private:
     void list(const std::string& action) {
         std::size_t n = 0;
         for (const auto& c : all()) {
-            if (!action.empty() && c.action != action) continue;
+            if (!action.empty() && c.rule.action != action) continue;
             std::printf("%s\n", one_line(c).c_str());
             ++n;
         }
@@ -391,19 +407,19 @@ private:
         current_ = *id;
         shown_.insert(*id);
         std::printf("#%lld  %s  found %s\n", static_cast<long long>(c->id),
-                    printable(c->status).c_str(), printable(c->found_at).c_str());
-        if (c->status == "resolved")
-            std::printf("resolved: %s%s by %s at %s%s\n", printable(c->resolution).c_str(),
+                    kb::status_name(c->status), printable(c->found_at).c_str());
+        if (c->status == kb::Status::resolved)
+            std::printf("resolved: %s%s by %s at %s%s\n", kb::resolution_name(*c->resolution),
                         c->argument.empty() ? "" : (" " + printable(c->argument)).c_str(),
                         printable(c->reviewer).c_str(), printable(c->resolved_at).c_str(),
                         c->note.empty() ? "" : (": " + printable(c->note)).c_str());
         const auto rule = rule_condition(domain_, *c);
-        const double rule_value = value_of_rule(c->rule);
+        const double rule_value = c->rule.value;
         const auto backing =
             rule ? support(kb_, schema_, *c, *rule) : std::vector<FeedbackReward>{};
         std::printf("  %-12s %-26s %-18s %s\n", "", "learned rule", "feedback reward",
                     "its support");
-        const std::string action = printable(c->action);
+        const std::string action = printable(c->rule.action);
         std::printf("  %-12s %-26s %-18s\n", "action", action.c_str(), action.c_str());
         auto given = feedback_situation(*c);
         for (std::size_t i = 0; i < schema_.size(); ++i) {
@@ -437,7 +453,7 @@ private:
     void next() {
         std::optional<std::int64_t> again;
         for (const auto& c : all()) {
-            if (c.status != "open") continue;
+            if (c.status != kb::Status::open) continue;
             if (!shown_.contains(c.id)) {
                 show(c.id);
                 return;
@@ -493,8 +509,7 @@ private:
         }
     }
 
-    void resolve(const std::string& resolution, const std::string& argument,
-                 const std::string& note) {
+    void resolve(kb::Resolution resolution, const std::string& argument, const std::string& note) {
         if (!current_) {
             std::printf("show a contradiction first (show N, next)\n");
             return;
@@ -524,13 +539,13 @@ private:
         if (outcome == kb::ResolveOutcome::resolved) {
             undo_.push_back({*current_, c->resolved_at});
             std::printf("#%lld resolved: %s%s, by %s\n", static_cast<long long>(*current_),
-                        resolution.c_str(),
+                        kb::resolution_name(resolution),
                         argument.empty() ? "" : (" " + printable(argument)).c_str(),
                         printable(reviewer_).c_str());
         } else {
             std::printf("#%lld was already resolved by %s at %s (%s); nothing changed\n",
                         static_cast<long long>(*current_), printable(c->reviewer).c_str(),
-                        printable(c->resolved_at).c_str(), printable(c->resolution).c_str());
+                        printable(c->resolved_at).c_str(), kb::resolution_name(*c->resolution));
         }
     }
 
@@ -540,7 +555,7 @@ private:
         in >> attribute;
         std::getline(in, note);
         note.erase(0, note.find_first_not_of(" \t"));
-        resolve("split", attribute, note); // refusal() checks the attribute
+        resolve(kb::Resolution::split, attribute, note); // refusal() checks the attribute
     }
 
     void undo() {
@@ -569,14 +584,14 @@ private:
     void history() {
         std::vector<kb::ContradictionRecord> done;
         for (const auto& c : all())
-            if (c.status == "resolved") done.push_back(c);
+            if (c.status == kb::Status::resolved) done.push_back(c);
         std::sort(done.begin(), done.end(), [](const auto& a, const auto& b) {
             return a.resolved_at != b.resolved_at ? a.resolved_at < b.resolved_at : a.id < b.id;
         });
         if (done.empty()) std::printf("no resolutions yet\n");
         for (const auto& c : done)
             std::printf("#%lld  %s%s  by %s at %s%s\n", static_cast<long long>(c.id),
-                        printable(c.resolution).c_str(),
+                        kb::resolution_name(*c.resolution),
                         c.argument.empty() ? "" : (" " + printable(c.argument)).c_str(),
                         printable(c.reviewer).c_str(), printable(c.resolved_at).c_str(),
                         c.note.empty() ? "" : (": " + printable(c.note)).c_str());
@@ -622,30 +637,37 @@ struct Options {
     std::string split, missing;
 };
 
+// The --rules file as the knowledge base records it (by its key), shown as an absolute path;
+// empty without --rules.
+std::string rule_file_of(const kb::KnowledgeBase& kb, const Options& o) {
+    return o.rules.empty() ? "" : kb.rule_file_path(kb.rule_file_key(o.rules));
+}
+
 // `review --resolve N ...`: the console's validation, then one resolution.
-int resolve_one(const Options& o, const std::string& rule_file) {
+int resolve_one(const Options& o) {
     const int chosen = o.keep_rule + o.keep_feedback + !o.split.empty() + !o.missing.empty();
     if (chosen != 1)
         throw UsageError("--resolve takes one of --keep-rule, --keep-feedback, --split ATTR, "
                          "--missing-attribute TEXT");
-    const std::string resolution = o.keep_rule        ? "keep-rule"
-                                   : o.keep_feedback  ? "keep-feedback"
-                                   : !o.split.empty() ? "split"
-                                                      : "missing-attribute";
+    const kb::Resolution resolution = o.keep_rule        ? kb::Resolution::keep_rule
+                                      : o.keep_feedback  ? kb::Resolution::keep_feedback
+                                      : !o.split.empty() ? kb::Resolution::split
+                                                         : kb::Resolution::missing_attribute;
     const std::string argument = o.split.empty() ? o.missing : o.split;
     // Whether ATTR can explain the difference depends on the domain and the learned rule, so
     // a split is checked as the console checks it, never recorded unchecked.
-    if (resolution == "split" && (o.domain.empty() || o.rules.empty()))
+    if (resolution == kb::Resolution::split && (o.domain.empty() || o.rules.empty()))
         throw UsageError("--resolve N --split ATTR needs --domain and --rules, to check that "
                          "ATTR can explain the contradiction");
     std::optional<Domain> domain;
-    if (resolution == "split") {
+    if (resolution == kb::Resolution::split) {
         Diagnostics diagnostics;
         domain = load_domain(o.domain, diagnostics);
         print(diagnostics);
         if (!domain) return input_error;
     }
     kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_write, upgrade_notice(o.kb));
+    const std::string rule_file = rule_file_of(kb, o);
     const auto c = kb.contradiction(o.resolve);
     if (!c) {
         std::fprintf(stderr, "review: no contradiction #%lld\n", static_cast<long long>(o.resolve));
@@ -668,22 +690,22 @@ int resolve_one(const Options& o, const std::string& rule_file) {
         std::fprintf(stderr,
                      "review: #%lld was already resolved by %s at %s (%s); nothing changed\n",
                      static_cast<long long>(o.resolve), printable(now->reviewer).c_str(),
-                     printable(now->resolved_at).c_str(), printable(now->resolution).c_str());
+                     printable(now->resolved_at).c_str(), kb::resolution_name(*now->resolution));
         return input_error;
     }
     std::printf("#%lld resolved: %s%s, by %s\n", static_cast<long long>(o.resolve),
-                resolution.c_str(), argument.empty() ? "" : (" " + printable(argument)).c_str(),
+                kb::resolution_name(resolution),
+                argument.empty() ? "" : (" " + printable(argument)).c_str(),
                 printable(o.reviewer).c_str());
     return success;
 }
 
 int run_review(const Options& o) {
-    std::string rule_file;
-    if (!o.rules.empty()) rule_file = fs::weakly_canonical(fs::absolute(o.rules)).string();
-    if (o.resolve != 0) return resolve_one(o, rule_file);
+    if (o.resolve != 0) return resolve_one(o);
     kb::KnowledgeBase kb(o.kb,
                          o.list || o.divided ? kb::OpenMode::read_only : kb::OpenMode::read_write,
                          upgrade_notice(o.kb));
+    const std::string rule_file = rule_file_of(kb, o);
     // --list and --divided: records as a JSON array or one line each.
     auto print_all = [&](const auto& records) {
         if (o.format != "json" && o.format != "text") throw UsageError("--format: text or json");

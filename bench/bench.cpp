@@ -440,16 +440,22 @@ void ingest(benchmark::State& state) {
             // The loop knows its own users and profiles, so it inserts each once, the tightest
             // bound there is for those rows.
             auto user = db.prepare("INSERT INTO users (name) VALUES (?)");
-            auto profile = db.prepare("INSERT INTO profiles (user_id, attributes) VALUES (?, ?)");
+            auto profile = db.prepare("INSERT INTO profiles (user_id) VALUES (?)");
+            auto profile_attribute = db.prepare(
+                "INSERT INTO profile_attributes (profile_id, attribute, value, seq) VALUES (?, ?, "
+                "?, ?)");
             std::map<std::string, std::int64_t> user_ids;
             std::map<std::pair<std::int64_t, std::string>, std::int64_t> profile_ids;
             auto trace = db.prepare(
                 "INSERT INTO traces (name, user_id, profile_id, activity) VALUES (?, ?, ?, ?)");
-            auto obsel = db.prepare("INSERT INTO obsels (trace_id, seq, kind, action, feedback, "
-                                    "attrs) VALUES (?, ?, ?, ?, ?, ?)");
+            auto obsel = db.prepare("INSERT INTO obsels (trace_id, seq, kind, action, feedback) "
+                                    "VALUES (?, ?, ?, ?, ?)");
+            auto obsel_attribute = db.prepare(
+                "INSERT INTO obsel_attributes (trace_id, obsel_seq, attribute, value, seq) VALUES "
+                "(?, ?, ?, ?, ?)");
             auto reward = db.prepare(
                 "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, "
-                "value, situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
+                "value) VALUES (?, ?, ?, ?, ?, ?)");
             for (const Trace& tr : parsed) {
                 std::string profile_text;
                 for (const auto& [k, v] : tr.profile)
@@ -462,25 +468,26 @@ void ingest(benchmark::State& state) {
                 const std::int64_t user_id = u->second;
                 auto [p, new_profile] = profile_ids.try_emplace({user_id, profile_text}, 0);
                 if (new_profile) {
-                    profile.bind_all(user_id, profile_text).run();
+                    profile.bind_all(user_id).run();
                     p->second = db.last_insert_id();
+                    std::int64_t a = 0;
+                    for (const auto& [k, v] : tr.profile)
+                        profile_attribute.bind_all(p->second, k, v, a++).run();
                 }
                 const std::int64_t profile_id = p->second;
                 trace.bind_all(tr.id, user_id, profile_id, tr.activity).run();
                 const std::int64_t trace_id = db.last_insert_id();
                 std::int64_t seq = 0;
                 for (const auto& o : tr.obsels) {
-                    std::string attrs;
+                    std::int64_t a = 0;
                     for (const auto& [k, v] : o.attrs)
-                        attrs += k + "=" + v + " ";
+                        obsel_attribute.bind_all(trace_id, seq, k, v, a++).run();
                     const char* kind = o.kind == ObselKind::env     ? "env"
                                        : o.kind == ObselKind::robot ? "robot"
                                                                     : "user";
-                    obsel.bind_all(trace_id, seq, kind, o.action, o.feedback, attrs).run();
+                    obsel.bind_all(trace_id, seq, kind, o.action, o.feedback).run();
                     if (o.kind == ObselKind::user)
-                        reward
-                            .bind_all(trace_id, seq, tr.activity, o.action, o.feedback, 1.0,
-                                      profile_text + attrs)
+                        reward.bind_all(trace_id, seq, tr.activity, o.action, o.feedback, 1.0)
                             .run();
                     ++seq;
                 }

@@ -3,35 +3,14 @@
 #include "kb/schema.hpp"
 
 #include <algorithm>
+#include <array>
+#include <bit>
 #include <cstdlib>
 #include <ctime>
 
 namespace rapport::kb {
 
 namespace {
-
-std::string encode_pairs(const std::vector<std::pair<std::string, std::string>>& pairs) {
-    std::string s;
-    for (const auto& [k, v] : pairs) {
-        if (!s.empty()) s += ' ';
-        s += k + '=' + v;
-    }
-    return s;
-}
-
-std::vector<std::pair<std::string, std::string>> decode_pairs(const std::string& s) {
-    std::vector<std::pair<std::string, std::string>> out;
-    std::size_t at = 0;
-    while (at < s.size()) {
-        std::size_t end = s.find(' ', at);
-        if (end == std::string::npos) end = s.size();
-        const std::size_t eq = s.find('=', at);
-        if (eq != std::string::npos && eq < end)
-            out.emplace_back(s.substr(at, eq - at), s.substr(eq + 1, end - eq - 1));
-        at = end + 1;
-    }
-    return out;
-}
 
 const char* kind_name(ObselKind k) {
     return k == ObselKind::env ? "env" : k == ObselKind::robot ? "robot" : "user";
@@ -70,19 +49,149 @@ std::int64_t find_or_insert(Database& db, Statement& find, Statement& insert, co
 
 } // namespace
 
-std::string encode_situation(const Situation& situation, const Schema& schema) {
-    std::string s;
+namespace fs = std::filesystem;
+
+const char* status_name(Status status) {
+    return status == Status::open ? "open" : "resolved";
+}
+
+namespace {
+constexpr std::array<std::pair<Resolution, const char*>, 5> resolution_names = {{
+    {Resolution::keep_rule, "keep-rule"},
+    {Resolution::keep_feedback, "keep-feedback"},
+    {Resolution::split, "split"},
+    {Resolution::missing_attribute, "missing-attribute"},
+    {Resolution::skip, "skip"},
+}};
+
+Status status_of(Database& db, const std::string& text) {
+    if (text == "open") return Status::open;
+    if (text == "resolved") return Status::resolved;
+    // The CHECK constraint keeps anything else out; a file written without it is damaged.
+    throw DatabaseError(0, db.path() + ": contradiction status '" + text +
+                               "' is not open or resolved");
+}
+} // namespace
+
+const char* resolution_name(Resolution resolution) {
+    for (const auto& [r, name] : resolution_names)
+        if (r == resolution) return name;
+    return "";
+}
+
+std::optional<Resolution> resolution_named(std::string_view name) {
+    for (const auto& [r, n] : resolution_names)
+        if (name == n) return r;
+    return std::nullopt;
+}
+
+std::vector<AttributeTest> tests_of(const Condition& condition, const Schema& schema) {
+    std::vector<AttributeTest> out;
     for (std::size_t i = 0; i < schema.size(); ++i) {
-        if (i > 0) s += ' ';
-        s += schema.attribute(i).name + '=' + schema.attribute(i).values[situation[i]];
+        if (condition.is_any(schema, i)) continue;
+        const Attribute& a = schema.attribute(i);
+        AttributeTest test{a.name, {}, {}};
+        for (std::size_t v = 0; v < a.values.size(); ++v)
+            (condition.allows(i, v) ? test.allowed : test.excluded).push_back(a.values[v]);
+        out.push_back(std::move(test));
     }
-    return s;
+    return out;
+}
+
+std::optional<Condition> condition_of(const std::vector<AttributeTest>& tests,
+                                      const Schema& schema) {
+    Condition c = Condition::any(schema);
+    for (const auto& test : tests) {
+        const auto i = schema.find(test.attribute);
+        if (!i) return std::nullopt;
+        const Attribute& a = schema.attribute(*i);
+        auto mask_of = [&](const std::vector<std::string>& values) -> std::optional<ValueMask> {
+            ValueMask m = 0;
+            for (const auto& v : values) {
+                const auto k = a.value_index(v);
+                if (!k) return std::nullopt;
+                m |= ValueMask{1} << *k;
+            }
+            return m;
+        };
+        const auto allowed = mask_of(test.allowed);
+        const auto excluded = mask_of(test.excluded);
+        if (!allowed || !excluded) return std::nullopt;
+        c.set_mask(*i, test.allowed.empty() ? full_mask(a.values.size()) & ~*excluded : *allowed);
+    }
+    return c;
+}
+
+std::string rule_file_key(const fs::path& kb_folder, const fs::path& rule_file) {
+    const fs::path file = fs::weakly_canonical(fs::absolute(rule_file));
+    if (kb_folder.empty()) return file.string();
+    const fs::path relative = file.lexically_relative(kb_folder);
+    // Under the folder (`rules/x.rules`) or beside it (`../rules/x.rules`): at most one `..`,
+    // and only first. Anything further up is another tree, where the absolute path is safer.
+    if (relative.empty()) return file.string();
+    int up = 0;
+    for (const auto& part : relative)
+        if (part == "..") ++up;
+    if (up > 1 || (up == 1 && *relative.begin() != "..")) return file.string();
+    // The parent of `/` is `/`: a knowledge base at the root keys `..` paths absolutely.
+    if (up == 1 && kb_folder.parent_path() == kb_folder) return file.string();
+    return relative.string();
 }
 
 KnowledgeBase::KnowledgeBase(const std::string& path, OpenMode mode, const Notices& notices)
     : db_(path, mode, notices.wait) {
+    folder_ = folder_of(db_);
     migrate(db_, -1, notices.upgrade);
 }
+
+std::string KnowledgeBase::rule_file_key(const std::string& path) const {
+    return kb::rule_file_key(folder_, path);
+}
+
+std::string KnowledgeBase::rule_file_path(const std::string& key) const {
+    const fs::path p(key);
+    return p.is_absolute() || folder_.empty() ? key : (folder_ / p).lexically_normal().string();
+}
+
+namespace {
+
+using Pairs = std::vector<std::pair<std::string, std::string>>;
+
+// (attribute, value) rows of one owner, in the order given (seq).
+template <typename... Owner>
+void insert_pairs(Statement& insert, const Pairs& pairs, const Owner&... owner) {
+    std::int64_t seq = 0;
+    for (const auto& [attribute, value] : pairs)
+        insert.bind_all(owner..., attribute, value, seq++).run();
+}
+
+// The user's stored profile equal to `profile` (the same attributes in the same order, as a
+// trace holds them), or 0. A user has few profiles: one query reads them all.
+std::int64_t find_profile(Database& db, std::int64_t user_id, const Pairs& profile) {
+    auto& s = db.cached("SELECT p.id, a.attribute, a.value FROM profiles p LEFT JOIN "
+                        "profile_attributes a ON a.profile_id = p.id WHERE p.user_id = ? "
+                        "ORDER BY p.id, a.seq");
+    s.bind(1, user_id);
+    std::int64_t found = 0, current = 0;
+    Pairs pairs;
+    auto check = [&] {
+        if (current != 0 && !found && pairs == profile) found = current;
+    };
+    while (s.step()) {
+        const std::int64_t id = s.integer(0);
+        if (id != current) {
+            check();
+            current = id;
+            pairs.clear();
+        }
+        if (!s.is_null(1)) pairs.emplace_back(s.text(1), s.text(2));
+    }
+    check();
+    s.reset();
+    return found;
+}
+
+} // namespace
 
 AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
                                     const Domain& domain) {
@@ -92,30 +201,37 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
     const std::int64_t user_id =
         find_or_insert(db_, db_.cached("SELECT id FROM users WHERE name = ?"),
                        db_.cached("INSERT INTO users (name) VALUES (?)"), trace.user);
-    const std::int64_t profile_id = find_or_insert(
-        db_, db_.cached("SELECT id FROM profiles WHERE user_id = ? AND attributes = ?"),
-        db_.cached("INSERT INTO profiles (user_id, attributes) VALUES (?, ?)"), user_id,
-        encode_pairs(trace.profile));
+    std::int64_t profile_id = find_profile(db_, user_id, trace.profile);
+    if (profile_id == 0) {
+        db_.cached("INSERT INTO profiles (user_id) VALUES (?)").bind_all(user_id).run();
+        profile_id = db_.last_insert_id();
+        insert_pairs(db_.cached("INSERT INTO profile_attributes (profile_id, attribute, value, "
+                                "seq) VALUES (?, ?, ?, ?)"),
+                     trace.profile, profile_id);
+    }
     db_.cached("INSERT INTO traces (name, user_id, profile_id, activity) VALUES (?, ?, ?, ?)")
         .bind_all(trace.id, user_id, profile_id, trace.activity)
         .run();
     const std::int64_t trace_id = db_.last_insert_id();
     auto& obsel =
-        db_.cached("INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback, attrs) "
-                   "VALUES (?, ?, ?, ?, ?, ?, ?, ?)");
+        db_.cached("INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback) "
+                   "VALUES (?, ?, ?, ?, ?, ?, ?)");
+    auto& attribute = db_.cached("INSERT INTO obsel_attributes (trace_id, obsel_seq, attribute, "
+                                 "value, seq) VALUES (?, ?, ?, ?, ?)");
     for (std::size_t k = 0; k < trace.obsels.size(); ++k) {
         const Obsel& o = trace.obsels[k];
-        obsel.bind_all(trace_id, static_cast<std::int64_t>(k), kind_name(o.kind),
-                       optional_text(o.at), optional_text(o.subject), optional_text(o.action),
-                       optional_text(o.feedback),
-                       o.kind == ObselKind::env ? std::optional<std::string>(encode_pairs(o.attrs))
-                                                : std::nullopt);
+        const auto seq = static_cast<std::int64_t>(k);
+        obsel.bind_all(trace_id, seq, kind_name(o.kind), optional_text(o.at),
+                       optional_text(o.subject), optional_text(o.action),
+                       optional_text(o.feedback));
         obsel.run();
+        if (o.kind == ObselKind::env) insert_pairs(attribute, o.attrs, trace_id, seq);
     }
     auto& reward = db_.cached(
-        "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value, "
-        "situation) VALUES (?, ?, ?, ?, ?, ?, ?)");
-    // Feedback rewards come in obsel order; find each one's obsel to record where it came from.
+        "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value) "
+        "VALUES (?, ?, ?, ?, ?, ?)");
+    // Feedback rewards come in obsel order; find each one's obsel to record where it came from
+    // (its situation is read back from the trace's rows: situation_at).
     std::size_t next = 0;
     std::optional<Schema> schema;
     for (const auto& r : rewards) {
@@ -126,8 +242,7 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
                  trace.obsels[next - 1].kind == ObselKind::robot))
             ++next;
         reward.bind_all(trace_id, static_cast<std::int64_t>(next), activity.name,
-                        activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value,
-                        encode_situation(r.situation, *schema));
+                        activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value);
         reward.run();
         ++next;
     }
@@ -135,18 +250,28 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
 }
 
 namespace {
+Pairs profile_of(Database& db, std::int64_t profile_id) {
+    auto& s = db.cached(
+        "SELECT attribute, value FROM profile_attributes WHERE profile_id = ? ORDER BY seq");
+    s.bind(1, profile_id);
+    Pairs out;
+    while (s.step())
+        out.emplace_back(s.text(0), s.text(1));
+    s.reset();
+    return out;
+}
+
 Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
                       const std::string& user, const std::string& activity,
-                      const std::string& profile) {
+                      std::int64_t profile_id) {
     Trace t;
     t.id = name;
     t.user = user;
     t.activity = activity;
-    t.profile = decode_pairs(profile);
+    t.profile = profile_of(db, profile_id);
     // Cached: ingest rebuilds every trace it meets again, to compare it with the new one.
-    auto& obsels = db.cached(
-        "SELECT kind, at, subject, action, feedback, attrs FROM obsels WHERE trace_id = ? "
-        "ORDER BY seq");
+    auto& obsels = db.cached("SELECT kind, at, subject, action, feedback FROM obsels WHERE "
+                             "trace_id = ? ORDER BY seq");
     obsels.bind(1, id);
     while (obsels.step()) {
         Obsel o;
@@ -158,43 +283,94 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
         o.subject = obsels.text(2);
         o.action = obsels.text(3);
         o.feedback = obsels.text(4);
-        o.attrs = decode_pairs(obsels.text(5));
         t.obsels.push_back(std::move(o));
     }
+    obsels.reset();
+    // The attributes of every obsel of the trace, in one query; seq numbers the obsels 0, 1...
+    auto& attrs = db.cached("SELECT obsel_seq, attribute, value FROM obsel_attributes WHERE "
+                            "trace_id = ? ORDER BY obsel_seq, seq");
+    attrs.bind(1, id);
+    while (attrs.step()) {
+        const auto k = static_cast<std::size_t>(attrs.integer(0));
+        if (k < t.obsels.size()) t.obsels[k].attrs.emplace_back(attrs.text(1), attrs.text(2));
+    }
+    attrs.reset();
     return t;
 }
 
 // A macro, so that each query is one string literal (kb::Sql).
 #define RAPPORT_TRACE_COLUMNS                                                                      \
-    "SELECT t.id, t.name, u.name, t.activity, p.attributes FROM "                                  \
-    "traces t JOIN users u ON u.id = t.user_id "                                                   \
-    "JOIN profiles p ON p.id = t.profile_id "
+    "SELECT t.id, t.name, u.name, t.activity, t.profile_id FROM "                                  \
+    "traces t JOIN users u ON u.id = t.user_id "
 } // namespace
 
 void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visit) {
     auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "ORDER BY t.id");
     while (s.step())
-        visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4)));
+        visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.integer(4)));
 }
 
 std::optional<Trace> KnowledgeBase::trace(const std::string& id) {
     auto& s = db_.cached(RAPPORT_TRACE_COLUMNS "WHERE t.name = ?");
     s.bind(1, id);
-    if (!s.step()) return std::nullopt;
-    Trace t = trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.text(4));
+    if (!s.step()) {
+        s.reset();
+        return std::nullopt;
+    }
+    const std::int64_t trace_id = s.integer(0);
+    const std::string name = s.text(1), user = s.text(2), activity = s.text(3);
+    const std::int64_t profile_id = s.integer(4);
     s.reset();
-    return t;
+    return trace_from_rows(db_, trace_id, name, user, activity, profile_id);
 }
+
+namespace {
+// The env obsels' attributes of a trace, in obsel order.
+struct EnvRow {
+    std::int64_t obsel_seq;
+    std::string attribute, value;
+};
+std::vector<EnvRow> env_rows(Database& db, std::int64_t trace_id) {
+    auto& s = db.cached("SELECT obsel_seq, attribute, value FROM obsel_attributes WHERE "
+                        "trace_id = ? ORDER BY obsel_seq, seq");
+    s.bind(1, trace_id);
+    std::vector<EnvRow> out;
+    while (s.step())
+        out.push_back({s.integer(0), s.text(1), s.text(2)});
+    s.reset();
+    return out;
+}
+
+// The context a feedback reward at obsel `obsel_seq` was taken in, as extract_feedback_rewards
+// takes it: each attribute's last value set by an env obsel before it, in the order they were
+// first set; the profile's attributes are not context.
+Pairs context_at(const std::vector<EnvRow>& env, std::int64_t obsel_seq, const Pairs& profile) {
+    Pairs context;
+    for (const auto& e : env) {
+        if (e.obsel_seq >= obsel_seq) break;
+        if (std::any_of(profile.begin(), profile.end(),
+                        [&](const auto& p) { return p.first == e.attribute; }))
+            continue;
+        const auto it = std::find_if(context.begin(), context.end(),
+                                     [&](const auto& c) { return c.first == e.attribute; });
+        if (it == context.end())
+            context.emplace_back(e.attribute, e.value);
+        else
+            it->second = e.value;
+    }
+    return context;
+}
+} // namespace
 
 void KnowledgeBase::for_each_feedback_reward(
     const Domain& domain, std::size_t activity, std::int64_t after, std::int64_t through,
     const std::function<void(const FeedbackReward&)>& visit) {
     const Schema schema(domain, activity);
     const Activity& act = schema.activity();
-    auto s = db_.prepare(
-        "SELECT r.id, t.name, r.action, r.feedback, r.value, r.situation FROM feedback_rewards r "
-        "JOIN traces t ON t.id = r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? "
-        "ORDER BY r.id");
+    auto s =
+        db_.prepare("SELECT r.id, t.name, r.action, r.feedback, r.value, r.trace_id, r.obsel_seq, "
+                    "t.profile_id FROM feedback_rewards r JOIN traces t ON t.id = r.trace_id WHERE "
+                    "r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY r.id");
     s.bind_all(act.name, after, through);
     auto unknown = [&](const std::string& what, std::int64_t id) {
         throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(id) + " names " +
@@ -203,10 +379,37 @@ void KnowledgeBase::for_each_feedback_reward(
     };
     FeedbackReward r;
     r.activity = activity;
-    r.situation.assign(schema.size(), 0);
+    // A trace's rewards come one after the other, in obsel order: its rows are read once, and
+    // the situation is carried from one reward to the next.
+    std::int64_t trace_id = 0, applied_through = 0;
+    std::vector<EnvRow> env;
+    std::size_t next_env = 0;
+    std::vector<bool> seen;
+    auto set = [&](const std::string& name, const std::string& value, bool profile) {
+        const auto i = schema.find(name);
+        if (!i) unknown("attribute '" + name + "'", r.id);
+        if (!profile && schema.is_profile(*i)) return; // as extract_feedback_rewards
+        const auto v = schema.attribute(*i).value_index(value);
+        if (!v) unknown("value '" + value + "' of attribute '" + name + "'", r.id);
+        r.situation[*i] = static_cast<std::uint8_t>(*v);
+        seen[*i] = true;
+    };
     while (s.step()) {
         r.id = s.integer(0);
-        r.trace = s.text(1);
+        const std::int64_t this_trace = s.integer(5), obsel_seq = s.integer(6);
+        if (this_trace != trace_id || obsel_seq < applied_through) {
+            trace_id = this_trace;
+            r.trace = s.text(1);
+            r.situation.assign(schema.size(), 0);
+            seen.assign(schema.size(), false);
+            for (const auto& [name, value] : profile_of(db_, s.integer(7)))
+                set(name, value, true);
+            env = env_rows(db_, trace_id);
+            next_env = 0;
+        }
+        for (; next_env < env.size() && env[next_env].obsel_seq < obsel_seq; ++next_env)
+            set(env[next_env].attribute, env[next_env].value, false);
+        applied_through = obsel_seq;
         const std::string action = s.text(2);
         const auto a = act.action_index(action);
         if (!a) unknown("action '" + action + "'", r.id);
@@ -216,15 +419,6 @@ void KnowledgeBase::for_each_feedback_reward(
         if (!f) unknown("feedback '" + feedback + "'", r.id);
         r.feedback = *f;
         r.value = s.real(4);
-        std::vector<bool> seen(schema.size(), false);
-        for (const auto& [name, value] : decode_pairs(s.text(5))) {
-            const auto i = schema.find(name);
-            if (!i) unknown("attribute '" + name + "'", r.id);
-            const auto v = schema.attribute(*i).value_index(value);
-            if (!v) unknown("value '" + value + "' of attribute '" + name + "'", r.id);
-            r.situation[*i] = static_cast<std::uint8_t>(*v);
-            seen[*i] = true;
-        }
         for (std::size_t i = 0; i < schema.size(); ++i)
             if (!seen[i])
                 unknown("no value for attribute '" + schema.attribute(i).name + "'", r.id);
@@ -242,7 +436,7 @@ std::optional<RuleFileState> KnowledgeBase::rule_file(const std::string& path) {
     auto s = db_.prepare(
         "SELECT id, algorithm, consumed_through, coalesce(content_hash, ''), "
         "coalesce(pending_hash, ''), coalesce(pending_through, 0) FROM rule_files WHERE path = ?");
-    s.bind(1, path);
+    s.bind(1, rule_file_key(path));
     if (!s.step()) return std::nullopt;
     return RuleFileState{s.integer(0), s.text(1), s.integer(2), s.text(3), s.text(4), s.integer(5)};
 }
@@ -253,7 +447,7 @@ RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
     // A known file keeps its algorithm until a new state is made current (make_pending_current).
     db_.prepare("INSERT INTO rule_files (path, activity, algorithm) VALUES (?, ?, ?) ON CONFLICT "
                 "(path) DO NOTHING")
-        .bind_all(path, activity, algorithm)
+        .bind_all(rule_file_key(path), activity, algorithm)
         .run();
     return *rule_file(path);
 }
@@ -295,10 +489,12 @@ std::vector<EvidenceRecord> KnowledgeBase::divided_evidence(const std::string& r
         "SELECT f.path, e.action, e.rule, e.yes, e.no FROM evidence e JOIN rule_files f ON "
         "f.id = e.rule_file_id WHERE e.yes > 0 AND e.no > 0 AND (? = '' OR f.path = ?) ORDER BY "
         "MIN(e.yes, e.no) * 1.0 / (e.yes + e.no) DESC, e.yes + e.no DESC, f.path, e.rule");
-    s.bind_all(rule_file, rule_file);
+    const std::string key = rule_file.empty() ? "" : rule_file_key(rule_file);
+    s.bind_all(key, key);
     std::vector<EvidenceRecord> out;
     while (s.step())
-        out.push_back({s.text(0), s.text(1), s.text(2), s.integer(3), s.integer(4)});
+        out.push_back(
+            {rule_file_path(s.text(0)), s.text(1), s.text(2), s.integer(3), s.integer(4)});
     return out;
 }
 
@@ -321,15 +517,27 @@ void KnowledgeBase::resolve_pending(std::int64_t rule_file_id, const std::string
 std::size_t KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
                                               const std::vector<NewContradiction>& found) {
     auto s = db_.prepare(
-        "INSERT INTO contradictions (rule_file_id, action, rule, support, feedback_reward_id, "
-        "found_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (rule_file_id, feedback_reward_id) "
-        "DO NOTHING RETURNING id");
+        "INSERT INTO contradictions (rule_file_id, action, rule_value, support, "
+        "feedback_reward_id, found_at) VALUES (?, ?, ?, ?, ?, ?) ON CONFLICT (rule_file_id, "
+        "feedback_reward_id) DO NOTHING RETURNING id");
+    auto test = db_.prepare("INSERT INTO rule_tests (contradiction_id, attribute, value, allowed, "
+                            "seq) VALUES (?, ?, ?, ?, ?)");
     const std::string now = now_iso8601();
     std::size_t added = 0;
     for (const auto& c : found) {
-        s.bind_all(rule_file_id, c.action, c.rule, c.support, c.feedback_reward_id, now);
-        if (s.step()) ++added;
+        s.bind_all(rule_file_id, c.rule.action, c.rule.value, c.support, c.feedback_reward_id, now);
+        const bool is_new = s.step();
+        const std::int64_t id = is_new ? s.integer(0) : 0;
         s.reset();
+        if (!is_new) continue;
+        ++added;
+        std::int64_t seq = 0;
+        for (const auto& t : c.rule.condition) {
+            for (const auto& v : t.allowed)
+                test.bind_all(id, t.attribute, v, std::int64_t{1}, seq++).run();
+            for (const auto& v : t.excluded)
+                test.bind_all(id, t.attribute, v, std::int64_t{0}, seq++).run();
+        }
     }
     return added;
 }
@@ -365,26 +573,30 @@ namespace rapport::kb {
 
 namespace {
 #define RAPPORT_CONTRADICTION_COLUMNS                                                              \
-    "SELECT c.id, f.path, f.activity, c.action, c.rule, c.support, c.found_at, c.status, "         \
-    "coalesce(c.resolution, ''), "                                                                 \
-    "coalesce(c.argument, ''), coalesce(c.reviewer, ''), coalesce(c.resolved_at, ''), "            \
-    "coalesce(c.note, ''), "                                                                       \
-    "r.id, t.name, r.feedback, r.value, r.situation, p.attributes FROM contradictions c "          \
-    "JOIN rule_files f ON f.id = c.rule_file_id JOIN feedback_rewards r ON r.id = "                \
-    "c.feedback_reward_id "                                                                        \
-    "JOIN traces t ON t.id = r.trace_id JOIN profiles p ON p.id = t.profile_id "
+    "SELECT c.id, f.path, f.activity, c.action, c.rule_value, c.support, c.found_at, c.status, "   \
+    "coalesce(c.resolution, ''), coalesce(c.argument, ''), coalesce(c.reviewer, ''), "             \
+    "coalesce(c.resolved_at, ''), coalesce(c.note, ''), r.id, t.name, r.feedback, r.value, "       \
+    "t.profile_id, r.trace_id, r.obsel_seq FROM contradictions c JOIN rule_files f ON "            \
+    "f.id = c.rule_file_id "                                                                       \
+    "JOIN feedback_rewards r ON r.id = c.feedback_reward_id JOIN traces t ON t.id = r.trace_id "
+} // namespace
 
-ContradictionRecord record_of(Statement& s) {
+ContradictionRecord KnowledgeBase::record_of(Statement& s) {
     ContradictionRecord c;
     c.id = s.integer(0);
-    c.rule_file = s.text(1);
+    c.rule_file = rule_file_path(s.text(1));
     c.activity = s.text(2);
-    c.action = s.text(3);
-    c.rule = s.text(4);
+    c.rule.action = s.text(3);
+    c.rule.value = s.real(4);
     c.support = s.integer(5);
     c.found_at = s.text(6);
-    c.status = s.text(7);
-    c.resolution = s.text(8);
+    c.status = status_of(db_, s.text(7));
+    if (const std::string r = s.text(8); !r.empty()) {
+        c.resolution = resolution_named(r);
+        if (!c.resolution)
+            throw DatabaseError(0, db_.path() + ": contradiction " + std::to_string(c.id) +
+                                       " has resolution '" + r + "', which rapport does not know");
+    }
     c.argument = s.text(9);
     c.reviewer = s.text(10);
     c.resolved_at = s.text(11);
@@ -393,20 +605,27 @@ ContradictionRecord record_of(Statement& s) {
     c.trace = s.text(14);
     c.feedback = s.text(15);
     c.value = s.real(16);
-    // The situation splits into the trace's profile and, the rest, the context.
-    const auto profile = decode_pairs(s.text(18));
-    for (const auto& kv : decode_pairs(s.text(17))) {
-        const bool in_profile = std::any_of(profile.begin(), profile.end(),
-                                            [&](const auto& p) { return p.first == kv.first; });
-        (in_profile ? c.profile : c.context).push_back(kv);
+    auto& tests = db_.cached("SELECT attribute, value, allowed FROM rule_tests WHERE "
+                             "contradiction_id = ? ORDER BY seq");
+    tests.bind(1, c.id);
+    while (tests.step()) {
+        const std::string attribute = tests.text(0);
+        if (c.rule.condition.empty() || c.rule.condition.back().attribute != attribute)
+            c.rule.condition.push_back({attribute, {}, {}});
+        auto& test = c.rule.condition.back();
+        (tests.integer(2) ? test.allowed : test.excluded).push_back(tests.text(1));
     }
+    tests.reset();
+    // The situation: the trace's profile, and the context its env obsels set before it.
+    c.profile = profile_of(db_, s.integer(17));
+    c.context = context_at(env_rows(db_, s.integer(18)), s.integer(19), c.profile);
     return c;
 }
-} // namespace
 
 std::vector<ContradictionRecord> KnowledgeBase::contradictions(const std::string& rule_file) {
     auto s = db_.prepare(RAPPORT_CONTRADICTION_COLUMNS "WHERE ? = '' OR f.path = ? ORDER BY c.id");
-    s.bind_all(rule_file, rule_file);
+    const std::string key = rule_file.empty() ? "" : rule_file_key(rule_file);
+    s.bind_all(key, key);
     std::vector<ContradictionRecord> out;
     while (s.step())
         out.push_back(record_of(s));
@@ -420,13 +639,14 @@ std::optional<ContradictionRecord> KnowledgeBase::contradiction(std::int64_t id)
     return record_of(s);
 }
 
-ResolveOutcome KnowledgeBase::resolve(std::int64_t id, const std::string& resolution,
+ResolveOutcome KnowledgeBase::resolve(std::int64_t id, Resolution resolution,
                                       const std::string& argument, const std::string& reviewer,
                                       const std::string& note) {
     auto s = db_.prepare("UPDATE contradictions SET status = 'resolved', resolution = ?, argument "
                          "= ?, reviewer = ?, "
                          "resolved_at = ?, note = ? WHERE id = ? AND status = 'open' RETURNING id");
-    s.bind_all(resolution, argument, reviewer, now_iso8601(), note, id);
+    s.bind_all(std::string(resolution_name(resolution)), argument, reviewer, now_iso8601(), note,
+               id);
     const bool changed = s.step();
     s.reset();
     if (changed) return ResolveOutcome::resolved;
@@ -445,16 +665,15 @@ bool KnowledgeBase::unresolve(std::int64_t id, const std::string& reviewer, cons
     return changed;
 }
 
-std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>>
-KnowledgeBase::verdicts(std::int64_t rule_file_id) {
+std::vector<Verdict> KnowledgeBase::verdicts(std::int64_t rule_file_id) {
     auto s = db_.prepare(
         "SELECT feedback_reward_id, resolution, coalesce(argument, '') FROM contradictions WHERE "
         "rule_file_id = ? AND status = 'resolved' AND resolution IN ('keep-rule', 'keep-feedback', "
         "'split') ORDER BY feedback_reward_id, id");
     s.bind(1, rule_file_id);
-    std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>> out;
+    std::vector<Verdict> out;
     while (s.step())
-        out.push_back({s.integer(0), {s.text(1), s.text(2)}});
+        out.push_back({s.integer(0), *resolution_named(s.text(1)), s.text(2)});
     return out;
 }
 

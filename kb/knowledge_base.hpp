@@ -7,9 +7,11 @@
 #include "rules/domain.hpp"
 #include "rules/trace.hpp"
 
+#include <filesystem>
 #include <functional>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace rapport::kb {
@@ -46,14 +48,49 @@ struct RuleFileState {
     std::int64_t pending_through = 0;
 };
 
+// A contradiction's review state (the CHECK constraints of the contradictions table).
+enum class Status { open, resolved };
+// An expert's decision on a contradiction, as the console's commands and `review --resolve`
+// name it (the closed set the resolution column accepts).
+enum class Resolution { keep_rule, keep_feedback, split, missing_attribute, skip };
+const char* status_name(Status status);             // open, resolved
+const char* resolution_name(Resolution resolution); // keep-rule, ..., missing-attribute, skip
+std::optional<Resolution> resolution_named(std::string_view name);
+
+// One attribute a learned rule tests: the values it allows and the others the attribute had
+// (so that the rule prints as its rule file had it, `!=` included, without the domain). A rule
+// recorded before schema 6 as `a != v` has no allowed values listed: every value but `excluded`.
+struct AttributeTest {
+    std::string attribute;
+    std::vector<std::string> allowed, excluded; // in the domain's order
+    bool operator==(const AttributeTest&) const = default;
+};
+
+// A learned reward rule as data: `reward action when condition => value`.
+struct LearnedRule {
+    std::string action;
+    std::vector<AttributeTest> condition; // the attributes it tests, in the domain's order
+    double value = 0;
+    bool operator==(const LearnedRule&) const = default;
+};
+
+// The tests of a condition (the attributes it leaves open are left out), and back: nullopt
+// when a name is not the schema's.
+std::vector<AttributeTest> tests_of(const Condition& condition, const Schema& schema);
+std::optional<Condition> condition_of(const std::vector<AttributeTest>& tests,
+                                      const Schema& schema);
+
 // A contradiction as the review console shows it.
 struct ContradictionRecord {
     std::int64_t id = 0;
-    std::string rule_file, activity, action, rule;
+    std::string rule_file; // the rule file's path, absolute (see rule_file_key)
+    std::string activity;
+    LearnedRule rule;
     std::int64_t support = 0;
     std::string found_at;
-    std::string status; // open or resolved
-    std::string resolution, argument, reviewer, resolved_at, note;
+    Status status = Status::open;
+    std::optional<Resolution> resolution; // when resolved
+    std::string argument, reviewer, resolved_at, note;
     // The contradicting feedback reward.
     std::int64_t feedback_reward_id = 0;
     std::string trace, feedback;
@@ -70,12 +107,25 @@ struct EvidenceRecord {
 enum class ResolveOutcome { resolved, already_resolved, no_such_contradiction };
 
 struct NewContradiction {
-
-    std::string action;
-    std::string rule; // the learned rule as it reads in a rule file
+    LearnedRule rule;
     std::int64_t support = 0;
     std::int64_t feedback_reward_id = 0;
 };
+
+// A resolution that changes learning: keep-rule, keep-feedback or split (with its attribute).
+struct Verdict {
+    std::int64_t feedback_reward_id = 0;
+    Resolution resolution = Resolution::keep_rule;
+    std::string attribute; // of a split
+};
+
+// How a rule file is keyed in a knowledge base whose file is in `kb_folder` (absolute): by its
+// path relative to that folder, lexically normal, when the file is in that folder's tree or in
+// its parent's (`rules/learned.rules`, `../rules/x.rules`), so that moving or copying the
+// folder that holds both keeps the key; else (another tree, or no folder) by its absolute path.
+// Symbolic links are resolved first (weakly_canonical) in both paths.
+std::string rule_file_key(const std::filesystem::path& kb_folder,
+                          const std::filesystem::path& rule_file);
 
 // What a program that writes a knowledge base may want to tell its user.
 struct Notices {
@@ -107,6 +157,12 @@ public:
                                   const std::function<void(const FeedbackReward&)>& visit);
     std::int64_t last_feedback_reward_id();
 
+    // The key of a rule file in this knowledge base (the free rule_file_key, from the folder
+    // of this knowledge base's file), and back to an absolute path. Every method below that
+    // takes a rule file's path keys it so.
+    std::string rule_file_key(const std::string& path) const;
+    std::string rule_file_path(const std::string& key) const;
+
     std::optional<RuleFileState> rule_file(const std::string& path);
     RuleFileState register_rule_file(const std::string& path, const std::string& activity,
                                      const std::string& algorithm);
@@ -133,14 +189,13 @@ public:
     std::optional<ContradictionRecord> contradiction(std::int64_t id);
     // Records an expert's decision if the contradiction is still open (another console may
     // have resolved it meanwhile). One statement, so it is committed on its own.
-    ResolveOutcome resolve(std::int64_t id, const std::string& resolution,
-                           const std::string& argument, const std::string& reviewer,
-                           const std::string& note);
+    ResolveOutcome resolve(std::int64_t id, Resolution resolution, const std::string& argument,
+                           const std::string& reviewer, const std::string& note);
     // Takes back a resolution, if it is still the one made by `reviewer` at `at`.
     bool unresolve(std::int64_t id, const std::string& reviewer, const std::string& at);
-    // The resolutions that change learning, by feedback reward id, and their fingerprint.
-    std::vector<std::pair<std::int64_t, std::pair<std::string, std::string>>>
-    verdicts(std::int64_t rule_file_id);
+    // The resolutions that change learning, by feedback reward id, and (resolutions_applied)
+    // the fingerprint of those a rule file's current state reflects.
+    std::vector<Verdict> verdicts(std::int64_t rule_file_id);
     std::string resolutions_applied(std::int64_t rule_file_id);
     // What experts noted the domain lacks (missing-attribute resolutions).
     std::vector<std::string> suggestions();
@@ -148,10 +203,9 @@ public:
     Stats stats();
 
 private:
+    ContradictionRecord record_of(Statement& row);
     Database db_;
+    std::filesystem::path folder_; // of the file, absolute; empty for a database in memory
 };
-
-// `age=child gender=female ...`: how a situation is stored.
-std::string encode_situation(const Situation& situation, const Schema& schema);
 
 } // namespace rapport::kb

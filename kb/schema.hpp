@@ -3,6 +3,7 @@
 
 #include "kb/sqlite.hpp"
 
+#include <filesystem>
 #include <functional>
 
 namespace rapport::kb {
@@ -16,5 +17,8 @@ using UpgradeNotice = std::function<void(int from, int to)>;
 // build knows is an error. `notice` is told only when an existing file really is upgraded.
 void migrate(Database& db, int target = -1, const UpgradeNotice& notice = {});
 int schema_version(Database& db);
+// The folder of the database's file, absolute with symbolic links resolved (rule files are
+// keyed relative to it: rule_file_key); empty for a database in memory.
+std::filesystem::path folder_of(const Database& db);
 
 } // namespace rapport::kb
