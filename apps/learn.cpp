@@ -205,14 +205,15 @@ int run_learn(const Options& o) {
     std::map<std::int64_t, std::optional<Verdict>> verdicts; // nullopt: keep-rule, not fed at all
     std::string fingerprint;
     if (state) {
-        for (const auto& [id, resolution] : kb.verdicts(state->id)) {
-            fingerprint +=
-                std::to_string(id) + " " + resolution.first + " " + resolution.second + "\n";
-            if (resolution.first == "keep-rule") {
+        for (const auto& v : kb.verdicts(state->id)) {
+            const auto id = v.feedback_reward_id;
+            fingerprint += std::to_string(id) + " " + kb::resolution_name(v.resolution) + " " +
+                           v.attribute + "\n";
+            if (v.resolution == kb::Resolution::keep_rule) {
                 verdicts[id] = std::nullopt;
-            } else if (resolution.first == "keep-feedback") {
+            } else if (v.resolution == kb::Resolution::keep_feedback) {
                 verdicts[id] = Verdict{Verdict::Kind::keep_feedback, 0};
-            } else if (const auto x = schema.find(resolution.second)) {
+            } else if (const auto x = schema.find(v.attribute)) {
                 verdicts[id] = Verdict{Verdict::Kind::split, *x};
             }
         }
@@ -256,13 +257,10 @@ int run_learn(const Options& o) {
                 std::int64_t support = 0;
                 for (const auto& b : seen[c.action])
                     support += c.rule.matches(b.situation) && (b.value >= 0) == (c.rule_value >= 0);
-                Statement rule;
-                rule.kind = StatementKind::reward;
-                rule.action = c.action;
-                rule.condition = c.rule;
-                rule.value = c.rule_value;
-                found.push_back({schema.activity().actions[c.action].name,
-                                 grammar::print_statement(rule, schema), support, c.feedback.id});
+                found.push_back({{schema.activity().actions[c.action].name,
+                                  kb::tests_of(c.rule, schema), c.rule_value},
+                                 support,
+                                 c.feedback.id});
             }
             seen[f.action].push_back(f);
         });
