@@ -325,3 +325,86 @@ TEST_CASE("rule files are keyed relative to the knowledge base's folder, or else
     REQUIRE(found);
     CHECK(found->id == registered.id);
 }
+
+namespace {
+// A schema-5 file with one contradiction whose printed rule is `rule`.
+void schema5_with_rule(const std::string& path, const std::string& rule) {
+    kb::Database db(path, kb::OpenMode::create);
+    kb::migrate(db, 5);
+    db.exec(R"sql(
+        INSERT INTO users (id, name) VALUES (1, 'u');
+        INSERT INTO profiles (id, user_id, attributes) VALUES (1, 1, 'age=adult');
+        INSERT INTO traces (id, name, user_id, profile_id, activity) VALUES (1, 't', 1, 1, 'a');
+        INSERT INTO obsels (trace_id, seq, kind, action, feedback, attrs) VALUES
+            (1, 0, 'env', NULL, NULL, 'noise=low light=dim'), (1, 1, 'robot', 'x', NULL, NULL),
+            (1, 2, 'user', NULL, 'no', NULL);
+        INSERT INTO feedback_rewards (id, trace_id, obsel_seq, activity, action, feedback, value,
+            situation) VALUES (1, 1, 2, 'a', 'x', 'no', -1, 'age=adult noise=low light=dim');
+        INSERT INTO rule_files (id, path, activity, algorithm) VALUES (1, '/x/r.rules', 'a',
+            'generalised');
+    )sql");
+    db.prepare("INSERT INTO contradictions (rule_file_id, action, rule, support, "
+               "feedback_reward_id, found_at, status, resolution, argument, reviewer, "
+               "resolved_at, note) VALUES (1, 'x', ?, 2, 1, 'then', 'resolved', 'keep-rule', "
+               "NULL, 'bob', 'later', '')")
+        .bind_all(rule)
+        .run();
+}
+} // namespace
+
+TEST_CASE("migration 6 reads every printed test form of a rule, and refuses one it cannot read") {
+    Scratch scratch;
+    const std::string path = (scratch.dir / "old.db").string();
+    schema5_with_rule(path,
+                      "reward x when age != child and noise in {low, high} and light = dim => "
+                      "-0.5");
+    {
+        kb::KnowledgeBase kb(path, kb::OpenMode::read_write);
+        const auto c = kb.contradiction(1);
+        REQUIRE(c);
+        CHECK(c->rule ==
+              kb::LearnedRule{
+                  "x",
+                  {{"age", {}, {"child"}}, {"noise", {"low", "high"}, {}}, {"light", {"dim"}, {}}},
+                  -0.5});
+        CHECK(c->support == 2);
+        CHECK(c->status == kb::Status::resolved);
+        CHECK(c->resolution == kb::Resolution::keep_rule);
+        CHECK(c->reviewer == "bob");
+        CHECK(c->profile == std::vector<std::pair<std::string, std::string>>{{"age", "adult"}});
+        CHECK(c->context ==
+              std::vector<std::pair<std::string, std::string>>{{"noise", "low"}, {"light", "dim"}});
+        // A file on another tree keeps its absolute key.
+        CHECK(c->rule_file == "/x/r.rules");
+        // `age != child`, read against a domain: every value but child.
+        Diagnostics d;
+        const auto domain = grammar::read_domain(
+            {"a.domain", "profile { age: child | teen | adult }\nfeedback { no = -1 }\n"
+                         "activity a {\n    context { noise: low | mid | high  light: dim | lit }\n"
+                         "    phase p: x | y\n}\n"},
+            d);
+        REQUIRE(domain);
+        const Schema schema(*domain, 0);
+        const auto condition = kb::condition_of(c->rule.condition, schema);
+        REQUIRE(condition);
+        CHECK(condition->mask(0) == 0b110);
+        CHECK(condition->mask(1) == 0b101);
+        CHECK(condition->mask(2) == 0b01);
+        CHECK(kb::tests_of(*condition, schema) ==
+              std::vector<kb::AttributeTest>{{"age", {"teen", "adult"}, {"child"}},
+                                             {"noise", {"low", "high"}, {"mid"}},
+                                             {"light", {"dim"}, {"lit"}}});
+        CHECK_FALSE(kb::condition_of({{"colour", {"red"}, {}}}, schema));
+    }
+    for (const std::string bad :
+         {"reward x when age ~ child => +1", "reward y => +1", "reward x => 1e999x", "forbid x"}) {
+        CAPTURE(bad);
+        const std::string broken = (scratch.dir / "broken.db").string();
+        fs::remove(broken);
+        schema5_with_rule(broken, bad);
+        CHECK_THROWS_WITH_AS(kb::KnowledgeBase(broken, kb::OpenMode::read_write),
+                             doctest::Contains("contradiction 1 has the rule"), kb::DatabaseError);
+        kb::Database db(broken, kb::OpenMode::read_only);
+        CHECK(kb::schema_version(db) == 5); // nothing changed
+    }
+}
