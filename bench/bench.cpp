@@ -479,13 +479,13 @@ void ingest(benchmark::State& state) {
                 const std::int64_t trace_id = db.last_insert_id();
                 std::int64_t seq = 0;
                 for (const auto& o : tr.obsels) {
-                    std::int64_t a = 0;
-                    for (const auto& [k, v] : o.attrs)
-                        obsel_attribute.bind_all(trace_id, seq, k, v, a++).run();
                     const char* kind = o.kind == ObselKind::env     ? "env"
                                        : o.kind == ObselKind::robot ? "robot"
                                                                     : "user";
                     obsel.bind_all(trace_id, seq, kind, o.action, o.feedback).run();
+                    std::int64_t a = 0;
+                    for (const auto& [k, v] : o.attrs)
+                        obsel_attribute.bind_all(trace_id, seq, k, v, a++).run();
                     if (o.kind == ObselKind::user)
                         reward.bind_all(trace_id, seq, tr.activity, o.action, o.feedback, 1.0)
                             .run();
