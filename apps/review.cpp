@@ -3,7 +3,6 @@
 #include "apps/cli.hpp"
 
 #include "grammar/printer.hpp"
-#include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "rules/error.hpp"
 #include "rules/printable.hpp"

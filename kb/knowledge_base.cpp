@@ -597,6 +597,10 @@ ContradictionRecord KnowledgeBase::record_of(Statement& s) {
             throw DatabaseError(0, db_.path() + ": contradiction " + std::to_string(c.id) +
                                        " has resolution '" + r + "', which rapport does not know");
     }
+    if ((c.status == Status::resolved) != c.resolution.has_value())
+        throw DatabaseError(0, db_.path() + ": contradiction " + std::to_string(c.id) + " is " +
+                                   status_name(c.status) + (c.resolution ? " with" : " without") +
+                                   " a resolution (a damaged file)");
     c.argument = s.text(9);
     c.reviewer = s.text(10);
     c.resolved_at = s.text(11);
