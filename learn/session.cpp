@@ -147,27 +147,20 @@ std::pair<Verdicts, std::string> resolutions(kb::KnowledgeBase& kb, std::int64_t
                                              const Schema& schema) {
     Verdicts verdicts;
     std::string fingerprint;
-    for (const auto& [id, resolution] : kb.verdicts(rule_file)) {
-        fingerprint += std::to_string(id) + " " + resolution.first + " " + resolution.second + "\n";
-        if (resolution.first == "keep-rule") {
+    for (const auto& v : kb.verdicts(rule_file)) {
+        const auto id = v.feedback_reward_id;
+        // The text is that of schema 5, so that files learned before it are not replayed.
+        fingerprint +=
+            std::to_string(id) + " " + kb::resolution_name(v.resolution) + " " + v.attribute + "\n";
+        if (v.resolution == kb::Resolution::keep_rule) {
             verdicts[id] = std::nullopt;
-        } else if (resolution.first == "keep-feedback") {
+        } else if (v.resolution == kb::Resolution::keep_feedback) {
             verdicts[id] = Verdict{Verdict::Kind::keep_feedback, 0};
-        } else if (const auto x = schema.find(resolution.second)) {
+        } else if (const auto x = schema.find(v.attribute)) {
             verdicts[id] = Verdict{Verdict::Kind::split, *x};
         }
     }
     return {std::move(verdicts), std::move(fingerprint)};
-}
-
-std::string printed_reward(std::size_t action, const Condition& rule, double value,
-                           const Schema& schema) {
-    Statement s;
-    s.kind = StatementKind::reward;
-    s.action = action;
-    s.condition = rule;
-    s.value = value;
-    return grammar::print_statement(s, schema);
 }
 
 } // namespace
@@ -282,10 +275,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
             domain, old.activity, consumed, last, [&](const FeedbackReward& f) {
                 session.consume(f);
                 for (const auto& c : session.take_contradictions())
-                    found.push_back({schema.activity().actions[c.contradiction.action].name,
-                                     printed_reward(c.contradiction.action, c.contradiction.rule,
-                                                    c.contradiction.rule_value, schema),
-                                     c.support, c.contradiction.feedback.id});
+                    found.push_back(
+                        {{schema.activity().actions[c.contradiction.action].name,
+                          kb::tests_of(c.contradiction.rule, schema), c.contradiction.rule_value},
+                         c.support,
+                         c.contradiction.feedback.id});
             });
     } catch (const LearnerLimitError& e) {
         return refuse(Refusal::input, e.what());
@@ -297,27 +291,32 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         session.learner().rule_base(), schema);
     // A hand-written `important` or `reward` line in a learned file is the learner's to
     // rewrite: kept when the learner keeps it, never dropped without a word.
-    if (maybe_hand_written && !from_scratch) {
+    if (maybe_hand_written) {
         std::set<Key> kept;
         for (const auto& st : after.statements)
             kept.insert(key_of(st));
-        for (const auto& st : old.statements)
-            if (learned_kind(st) && !learners_own.count(key_of(st)) && !kept.count(key_of(st)))
-                diagnostics.add_line(
-                    Severity::error, st.origin.file.empty() ? request.rules : st.origin.file,
-                    st.origin.line,
-                    std::string("this ") +
-                        (st.kind == StatementKind::reward ? "reward" : "important") +
-                        " statement was not written by the " + algorithm_name(algorithm) +
-                        " learner, which would drop it: move it to a rule file of its own "
-                        "(compile and policy take several), or delete it");
+        std::size_t dropped = 0;
+        for (const auto& st : old.statements) {
+            if (!learned_kind(st) || learners_own.count(key_of(st)) || kept.count(key_of(st)))
+                continue;
+            ++dropped;
+            if (from_scratch) continue; // the old state is gone: whose line it was is unknown
+            diagnostics.add_line(
+                Severity::error, st.origin.file.empty() ? request.rules : st.origin.file,
+                st.origin.line,
+                std::string("this ") + (st.kind == StatementKind::reward ? "reward" : "important") +
+                    " statement was not written by the " + algorithm_name(algorithm) +
+                    " learner, which would drop it: move it to a rule file of its own "
+                    "(compile and policy take several), or delete it");
+        }
         if (diagnostics.has_errors()) {
             result.refusal = Refusal::input;
             return result;
         }
-    } else if (maybe_hand_written && from_scratch) {
-        notice(request.rules + ": its learned statements are all rewritten from the feedback; " +
-               "hand-written reward and important lines in it are not kept");
+        if (dropped > 0)
+            notice(request.rules + " was edited since it was learned: relearning it from the " +
+                   "feedback leaves out " + std::to_string(dropped) +
+                   " of its reward and important lines");
     }
     const std::string text = grammar::print_rules(after, domain);
     std::vector<kb::EvidenceRecord> evidence;

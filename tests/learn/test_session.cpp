@@ -131,7 +131,7 @@ TEST_CASE("experts' resolutions are applied: every feedback reward fed again wit
     // keep-feedback: the contradicted rule goes, the feedback counts, so the file now has a
     // reward for that very situation with the feedback's sign.
     const auto& c = found.front();
-    REQUIRE(kb.resolve(c.id, "keep-feedback", "", "tester", "") == kb::ResolveOutcome::resolved);
+    REQUIRE(kb.resolve(c.id, kb::Resolution::keep_feedback, "", "tester", "") == kb::ResolveOutcome::resolved);
     const auto replayed = learn_file(kb, rules, std::nullopt);
     CHECK(replayed.from_scratch);
     const std::string after = read_file(rules);
@@ -141,7 +141,7 @@ TEST_CASE("experts' resolutions are applied: every feedback reward fed again wit
     const auto learned = grammar::read_rules(*source, example_domain(), d);
     REQUIRE(learned);
     const Schema schema(example_domain(), learned->activity);
-    const auto action = *schema.activity().action_index(c.action);
+    const auto action = *schema.activity().action_index(c.rule.action);
     Situation situation(schema.size());
     for (const auto& [name, value] : c.profile)
         situation[*schema.find(name)] =
