@@ -18,6 +18,7 @@
 #include "grammar/limits.hpp"
 #include "grammar/reader.hpp"
 #include "rules/error.hpp"
+#include "rules/limits.hpp"
 #include "rules/printable.hpp"
 
 #include <nlohmann/json.hpp>
@@ -58,7 +59,7 @@ struct Options {
     std::string out;
     std::string each;
     std::string combine = "specific";
-    double discount = 0.95;
+    double discount = default_discount;
     unsigned jobs = 1;
 };
 

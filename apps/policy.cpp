@@ -6,6 +6,7 @@
 
 #include "engine/planner.hpp"
 #include "grammar/printer.hpp"
+#include "rules/limits.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -22,7 +23,7 @@ struct Inputs {
     std::vector<std::string> rules;
     std::string state;
     std::string combine = "specific";
-    double discount = 0.95;
+    double discount = default_discount;
 };
 
 engine::Combine combine_of(const std::string& name) {

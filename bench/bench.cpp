@@ -15,6 +15,7 @@
 #include "kb/sqlite.hpp"
 #include "kb/trace_json.hpp"
 #include "rules/learner.hpp"
+#include "rules/limits.hpp"
 
 #include <benchmark/benchmark.h>
 
@@ -196,7 +197,7 @@ void solve_acyclic(benchmark::State& state) {
     const auto order = engine::topological_order(mdp);
     std::size_t sweeps = 0;
     for (auto _ : state) {
-        auto solution = engine::solve_backward(mdp, *order, 0.95);
+        auto solution = engine::solve_backward(mdp, *order, default_discount);
         sweeps = solution.sweeps;
         benchmark::DoNotOptimize(solution.values.data());
     }
@@ -509,7 +510,8 @@ void policy_query(benchmark::State& state) {
         Situation s(schema.size());
         for (auto& v : s)
             v = static_cast<std::uint8_t>(rng() % 10);
-        auto plan = engine::plan_situation(schema, rules, s, engine::Combine::most_specific, 0.95);
+        auto plan = engine::plan_situation(schema, rules, s, engine::Combine::most_specific,
+                                           default_discount);
         benchmark::DoNotOptimize(plan.phases.data());
     }
 }

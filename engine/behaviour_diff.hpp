@@ -17,6 +17,7 @@
 #pragma once
 
 #include "engine/compiler.hpp"
+#include "rules/limits.hpp"
 #include "rules/rule_base.hpp"
 
 #include <compare>
@@ -54,7 +55,7 @@ Count count_situations(const Condition& condition);
 
 struct DiffOptions {
     Combine combine = Combine::most_specific;
-    double discount = 0.95;
+    double discount = default_discount;
     double tie_tolerance = 1e-9; // as the solver and the planner report ties
     std::size_t max_regions = 1'000'000;
 };

@@ -3,6 +3,7 @@
 #include "engine/planner.hpp"
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
+#include "rules/limits.hpp"
 
 namespace rapport {
 
@@ -56,7 +57,7 @@ Decision Robot::decide(const std::map<std::string, std::string>& given,
         if (!schema.find(name)) throw std::invalid_argument("unknown attribute '" + name + "'");
     const auto phase = schema.activity().phase_index(phase_name);
     if (!phase) throw std::invalid_argument("unknown phase '" + phase_name + "'");
-    const auto plan = engine::plan_situation(schema, rules_, situation, combine_, 0.95);
+    const auto plan = engine::plan_situation(schema, rules_, situation, combine_, default_discount);
     const auto& pp = plan.phases[*phase];
     Decision d;
     if (pp.best.empty()) return d;

@@ -4,6 +4,7 @@
 
 #include "engine/compiler.hpp"
 #include "rules/learner.hpp"
+#include "rules/limits.hpp"
 
 #include <functional>
 #include <optional>
@@ -18,7 +19,7 @@ struct SimulationOptions {
     std::size_t replan_every = 1; // the paper re-plans every 100 traces
     std::uint64_t seed = 1;
     double noise = 0; // chance that a simulated answer is flipped
-    double discount = 0.95;
+    double discount = default_discount;
     // The world moves the context as the domain declares; the robot plans with those dynamics
     // unless told to act on the current context alone.
     bool ignore_dynamics = false;

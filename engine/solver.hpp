@@ -2,6 +2,7 @@
 #pragma once
 
 #include "engine/mdp.hpp"
+#include "rules/limits.hpp"
 
 #include <optional>
 #include <vector>
@@ -9,7 +10,7 @@
 namespace rapport::engine {
 
 struct SolverOptions {
-    double discount = 0.95;
+    double discount = default_discount;
     double tolerance = 1e-9; // on the largest change of a value in a sweep
     std::size_t max_iterations = 100000;
 };

@@ -12,9 +12,9 @@
 namespace rapport::grammar {
 
 bool Lowering::check_name(const ast::Identifier& id) {
-    if (id.name.size() <= max_identifier_bytes) return true;
+    if (id.name.size() <= max_name_bytes) return true;
     error(id, "name is " + std::to_string(id.name.size()) + " bytes long; the limit is " +
-                  std::to_string(max_identifier_bytes));
+                  std::to_string(max_name_bytes));
     return false;
 }
 

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "rules/comments.hpp"
+#include "rules/limits.hpp"
 #include "rules/statement.hpp"
 
 #include <cstddef>
@@ -13,9 +14,6 @@
 #include <vector>
 
 namespace rapport {
-
-// Values are small indices so that a condition is one bit mask per attribute.
-constexpr std::size_t max_values_per_attribute = 64;
 
 struct Attribute {
     std::string name;

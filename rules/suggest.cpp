@@ -1,5 +1,7 @@
 #include "rules/suggest.hpp"
 
+#include "rules/limits.hpp"
+
 #include <algorithm>
 #include <numeric>
 
@@ -24,7 +26,7 @@ std::size_t edit_distance(std::string_view a, std::string_view b) {
 } // namespace
 
 std::string closest_name(std::string_view name, const std::vector<std::string_view>& candidates) {
-    constexpr std::size_t longest_compared = 256; // an absurd name suggests nothing
+    constexpr std::size_t longest_compared = max_name_bytes; // a longer one suggests nothing
     if (name.size() > longest_compared) return {};
     std::string_view best;
     std::size_t best_distance = std::max<std::size_t>(1, name.size() / 3) + 1;
