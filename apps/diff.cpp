@@ -7,6 +7,7 @@
 
 #include "engine/behaviour_diff.hpp"
 #include "grammar/printer.hpp"
+#include "rules/limits.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -23,8 +24,8 @@ struct Options {
     std::string domain;
     std::string format = "text";
     std::string combine = "specific";
-    double discount = 0.95;
-    std::size_t max_regions = 1'000'000;
+    double discount = default_discount;
+    std::size_t max_regions = engine::DiffOptions{}.max_regions; // the library's default
     std::size_t max_conditions = 10;
 };
 
@@ -262,8 +263,8 @@ int run_diff(Options o, const std::vector<std::string>& tokens) {
     print(diagnostics);
     if (!ok) return cannot_answer;
     // A side without files has no rules: the behaviour of the other side's activity alone.
-    if (!old_rules) old_rules = RuleBase{new_rules->activity, {}, {}, {}};
-    if (!new_rules) new_rules = RuleBase{old_rules->activity, {}, {}, {}};
+    if (!old_rules) old_rules.emplace().activity = new_rules->activity;
+    if (!new_rules) new_rules.emplace().activity = old_rules->activity;
 
     const Schema schema(*domain, old_rules->activity);
     engine::DiffOptions options;
