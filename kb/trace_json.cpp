@@ -80,21 +80,24 @@ Obsel obsel_of(const json& o, const std::string& field) {
     const std::string kind = string_of(member(o, "kind", field), field + ".kind");
     if (o.contains("at")) out.at = string_of(o["at"], field + ".at");
     if (o.contains("subject")) out.subject = string_of(o["subject"], field + ".subject");
-    if (kind == "env") {
-        out.kind = ObselKind::env;
+    const auto known = obsel_kind_named(kind);
+    if (!known)
+        bad(field + ".kind",
+            "unknown kind '" + kind.substr(0, 64) + "'; expected " + obsel_kind_list());
+    out.kind = *known;
+    switch (out.kind) {
+    case ObselKind::env:
         only_keys(o, {"kind", "at", "subject", "attrs"}, field);
         out.attrs = pairs_of(member(o, "attrs", field), field + ".attrs");
-    } else if (kind == "robot") {
-        out.kind = ObselKind::robot;
+        break;
+    case ObselKind::robot:
         only_keys(o, {"kind", "at", "subject", "action"}, field);
         out.action = string_of(member(o, "action", field), field + ".action");
-    } else if (kind == "user") {
-        out.kind = ObselKind::user;
+        break;
+    case ObselKind::user:
         only_keys(o, {"kind", "at", "subject", "feedback"}, field);
         out.feedback = string_of(member(o, "feedback", field), field + ".feedback");
-    } else {
-        bad(field + ".kind",
-            "unknown kind '" + kind.substr(0, 64) + "'; expected env, robot or user");
+        break;
     }
     return out;
 }
@@ -239,9 +242,7 @@ std::string to_json_line(const Trace& t) {
     j["obsels"] = ordered::array();
     for (const auto& o : t.obsels) {
         ordered x;
-        x["kind"] = o.kind == ObselKind::env     ? "env"
-                    : o.kind == ObselKind::robot ? "robot"
-                                                 : "user";
+        x["kind"] = obsel_kind_name(o.kind);
         if (!o.at.empty()) x["at"] = o.at;
         if (!o.subject.empty()) x["subject"] = o.subject;
         if (o.kind == ObselKind::env) {

@@ -1,14 +1,23 @@
 #include "rules/trace.hpp"
 
+#include "rules/limits.hpp"
 #include "rules/suggest.hpp"
 
+#include <iterator>
 #include <optional>
 
 namespace rapport {
 
 namespace {
 
-constexpr std::size_t max_name = 256;
+// The obsel kinds as traces name them, in ObselKind order.
+constexpr const char* obsel_kind_names[] = {"env", "robot", "user"};
+static_assert(std::size(obsel_kind_names) == static_cast<std::size_t>(ObselKind::user) + 1);
+
+// What is said of a name longer than max_name_bytes.
+std::string too_long(const char* what) {
+    return std::string(what) + "longer than " + std::to_string(max_name_bytes) + " bytes";
+}
 
 std::string quoted(const std::string& s) {
     return "'" + (s.size() > 64 ? s.substr(0, 60) + "..." : s) + "'";
@@ -30,9 +39,9 @@ public:
 
     std::vector<TraceError> run() {
         if (trace_.id.empty()) add("trace", "empty trace id");
-        if (trace_.id.size() > max_name) add("trace", "trace id longer than 256 bytes");
+        if (trace_.id.size() > max_name_bytes) add("trace", too_long("trace id "));
         if (trace_.user.empty()) add("user", "empty user id");
-        if (trace_.user.size() > max_name) add("user", "user id longer than 256 bytes");
+        if (trace_.user.size() > max_name_bytes) add("user", too_long("user id "));
         const auto activity = domain_.activity_index(trace_.activity);
         if (!activity) {
             add("activity", "unknown activity " + quoted(trace_.activity) +
@@ -101,7 +110,7 @@ private:
             if (!o.at.empty())
                 if (const std::string why = time_error(o.at); !why.empty())
                     add(field + ".at", "not an ISO 8601 time: " + quoted(o.at) + "; " + why);
-            if (o.subject.size() > max_name) add(field + ".subject", "longer than 256 bytes");
+            if (o.subject.size() > max_name_bytes) add(field + ".subject", too_long(""));
             switch (o.kind) {
             case ObselKind::env:
                 for (const auto& [name, value] : o.attrs) {
@@ -223,6 +232,26 @@ private:
 
 } // namespace
 
+const char* obsel_kind_name(ObselKind kind) {
+    return obsel_kind_names[static_cast<std::size_t>(kind)];
+}
+
+std::optional<ObselKind> obsel_kind_named(std::string_view name) {
+    for (std::size_t k = 0; k < std::size(obsel_kind_names); ++k)
+        if (name == obsel_kind_names[k]) return static_cast<ObselKind>(k);
+    return std::nullopt;
+}
+
+std::string obsel_kind_list() {
+    const std::size_t n = std::size(obsel_kind_names);
+    std::string out;
+    for (std::size_t k = 0; k < n; ++k) {
+        if (k > 0) out += k + 1 == n ? " or " : ", ";
+        out += obsel_kind_names[k];
+    }
+    return out;
+}
+
 std::vector<TraceError> validate_trace(const Trace& trace, const Domain& domain) {
     return Validator(trace, domain).run();
 }
@@ -247,8 +276,15 @@ std::vector<FeedbackReward> extract_feedback_rewards(const Trace& trace, const D
         } else if (o.kind == ObselKind::user && k > 0 &&
                    trace.obsels[k - 1].kind == ObselKind::robot) {
             const std::size_t feedback = *domain.feedback_index(o.feedback);
-            out.push_back({*activity, situation, *act.action_index(trace.obsels[k - 1].action),
-                           feedback, domain.feedback[feedback].value, trace.id, 0});
+            FeedbackReward r;
+            r.activity = *activity;
+            r.situation = situation;
+            r.action = *act.action_index(trace.obsels[k - 1].action);
+            r.feedback = feedback;
+            r.value = domain.feedback[feedback].value;
+            r.trace = trace.id;
+            r.obsel = k;
+            out.push_back(std::move(r));
         }
     }
     return out;

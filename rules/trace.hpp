@@ -5,13 +5,22 @@
 #include "rules/domain.hpp"
 
 #include <cstdint>
+#include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
 namespace rapport {
 
 enum class ObselKind { env, robot, user };
+
+// The name of a kind in a trace (`env`, `robot`, `user`), and the kind of a name; the one
+// table of them (docs/formats.md#traces).
+const char* obsel_kind_name(ObselKind kind);
+std::optional<ObselKind> obsel_kind_named(std::string_view name);
+// Every kind's name, for a message: "env, robot or user".
+std::string obsel_kind_list();
 
 struct Obsel {
     ObselKind kind = ObselKind::env;
@@ -52,6 +61,11 @@ struct FeedbackReward {
     double value = 0;         // V(feedback)
     std::string trace;
     std::int64_t id = 0; // its row in a knowledge base, 0 when it has none
+    // The index in the trace's obsels of the user obsel it came from, as extract_feedback_rewards
+    // found it: a knowledge base stores each reward with that obsel without deciding again
+    // which obsels are feedback rewards. Last, so that a brace list of the fields above leaves
+    // it 0.
+    std::size_t obsel = 0;
     bool operator==(const FeedbackReward&) const = default;
 };
 
