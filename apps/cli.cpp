@@ -124,6 +124,9 @@ std::optional<RuleBase> read_rule_base(const std::vector<SourceFile>& files, con
         }
         for (auto& s : rules->statements)
             merged->statements.push_back(std::move(s));
+        // `learned by` says which learner wrote one file: a base merged from several files
+        // names none, whichever learners wrote them (compile and policy do not ask).
+        merged->learned_by = {};
     }
     if (!ok) return std::nullopt;
     return merged;

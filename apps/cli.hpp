@@ -25,7 +25,8 @@ void print(const Diagnostics& diagnostics);
 std::optional<Domain> load_domain(const std::string& path, Diagnostics& diagnostics);
 std::optional<RuleBase> load_rules(const std::string& path, const Domain& domain,
                                    Diagnostics& diagnostics);
-// Rule files that must all describe one activity: one rule base, or nullopt.
+// Rule files that must all describe one activity: one rule base, or nullopt. The base of one
+// file keeps its `learned by`; a base merged from several has none.
 // The same from files already read (what is compiled is then exactly what was hashed).
 std::optional<RuleBase> read_rule_base(const std::vector<SourceFile>& files, const Domain& domain,
                                        Diagnostics& diagnostics);

@@ -100,6 +100,12 @@ struct Header : x3::position_tagged { // `rules for ACTIVITY`
     Identifier activity;
 };
 
+struct LearnedBy : x3::position_tagged { // `learned by LEARNER`, right after the header
+    LearnedBy(Identifier l = {})
+        : learner(std::move(l)) {}
+    Identifier learner;
+};
+
 struct Important : x3::position_tagged {
     Identifier action;
     std::vector<Identifier> attributes;

@@ -213,6 +213,12 @@ std::string print_rules(const RuleBase& rules, const Domain& domain) {
     std::size_t begin = out.size();
     out += "rules for " + schema.activity().name;
     end_line(out, begin, rules.header_comments);
+    if (const LearnedBy& by = rules.learned_by; !by.learner.empty()) {
+        put_before(out, by.comments.before, 0);
+        begin = out.size();
+        out += "learned by " + by.learner;
+        end_line(out, begin, by.comments);
+    }
     const Statement* previous = nullptr;
     for (const Statement* s : ordered) {
         if (!previous || previous->kind != s->kind) out += '\n';

@@ -38,7 +38,7 @@ struct StatementSyntax {
 };
 
 void recover_at_statement(ParseDriver& driver) {
-    driver.recover({"important", "reward", "forbid", "like", "after", "rules"});
+    driver.recover({"important", "reward", "forbid", "like", "after", "rules", "learned"});
 }
 
 // The `rules for ACTIVITY` header; nullopt (and an error) when it is missing or broken.
@@ -58,6 +58,18 @@ std::optional<ast::Header> parse_header(ParseDriver& driver) {
         recover_at_statement(driver);
     }
     return header;
+}
+
+// The optional `learned by LEARNER` line right after the header; nullopt when there is none or
+// it is broken (then with an error).
+std::optional<ast::LearnedBy> parse_learned_by(ParseDriver& driver) {
+    std::optional<ast::LearnedBy> learned_by;
+    if (driver.at_end() || driver.next_word() != "learned") return learned_by;
+    if (!driver.parse(learned_by_statement(), learned_by.emplace())) {
+        learned_by.reset();
+        recover_at_statement(driver);
+    }
+    return learned_by;
 }
 
 // Parses the statements after the header one by one, handing each to `take` as soon as it is
@@ -92,6 +104,9 @@ void parse_statements(ParseDriver& driver, Take take) {
         } else if (word == "rules") {
             driver.expected(driver.offset(),
                             "a statement: a rule file holds one 'rules for' header");
+        } else if (word == "learned") {
+            driver.expected(driver.offset(), "a statement: 'learned by' goes once, on the line "
+                                             "right after 'rules for ACTIVITY'");
         } else {
             driver.expected(driver.offset(), "'important', 'reward', 'forbid', 'like' or 'after'");
         }
@@ -142,6 +157,18 @@ public:
         names_.emplace(*this, domain_, schema);
     }
 
+    // The `learned by` line into `base`: the name as written and where it is. Which names are
+    // learners is the learn layer's business, not the grammar's.
+    void learned_by(const ast::LearnedBy& syntax, RuleBase& base) {
+        if (!check_name(syntax.learner)) return;
+        const Span where = span(syntax.learner);
+        base.learned_by.learner = syntax.learner.name;
+        base.learned_by.line = source.line_of(where.begin) + 1;
+        base.learned_by.column = source.column_of(where.begin);
+        base.learned_by.span = where;
+        learned_by_span_ = span(syntax);
+    }
+
     // Lowers one statement into `base`; a statement with an error is left out.
     void add(const StatementSyntax& s, RuleBase& base) {
         const Schema& schema = *schema_;
@@ -177,6 +204,8 @@ public:
     std::vector<CommentNode> comment_tree(const ast::Header& header, RuleBase& base) const {
         std::vector<CommentNode> top;
         top.push_back({span(header), &base.header_comments, nullptr, {}});
+        if (learned_by_span_)
+            top.push_back({*learned_by_span_, &base.learned_by.comments, nullptr, {}});
         for (std::size_t i = 0; i < base.statements.size(); ++i)
             top.push_back({spans_[i], &base.statements[i].comments, nullptr, {}});
         return top;
@@ -238,6 +267,7 @@ private:
     const Schema* schema_ = nullptr;
     std::optional<SchemaLowering> names_;
     std::vector<Span> spans_; // per lowered statement, where it is
+    std::optional<Span> learned_by_span_;
 };
 
 } // namespace
@@ -251,6 +281,7 @@ std::optional<RuleBase> read_rules(const SourceFile& file, const Domain& domain,
     ParseDriver driver(source, diagnostics);
     RulesLowering lowering(source, driver.positions(), diagnostics, domain);
     const auto header = parse_header(driver);
+    const auto learned_by = parse_learned_by(driver);
     // Name errors are worth reporting even when some statement did not parse; without the
     // activity, the statements are still parsed for their syntax errors.
     const auto activity = header ? lowering.activity(header->activity) : std::nullopt;
@@ -260,6 +291,7 @@ std::optional<RuleBase> read_rules(const SourceFile& file, const Domain& domain,
         lowering.use(*schema);
     }
     RuleBase base;
+    if (learned_by) lowering.learned_by(*learned_by, base);
     parse_statements(driver, [&](const StatementSyntax& s) {
         if (schema) lowering.add(s, base);
     });

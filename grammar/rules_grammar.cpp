@@ -2,6 +2,7 @@
 
 namespace rapport::grammar::rules_rules {
 BOOST_SPIRIT_INSTANTIATE(header_type, iterator_type, context_type)
+BOOST_SPIRIT_INSTANTIATE(learned_by_type, iterator_type, context_type)
 BOOST_SPIRIT_INSTANTIATE(important_type, iterator_type, context_type)
 BOOST_SPIRIT_INSTANTIATE(reward_type, iterator_type, context_type)
 BOOST_SPIRIT_INSTANTIATE(forbid_type, iterator_type, context_type)

@@ -2,6 +2,7 @@
 // forbidden actions, important attributes, and simulated users' likes.
 #pragma once
 
+#include "rules/diagnostic.hpp"
 #include "rules/domain.hpp"
 #include "rules/statement.hpp"
 
@@ -11,11 +12,29 @@
 
 namespace rapport {
 
+// `learned by LEARNER` (docs/formats.md#rule-files): which learner wrote a rule file, so that
+// the file itself, and git, say it. The grammar takes any name; the learn layer decides which
+// names are learners, and reports an unknown one at `line`:`column`.
+struct LearnedBy {
+    std::string learner;      // empty: the file has no `learned by` line
+    std::uint32_t line = 0;   // where the name is written, 1-based; 0 when not read from a file
+    std::uint32_t column = 0; // 1-based, in bytes
+    Span span;                // the name's bytes in the text read, for a diagnostic's caret
+    Comments comments;        // above and after the line
+
+    // Where the line was written is layout, not content: two rule bases that name the same
+    // learner are equal wherever the line was.
+    bool operator==(const LearnedBy& o) const {
+        return learner == o.learner && comments == o.comments;
+    }
+};
+
 struct RuleBase {
     std::size_t activity = 0;
     std::vector<Statement> statements;
     Comments header_comments;              // above and after `rules for ...`
     std::vector<std::string> end_comments; // after the last statement
+    LearnedBy learned_by; // last, so that a brace list of the fields above leaves it empty
 
     // Sorts statements into the canonical order of docs/formats.md#canonical-form.
     void normalize(const Schema& schema);

@@ -78,3 +78,84 @@ TEST_CASE("numbers print with the fewest digits that read back") {
     CHECK(grammar::format_number(0.1) == "+0.1");
     CHECK(grammar::format_number(1.0 / 3.0) == "+0.3333333333333333");
 }
+
+TEST_CASE("learned by: read with where its name is, printed right after the header, comments "
+          "kept; the position takes no part in equality") {
+    const std::string domain_text = "feedback { yes = +1 } activity act { phase one: go | stop }";
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"t.domain", domain_text}, d);
+    REQUIRE(domain);
+    const std::string text = "rules for act  # head\n"
+                             "# who\n"
+                             "learned\n  by   direct # written by learn\n"
+                             "like go\n";
+    const auto rules = grammar::read_rules({"t.rules", text}, *domain, d);
+    INFO(rendered(d));
+    REQUIRE(rules);
+    CHECK(rules->learned_by.learner == "direct");
+    CHECK(rules->learned_by.line == 4);
+    CHECK(rules->learned_by.column == 8);
+    CHECK(text.substr(rules->learned_by.span.begin,
+                      rules->learned_by.span.end - rules->learned_by.span.begin) == "direct");
+    CHECK(rules->learned_by.comments.before == std::vector<std::string>{"# who"});
+    CHECK(rules->learned_by.comments.after == "# written by learn");
+    CHECK(rules->header_comments.after == "# head");
+    CHECK(rules->statements.front().comments.empty());
+    const std::string once = grammar::print_rules(*rules, *domain);
+    CHECK(once == "rules for act  # head\n# who\nlearned by direct  # written by learn\n\n"
+                  "like go\n");
+    const auto again = grammar::read_rules({"t.rules", once}, *domain, d);
+    REQUIRE(again);
+    CHECK(again->learned_by.line == 3);
+    CHECK(*again == *rules); // the line moved; the rule base is the same
+    CHECK(grammar::print_rules(*again, *domain) == once);
+
+    RuleBase other = *rules;
+    other.learned_by.learner = "robust";
+    CHECK_FALSE(other == *rules);
+    other.learned_by = {};
+    CHECK_FALSE(other == *rules);
+    CHECK(grammar::print_rules(other, *domain) == "rules for act  # head\n\nlike go\n");
+}
+
+TEST_CASE("learned by: a file without it reads as before; 'learned' and 'by' are names elsewhere") {
+    const std::string domain_text = "profile { by: yes | no } feedback { ok = +1 } activity "
+                                    "learned { phase one: learned | by }";
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"t.domain", domain_text}, d);
+    INFO(rendered(d));
+    REQUIRE(domain);
+    const std::string text = "rules for learned\nlearned by by\nlike learned when by = yes\n"
+                             "like by\n";
+    const auto rules = grammar::read_rules({"t.rules", text}, *domain, d);
+    INFO(rendered(d));
+    REQUIRE(rules);
+    CHECK(rules->learned_by.learner == "by");
+    CHECK(rules->statements.size() == 2);
+    CHECK(grammar::print_rules(*rules, *domain) ==
+          "rules for learned\nlearned by by\n\nlike learned when by = yes\nlike by\n");
+    const auto plain = grammar::read_rules({"p.rules", "rules for learned like by"}, *domain, d);
+    REQUIRE(plain);
+    CHECK(plain->learned_by == LearnedBy{});
+    CHECK(plain->learned_by.line == 0);
+}
+
+TEST_CASE("learned by: errors name the file, line and column") {
+    const std::string domain_text = "feedback { yes = +1 } activity act { phase one: go | stop }";
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"t.domain", domain_text}, d);
+    REQUIRE(domain);
+    auto errors = [&](const std::string& text) {
+        Diagnostics e;
+        CHECK_FALSE(grammar::read_rules({"t.rules", text}, *domain, e));
+        return rendered(e);
+    };
+    CHECK(errors("rules for act\nlearned by\nlike go\n")
+              .starts_with("t.rules:3:1: error: expected an identifier, found keyword 'like'"));
+    CHECK(
+        errors("rules for act\nlearned direct\n").starts_with("t.rules:2:9: error: expected 'by'"));
+    CHECK(errors("rules for act\nlike go\nlearned by direct\n")
+              .starts_with("t.rules:3:1: error: expected a statement: 'learned by' goes once"));
+    CHECK(errors("rules for act\nlearned by " + std::string(300, 'x') + "\n")
+              .starts_with("t.rules:2:12: error: name is 300 bytes long; the limit is 256"));
+}
