@@ -50,7 +50,8 @@ struct Options {
 
 // "all" (the paper's two and the oracle), or a comma-separated list.
 std::vector<learn::Method> algorithms_of(const std::string& names) {
-    if (names == "all") return {learn::Method::direct, learn::Method::generalised, learn::Method::oracle};
+    if (names == "all")
+        return {learn::Method::direct, learn::Method::generalised, learn::Method::oracle};
     std::vector<learn::Method> out;
     std::size_t at = 0;
     while (at <= names.size()) {
@@ -470,11 +471,11 @@ int run_simulate(const Options& o) {
             const double c = median(conv);
             // The direct learner marks no attribute important, the omniscient baseline learns
             // nothing: for them there is nothing to compare.
-            const std::string attributes = a == learn::Method::direct || a == learn::Method::omniscient
-                                               ? ""
-                                               : "; the true important attributes, exactly, in " +
-                                                     std::to_string(exact_sets) + " of " +
-                                                     std::to_string(o.seeds);
+            const std::string attributes =
+                a == learn::Method::direct || a == learn::Method::omniscient
+                    ? ""
+                    : "; the true important attributes, exactly, in " + std::to_string(exact_sets) +
+                          " of " + std::to_string(o.seeds);
             std::printf(
                 "%-22s %17s%% %18s  %-18s %-8s (%zu of %zu converged%s)\n", learn::method_name(a),
                 fixed1(median(neg)).c_str(), fixed1(median(pos)).c_str(),
@@ -528,7 +529,8 @@ int run_simulate(const Options& o) {
     const auto& shown = reported != results.end() ? *reported : results.front();
     std::printf(
         "\n%s: %s", learn::method_name(shown.method),
-        important_report(shown.learned, learn::true_important_attributes(*users, schema), schema).c_str());
+        important_report(shown.learned, learn::true_important_attributes(*users, schema), schema)
+            .c_str());
     std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
                  algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
     // The plot first: when gnuplot fails, no output has been written yet.
@@ -543,11 +545,16 @@ int run_simulate(const Options& o) {
     if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv_of(results));
     if (!o.rules_out.empty()) {
         grammar::ensure_folder(o.rules_out);
-        for (const auto& r : results)
+        for (const auto& r : results) {
+            // A learner's file says which one made it, so that `rapport learn` can go on.
+            RuleBase learned = r.learned;
+            if (const auto a = learn::algorithm_of(r.method))
+                learned.learned_by.learner = learn::algorithm_name(*a);
             grammar::write_file_atomically(
                 (fs::path(o.rules_out) / (std::string(learn::method_name(r.method)) + ".rules"))
                     .string(),
-                grammar::print_rules(r.learned, *domain));
+                grammar::print_rules(learned, *domain));
+        }
     }
     if (image) grammar::write_file_atomically(o.plot, *image);
     return success;

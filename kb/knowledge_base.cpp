@@ -12,9 +12,6 @@ namespace rapport::kb {
 
 namespace {
 
-const char* kind_name(ObselKind k) {
-    return k == ObselKind::env ? "env" : k == ObselKind::robot ? "robot" : "user";
-}
 
 // Now, or SOURCE_DATE_EPOCH when set (the reproducible-builds convention), so that transcripts
 // of recorded decisions can be compared byte for byte.
@@ -221,7 +218,7 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
     for (std::size_t k = 0; k < trace.obsels.size(); ++k) {
         const Obsel& o = trace.obsels[k];
         const auto seq = static_cast<std::int64_t>(k);
-        obsel.bind_all(trace_id, seq, kind_name(o.kind), optional_text(o.at),
+        obsel.bind_all(trace_id, seq, obsel_kind_name(o.kind), optional_text(o.at),
                        optional_text(o.subject), optional_text(o.action),
                        optional_text(o.feedback));
         obsel.run();
@@ -230,21 +227,13 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
     auto& reward = db_.cached(
         "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value) "
         "VALUES (?, ?, ?, ?, ?, ?)");
-    // Feedback rewards come in obsel order; find each one's obsel to record where it came from
-    // (its situation is read back from the trace's rows: situation_at).
-    std::size_t next = 0;
-    std::optional<Schema> schema;
+    // Each feedback reward with the obsel it came from (extract_feedback_rewards says which);
+    // its situation is read back from the trace's rows.
     for (const auto& r : rewards) {
-        if (!schema || schema->activity_index() != r.activity) schema.emplace(domain, r.activity);
         const Activity& activity = domain.activities[r.activity];
-        while (next < trace.obsels.size() &&
-               !(trace.obsels[next].kind == ObselKind::user && next > 0 &&
-                 trace.obsels[next - 1].kind == ObselKind::robot))
-            ++next;
-        reward.bind_all(trace_id, static_cast<std::int64_t>(next), activity.name,
+        reward.bind_all(trace_id, static_cast<std::int64_t>(r.obsel), activity.name,
                         activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value);
         reward.run();
-        ++next;
     }
     return AddOutcome::added;
 }
@@ -275,10 +264,8 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
     obsels.bind(1, id);
     while (obsels.step()) {
         Obsel o;
-        const std::string kind = obsels.text(0);
-        o.kind = kind == "env"     ? ObselKind::env
-                 : kind == "robot" ? ObselKind::robot
-                                   : ObselKind::user;
+        // The CHECK constraint admits the kinds only.
+        o.kind = obsel_kind_named(obsels.text(0)).value_or(ObselKind::user);
         o.at = obsels.text(1);
         o.subject = obsels.text(2);
         o.action = obsels.text(3);
@@ -410,6 +397,7 @@ void KnowledgeBase::for_each_feedback_reward(
         for (; next_env < env.size() && env[next_env].obsel_seq < obsel_seq; ++next_env)
             set(env[next_env].attribute, env[next_env].value, false);
         applied_through = obsel_seq;
+        r.obsel = static_cast<std::size_t>(obsel_seq);
         const std::string action = s.text(2);
         const auto a = act.action_index(action);
         if (!a) unknown("action '" + action + "'", r.id);

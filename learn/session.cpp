@@ -89,6 +89,7 @@ RuleBase merge(const RuleBase& old, RuleBase learned_rules, const Schema& schema
         if (!learned_kind(s)) learned_rules.statements.push_back(s);
     learned_rules.header_comments = old.header_comments;
     learned_rules.end_comments = old.end_comments;
+    learned_rules.learned_by = old.learned_by;
     learned_rules.normalize(schema);
     return learned_rules;
 }
@@ -186,6 +187,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     // The rule file as it is: the learner's state. A file with errors stops everything.
     RuleBase old;
     std::string old_text;
+    std::optional<Algorithm> file_learner; // its `learned by` line
     const bool exists = fs::exists(path);
     if (exists) {
         const auto file = grammar::load_source(request.rules, diagnostics);
@@ -196,6 +198,16 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         }
         old = *rules;
         old_text = file->text;
+        if (const auto& named = old.learned_by.learner; !named.empty()) {
+            file_learner = algorithm_named(named);
+            if (!file_learner) {
+                diagnostics.error(*file, old.learned_by.span,
+                                  "unknown learner '" + named + "': learn takes " +
+                                      algorithm_names());
+                result.refusal = Refusal::input;
+                return result;
+            }
+        }
     } else if (!request.activity.empty()) {
         const auto a = domain.activity_index(request.activity);
         if (!a) return refuse(Refusal::request, "unknown activity '" + request.activity + "'");
@@ -218,15 +230,24 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         t.commit();
         state = kb.rule_file(path.string());
     }
-    const auto recorded = state ? algorithm_named(state->algorithm) : std::nullopt;
+    // The learner: the one asked for, else the one the file names (git shows it, and it goes
+    // with the file when it is copied), else the one recorded here. Switching needs a rebuild.
+    const auto known = file_learner ? file_learner
+                       : state      ? algorithm_named(state->algorithm)
+                                    : std::nullopt;
     const Algorithm algorithm = request.algorithm ? *request.algorithm
-                                : recorded        ? *recorded
+                                : known           ? *known
                                                   : Algorithm::generalised;
     result.report.algorithm = algorithm;
-    if (state && state->algorithm != algorithm_name(algorithm) && !request.rebuild)
-        return refuse(Refusal::request, "was learned with " + state->algorithm +
-                                            "; give --rebuild to relearn it with " +
-                                            algorithm_name(algorithm));
+    if (known && *known != algorithm && !request.rebuild) {
+        const std::string why = std::string("was learned with ") + algorithm_name(*known) +
+                                "; give --rebuild to relearn it with " + algorithm_name(algorithm);
+        if (!file_learner) return refuse(Refusal::request, why);
+        diagnostics.add_line(Severity::error, request.rules, old.learned_by.line,
+                             "the file " + why);
+        result.refusal = Refusal::request;
+        return result;
+    }
     const bool edited = state && exists && !state->content_hash.empty() &&
                         state->content_hash != grammar::content_hash(old_text);
     // Statements the learner may not have written: the file was edited, or was never learned
@@ -286,9 +307,10 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     }
     result.report.consumed = session.consumed();
 
-    const RuleBase after = merge(
-        from_scratch ? RuleBase{old.activity, {}, old.header_comments, old.end_comments} : old,
-        session.learner().rule_base(), schema);
+    RuleBase base = old;
+    if (from_scratch) std::erase_if(base.statements, learned_kind);
+    base.learned_by.learner = algorithm_name(algorithm);
+    const RuleBase after = merge(base, session.learner().rule_base(), schema);
     // A hand-written `important` or `reward` line in a learned file is the learner's to
     // rewrite: kept when the learner keeps it, never dropped without a word.
     if (maybe_hand_written) {
@@ -349,8 +371,9 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         kb.set_evidence(state->id, evidence);
         t.commit();
     }
-    result.report.changes =
-        changes(request.rebuild ? RuleBase{old.activity, {}, {}, {}} : old, after, schema);
+    RuleBase before = old;
+    if (request.rebuild) before.statements.clear();
+    result.report.changes = changes(before, after, schema);
     return result;
 }
 

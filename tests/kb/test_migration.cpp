@@ -188,7 +188,10 @@ TEST_CASE("a real schema-5 knowledge base is upgraded in place and keeps every r
         CHECK(out.find("contradiction") == std::string::npos);
         CHECK(out.find("edited since") == std::string::npos);
     }
-    CHECK(read(scratch.dir / "rules/general.rules") == before);
+    // A file learned before `learned by` existed gains the line, and nothing else.
+    const auto header_end = before.find('\n') + 1;
+    CHECK(read(scratch.dir / "rules/general.rules") ==
+          before.substr(0, header_end) + "learned by generalised\n" + before.substr(header_end));
     kb::KnowledgeBase kb(path, kb::OpenMode::read_only);
     CHECK(kb.stats().open_contradictions == 6);
     CHECK(kb.stats().resolved_contradictions == 5);
