@@ -55,6 +55,30 @@ private:
     std::map<std::pair<std::string, std::size_t>, double> memo_;
 };
 
+// The phase's actions with their Q values and the best of them, in situation `s`.
+PhasePlan plan_with(Reachable& reachable, const Schema& schema, const RuleBase& rules,
+                    const Situation& s, std::size_t p, Combine combine, double discount,
+                    double tie_tolerance) {
+    PhasePlan pp;
+    pp.phase = p;
+    pp.situation = s;
+    pp.actions = evaluate_phase(schema, rules, s, p, combine);
+    double best = -std::numeric_limits<double>::infinity();
+    for (const auto& a : pp.actions) {
+        const double q = a.reward + discount * reachable.expected(s, p, a.action);
+        pp.q.push_back(q);
+        pp.effects.push_back(reachable.dynamics().effects(s, a.action));
+        if (a.valid) best = std::max(best, q);
+    }
+    // A phase where nothing is allowed ends the activity (V = 0), as a state without choices.
+    const bool any = best > -std::numeric_limits<double>::infinity();
+    for (std::size_t k = 0; k < pp.actions.size(); ++k)
+        if (any && pp.actions[k].valid && pp.q[k] >= best - tie_tolerance * (1 + std::abs(best)))
+            pp.best.push_back(pp.actions[k].action);
+    pp.value = any ? best : 0;
+    return pp;
+}
+
 } // namespace
 
 SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
@@ -65,28 +89,11 @@ SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
     Reachable reachable(schema, rules, combine, discount);
     Situation s = situation;
     for (std::size_t p = 0; p < activity.phases.size(); ++p) {
-        PhasePlan pp;
-        pp.phase = p;
-        pp.situation = s;
-        pp.actions = evaluate_phase(schema, rules, s, p, combine);
-        double best = -std::numeric_limits<double>::infinity();
-        for (const auto& a : pp.actions) {
-            const double q = a.reward + discount * reachable.expected(s, p, a.action);
-            pp.q.push_back(q);
-            pp.effects.push_back(reachable.dynamics().effects(s, a.action));
-            if (a.valid) best = std::max(best, q);
-        }
-        // A phase where nothing is allowed ends the activity (V = 0), as a state without choices.
-        const bool any = best > -std::numeric_limits<double>::infinity();
-        for (std::size_t k = 0; k < pp.actions.size(); ++k)
-            if (any && pp.actions[k].valid &&
-                pp.q[k] >= best - tie_tolerance * (1 + std::abs(best)))
-                pp.best.push_back(pp.actions[k].action);
-        pp.value = any ? best : 0;
-        plan.phases.push_back(std::move(pp));
+        plan.phases.push_back(
+            plan_with(reachable, schema, rules, s, p, combine, discount, tie_tolerance));
         // With nothing allowed the activity ends here; later phases are planned as the table
         // plans their states, in the same context.
-        if (!any) continue;
+        if (plan.phases.back().best.empty()) continue;
         // On to the likeliest context after the chosen action.
         const auto next = reachable.dynamics().next(s, plan.phases.back().best.front());
         s = std::max_element(next.begin(), next.end(), [](const auto& x, const auto& y) {
@@ -94,6 +101,12 @@ SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
             })->first;
     }
     return plan;
+}
+
+PhasePlan plan_phase(const Schema& schema, const RuleBase& rules, const Situation& situation,
+                     std::size_t phase, Combine combine, double discount, double tie_tolerance) {
+    Reachable reachable(schema, rules, combine, discount);
+    return plan_with(reachable, schema, rules, situation, phase, combine, discount, tie_tolerance);
 }
 
 } // namespace rapport::engine
