@@ -20,14 +20,13 @@ find_package(Threads REQUIRED)
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 # Every folder is one library; the build enforces that dependencies point one way:
-# rules <- grammar <- kb <- learn <- engine <- apps.
+# rules <- grammar <- kb <- learn <- engine <- {robot, apps}.
+# Their headers are internal: only robot/include/ is installed (see Installation below).
 include(GNUInstallDirs)
 function(rapport_library name)
     add_library(${name} ${ARGN})
     add_library(Rapport::${name} ALIAS ${name})
-    target_include_directories(${name} PUBLIC
-        $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>
-        $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}/rapport>)
+    target_include_directories(${name} PUBLIC $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}>)
 endfunction()
 
 add_subdirectory(rules)
@@ -35,29 +34,28 @@ add_subdirectory(grammar)
 add_subdirectory(kb)
 add_subdirectory(learn)
 add_subdirectory(engine)
+add_subdirectory(robot)
 add_subdirectory(apps)
 if(RAPPORT_BUILD_BENCH)
     add_subdirectory(bench)
 endif()
 
-# Installation: the command, the libraries with their headers, and a CMake package so that
-# find_package(Rapport) gives Rapport::rules, Rapport::grammar, Rapport::kb, Rapport::engine.
-include(GNUInstallDirs)
+# Installation: the command, the public API (robot/include/, the only headers installed) and a
+# CMake package so that find_package(Rapport) gives Rapport::robot. The internal libraries'
+# static archives are installed too, since the robot's archive needs them at link time, but
+# not their headers: they are exported only as what Rapport::robot links.
 include(CMakePackageConfigHelpers)
-set(rapport_libraries rapport_rules rapport_grammar rapport_kb rapport_learn rapport_engine)
-foreach(lib ${rapport_libraries})
-    string(REPLACE "rapport_" "" export_name ${lib})
-    set_target_properties(${lib} PROPERTIES EXPORT_NAME ${export_name})
-endforeach()
-install(TARGETS ${rapport_libraries} EXPORT RapportTargets
+set(rapport_internal_libraries rapport_rules rapport_grammar rapport_kb rapport_learn rapport_engine)
+set_target_properties(rapport_robot PROPERTIES EXPORT_NAME robot)
+install(TARGETS rapport_robot ${rapport_internal_libraries} EXPORT RapportTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS rapport RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(DIRECTORY rules grammar kb learn engine DESTINATION ${CMAKE_INSTALL_INCLUDEDIR}/rapport
-        FILES_MATCHING PATTERN "*.hpp")
+install(DIRECTORY robot/include/ DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
 install(EXPORT RapportTargets NAMESPACE Rapport:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
 configure_package_config_file(cmake/RapportConfig.cmake.in ${PROJECT_BINARY_DIR}/RapportConfig.cmake
-                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)
+                              INSTALL_DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport
+                              PATH_VARS CMAKE_INSTALL_INCLUDEDIR)
 write_basic_package_version_file(${PROJECT_BINARY_DIR}/RapportConfigVersion.cmake COMPATIBILITY SameMajorVersion)
 install(FILES ${PROJECT_BINARY_DIR}/RapportConfig.cmake ${PROJECT_BINARY_DIR}/RapportConfigVersion.cmake
         DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/Rapport)

@@ -1,5 +1,4 @@
-# The planner: state space, reward compiler, MDP solvers, the per-situation planner, and the
-# short public API (robot.hpp) that loads files through grammar/.
+# The planner: state space, reward compiler, MDP solvers, the per-situation planner.
 rapport_library(rapport_engine
     behaviour_diff.cpp
     compiler.cpp
@@ -7,7 +6,6 @@ rapport_library(rapport_engine
     mdp.cpp
     npy.cpp
     planner.cpp
-    robot.cpp
     simulator.cpp
     solver.cpp
     state_space.cpp)

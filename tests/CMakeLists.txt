@@ -14,6 +14,7 @@ add_subdirectory(grammar)
 add_subdirectory(kb)
 add_subdirectory(learn)
 add_subdirectory(engine)
+add_subdirectory(robot)
 add_subdirectory(cli)
 add_subdirectory(fuzz)
 

@@ -5,7 +5,6 @@
 #include "engine/mdp.hpp"
 #include "engine/npy.hpp"
 #include "engine/planner.hpp"
-#include "engine/robot.hpp"
 #include "engine/solver.hpp"
 #include "grammar/reader.hpp"
 #include "tests/support/random_models.hpp"
@@ -288,27 +287,6 @@ TEST_CASE("the table solver and the per-situation planner agree on the example w
                   doctest::Approx(plan.phases[p].value));
         }
     }
-}
-
-TEST_CASE("the public API answers which action now, and why") {
-    Diagnostics d;
-    const std::string dir = std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/";
-    const auto robot = Robot::load(dir + "video.domain", {dir + "users.rules"}, d);
-    REQUIRE(robot);
-    std::map<std::string, std::string> situation{{"age", "adult"},
-                                                 {"gender", "male"},
-                                                 {"noise", "high"},
-                                                 {"daytime", "night"},
-                                                 {"brightness", "low"}};
-    // users.rules has only `like` rules: every action ties at the default reward.
-    const Decision d1 = robot->decide(situation, "volume");
-    CHECK(d1.ties.size() == 3);
-    CHECK(d1.action == "set_volume_low");
-    CHECK_THROWS_AS(robot->decide({{"age", "adult"}}, "volume"), std::invalid_argument);
-    CHECK_THROWS_WITH(robot->decide(situation, "sound"), "unknown phase 'sound'");
-    Diagnostics bad;
-    CHECK_FALSE(Robot::load(dir + "video.domain", {dir + "video.domain"}, bad));
-    CHECK(bad.has_errors());
 }
 
 TEST_CASE("dynamics: the best first action depends on what it does to the context") {

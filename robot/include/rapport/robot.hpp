@@ -1,0 +1,174 @@
+// Rapport's public API, for a robot's own C++ program: load a domain and rule files, hold
+// interactions with users (decide, record what the robot did, what the user answered and how
+// the context changed), store each interaction in a knowledge base and learn from it.
+//
+// The only header Rapport installs: standard C++ types only. Nothing here throws for a wrong
+// input or a failed file or database; every call that can fail returns an empty optional (or
+// false) and appends what went wrong to a `Diagnostics`. Not thread-safe: one thread at a time
+// per Robot and its interactions.
+//
+//     rapport::robot::Diagnostics problems;
+//     rapport::robot::Setup setup;
+//     setup.domain = "video.domain";
+//     setup.rules = {"house.rules"};            // hand-written, only read
+//     setup.knowledge_base = "robot.db";
+//     setup.learned_rules = "learned.rules";    // the learner's own file
+//     auto robot = rapport::robot::Robot::load(setup, problems);
+//     auto talk = robot->start({"ann", {{"age", "adult"}, ...}, {{"noise", "high"}, ...}},
+//                              problems);
+//     auto d = talk->decide("genre", problems); // the best action now, and why
+//     talk->accept(*d, problems);               // the robot does it
+//     talk->answer("no", problems);             // the user refuses it
+//     talk->end(problems);                      // stored; learned from
+#pragma once
+
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace rapport::robot {
+
+enum class Severity { error, warning, note };
+
+// One problem, as data and as the text the `rapport` command would print.
+struct Diagnostic {
+    Severity severity = Severity::error;
+    std::string file;     // empty when no file is concerned
+    unsigned line = 0;    // 1-based; 0 when the message concerns the whole file or none
+    unsigned column = 0;  // 1-based, in bytes; 0 when none
+    std::string message;  // "unknown value 'teen' for attribute 'age'; did you mean ...?"
+    std::string rendered; // the GNU form, "file:line:column: error: message\n" and, where
+                          // there is one, the source line with a caret
+};
+using Diagnostics = std::vector<Diagnostic>;
+
+// True when some diagnostic is an error (the others are warnings and notes).
+bool has_errors(const Diagnostics& diagnostics);
+
+// Attribute name -> value name.
+using Values = std::map<std::string, std::string>;
+
+enum class Learning {
+    after_each_interaction, // end() learns from the interaction it stores
+    on_demand,              // only Robot::learn() does
+};
+
+struct Setup {
+    std::string domain;             // the domain file
+    std::vector<std::string> rules; // hand-written rule files, only read
+    // Optional: the SQLite knowledge base where interactions are stored (created if missing).
+    std::string knowledge_base;
+    // Optional (needs knowledge_base): the one rule file the learner owns and rewrites (created
+    // if missing). Keep hand-written rules out of it.
+    std::string learned_rules;
+    // "direct", "generalised" or "robust"; empty: the one the file was learned with, else
+    // generalised.
+    std::string algorithm;
+    Learning learning = Learning::after_each_interaction;
+    // The activity, when neither the domain (one activity) nor a rule file says.
+    std::string activity;
+};
+
+// One action the robot may take now.
+struct Option {
+    std::string action;
+    double reward = 0; // its immediate reward
+    double value = 0;  // its value (Q) through the remaining phases
+    std::string rule;  // the rule that decided its reward, as printed in a rule file, or
+                       // "no rule matched: the default reward 0"
+};
+
+struct Decision {
+    std::string phase;
+    std::string action;               // the best action; empty when every one is forbidden or
+                                      // refused
+    std::vector<std::string> ties;    // every action as good as it, itself included
+    double reward = 0, value = 0;     // the action's
+    std::string rule;                 // the rule that decided its reward (as in Option)
+    std::vector<Option> alternatives; // every other allowed, unrefused action, best first
+};
+
+// What a learning step did to the learned rule file.
+struct Learned {
+    std::string algorithm;
+    std::size_t consumed = 0;           // feedback rewards learned from this time
+    bool written = false;               // the file was created or changed
+    std::vector<std::string> changes;   // one line per change ("added: reward ... => -1")
+    std::size_t new_contradictions = 0; // for an expert to review (`rapport review`)
+};
+
+struct Ended {
+    std::string trace;                // the id the trace was stored under; empty without a
+                                      // knowledge base
+    std::size_t feedback_rewards = 0; // the answers that directly follow an action
+    std::optional<Learned> learned;   // when the robot learns after each interaction
+};
+
+// Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
+struct Start {
+    std::string user;
+    Values profile; // every profile attribute of the domain
+    Values context; // every context attribute of the activity
+};
+
+class Robot;
+
+// One interaction with one user: decide, record, end. Belongs to the Robot that started it
+// (must not outlive it). After end() every call is refused.
+class Interaction {
+public:
+    ~Interaction();
+    Interaction(Interaction&&) noexcept;
+    Interaction& operator=(Interaction&&) noexcept;
+
+    // The best action of `phase` in the current context, among the allowed actions the user
+    // has not refused (answered with a negative feedback) in this interaction.
+    std::optional<Decision> decide(const std::string& phase, Diagnostics& diagnostics);
+    // The robot did the decided action (accept) or another one (act).
+    bool accept(const Decision& decision, Diagnostics& diagnostics);
+    bool act(const std::string& action, Diagnostics& diagnostics);
+    // The user's answer, a feedback name of the domain ("yes", "no").
+    bool answer(const std::string& feedback, Diagnostics& diagnostics);
+    // The context changed: the attributes given take these values.
+    bool observe(const Values& context, Diagnostics& diagnostics);
+    // Stores the interaction as one trace in the knowledge base (when there is one) and, when
+    // the robot learns after each interaction, learns from it and replans.
+    std::optional<Ended> end(Diagnostics& diagnostics);
+
+    const std::string& user() const;
+    Values context() const; // the current context
+
+private:
+    friend class Robot;
+    struct State;
+    explicit Interaction(std::unique_ptr<State> state);
+    std::unique_ptr<State> state_;
+};
+
+class Robot {
+public:
+    // Reads and checks every file; opens (or creates) the knowledge base.
+    static std::optional<Robot> load(const Setup& setup, Diagnostics& diagnostics);
+    ~Robot();
+    Robot(Robot&&) noexcept;
+    Robot& operator=(Robot&&) noexcept;
+
+    std::optional<Interaction> start(const Start& start, Diagnostics& diagnostics);
+    // Learns from what the knowledge base holds and the learned rule file has not consumed yet,
+    // rewrites the file, reloads it and replans.
+    std::optional<Learned> learn(Diagnostics& diagnostics);
+
+    const std::string& activity() const;
+    std::vector<std::string> phases() const; // the activity's phases, in order
+
+private:
+    friend class Interaction;
+    struct Impl;
+    explicit Robot(std::unique_ptr<Impl> impl);
+    std::unique_ptr<Impl> impl_;
+};
+
+} // namespace rapport::robot

@@ -1,0 +1,393 @@
+// The public robot API (robot/include/rapport/robot.hpp): loading, interactions, storing,
+// learning; every failure as a diagnostic, never an exception.
+#include "rapport/robot.hpp"
+
+#include "engine/planner.hpp"
+#include "grammar/reader.hpp"
+#include "kb/knowledge_base.hpp"
+
+#include <doctest/doctest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <unistd.h>
+
+using namespace rapport::robot;
+namespace fs = std::filesystem;
+
+namespace {
+
+// A scratch folder removed at the end of the test.
+struct Scratch {
+    fs::path dir = fs::temp_directory_path() / ("rapport-robot-" + std::to_string(::getpid()) +
+                                                "-" + std::to_string(counter++));
+    Scratch() { fs::create_directories(dir); }
+    ~Scratch() { fs::remove_all(dir); }
+    std::string file(const std::string& name) const { return (dir / name).string(); }
+    std::string write(const std::string& name, const std::string& text) const {
+        std::ofstream(file(name)) << text;
+        return file(name);
+    }
+    static inline int counter = 0;
+};
+
+// kitchen pays a little now but makes the room loud; comedy is liked in quiet, drama in loud.
+// Planned from phase 0 in quiet, the robot goes to the kitchen and expects drama next.
+const char* const domain_text = R"(profile { age: child | adult }
+feedback { yes = +1  no = -1 }
+activity watch {
+    context { noise: quiet | loud }
+    phase room: kitchen | lounge
+    phase film: comedy | drama | news
+    after kitchen: noise = loud
+}
+)";
+const char* const rules_text = R"(rules for watch
+reward kitchen => +0.5
+reward comedy when noise = quiet => +1
+reward drama when noise = loud => +1
+)";
+
+bool mentions(const Diagnostics& diagnostics, const std::string& text) {
+    for (const auto& d : diagnostics)
+        if (d.severity == Severity::error && d.message.find(text) != std::string::npos &&
+            d.rendered.find(text) != std::string::npos)
+            return true;
+    return false;
+}
+
+struct World {
+    Scratch scratch;
+    std::string domain = scratch.write("watch.domain", domain_text);
+    std::string rules = scratch.write("house.rules", rules_text);
+    Setup setup(Learning learning = Learning::after_each_interaction) const {
+        Setup s;
+        s.domain = domain;
+        s.rules = {rules};
+        s.knowledge_base = scratch.file("robot.db");
+        s.learned_rules = scratch.file("learned.rules");
+        s.algorithm = "direct";
+        s.learning = learning;
+        return s;
+    }
+};
+
+const Start ann{"ann", {{"age", "adult"}}, {{"noise", "quiet"}}};
+
+} // namespace
+
+TEST_CASE("a missing or wrong file is a diagnostic, not an exception") {
+    World w;
+    Diagnostics d;
+    Setup setup = w.setup();
+    setup.rules.push_back(w.scratch.file("missing.rules"));
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(has_errors(d));
+    CHECK(mentions(d, "missing.rules"));
+
+    d.clear();
+    setup = w.setup();
+    setup.domain = w.scratch.file("missing.domain");
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(mentions(d, "missing.domain"));
+
+    // A rule file with an error: file, line and column, and the GNU text.
+    d.clear();
+    setup = w.setup();
+    setup.rules = {
+        w.scratch.write("bad.rules", "rules for watch\nreward comedy when age = old => +1\n")};
+    CHECK_FALSE(Robot::load(setup, d));
+    REQUIRE(d.size() >= 1);
+    CHECK(d[0].line == 2);
+    CHECK(d[0].column > 0);
+    CHECK(d[0].rendered.rfind(d[0].file + ":2:", 0) == 0);
+
+    // A knowledge base in a missing folder: the database's failure, as a diagnostic.
+    d.clear();
+    setup = w.setup();
+    setup.knowledge_base = w.scratch.file("no/such/folder/robot.db");
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(has_errors(d));
+
+    d.clear();
+    setup = w.setup();
+    setup.algorithm = "oracle";
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(mentions(d, "unknown learning algorithm 'oracle'"));
+
+    d.clear();
+    setup = w.setup();
+    setup.knowledge_base.clear();
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(mentions(d, "needs a knowledge base"));
+
+    d.clear();
+    setup = w.setup();
+    setup.rules = {w.rules, w.rules};
+    setup.learned_rules = w.rules;
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(mentions(d, "as the learned one"));
+}
+
+TEST_CASE("wrong names are errors returned, with what was meant") {
+    World w;
+    Diagnostics d;
+    auto robot = Robot::load(w.setup(), d);
+    REQUIRE(robot);
+    CHECK(d.empty());
+    CHECK(robot->activity() == "watch");
+    CHECK(robot->phases() == std::vector<std::string>{"room", "film"});
+
+    CHECK_FALSE(robot->start({"ann", {{"age", "adult"}}, {{"nois", "quiet"}}}, d));
+    CHECK(
+        mentions(d, "unknown context attribute 'nois' of activity 'watch'; did you mean 'noise'?"));
+    d.clear();
+    CHECK_FALSE(robot->start({"ann", {{"age", "adlt"}}, {{"noise", "quiet"}}}, d));
+    CHECK(mentions(d, "unknown value 'adlt' for attribute 'age'; did you mean 'adult'?"));
+    d.clear();
+    CHECK_FALSE(robot->start({"ann", {{"age", "adult"}}, {}}, d));
+    CHECK(mentions(d, "no value for noise"));
+    d.clear();
+    CHECK_FALSE(robot->start({"ann", {{"noise", "quiet"}}, {{"noise", "quiet"}}}, d));
+    CHECK(mentions(d, "'noise' is a context attribute"));
+    d.clear();
+    auto talk = robot->start(ann, d);
+    REQUIRE(talk);
+    CHECK_FALSE(talk->decide("films", d));
+    CHECK(mentions(d, "unknown phase 'films' of activity 'watch'; did you mean 'film'?"));
+    d.clear();
+    CHECK_FALSE(talk->answer("yes", d));
+    CHECK(mentions(d, "an answer must follow an action"));
+    d.clear();
+    CHECK_FALSE(talk->act("comdy", d));
+    CHECK(mentions(d, "did you mean 'comedy'?"));
+    d.clear();
+    REQUIRE(talk->act("comedy", d));
+    CHECK_FALSE(talk->answer("maybe", d));
+    CHECK(mentions(d, "unknown feedback 'maybe'"));
+    d.clear();
+    CHECK_FALSE(talk->observe({{"noise", "deafening"}}, d));
+    CHECK(mentions(d, "unknown value 'deafening' for attribute 'noise'"));
+    d.clear();
+    CHECK_FALSE(talk->observe({{"age", "child"}}, d));
+    CHECK(mentions(d, "'age' is a profile attribute"));
+    CHECK(talk->context() == Values{{"noise", "quiet"}});
+}
+
+TEST_CASE("decide plans the given phase in the current context") {
+    World w;
+    Diagnostics d;
+    auto robot = Robot::load(w.setup(), d);
+    REQUIRE(robot);
+    auto talk = robot->start(ann, d);
+    REQUIRE(talk);
+
+    // What planning from phase 0 predicts: the kitchen, then a loud room, so drama.
+    rapport::Diagnostics rd;
+    const auto domain = rapport::grammar::read_domain({"watch.domain", domain_text}, rd);
+    const auto rules = rapport::grammar::read_rules({"house.rules", rules_text}, *domain, rd);
+    REQUIRE(rules);
+    const rapport::Schema schema(*domain, 0);
+    const auto plan = rapport::engine::plan_situation(
+        schema, *rules, {1, 0}, rapport::engine::Combine::most_specific, 0.95);
+    REQUIRE(plan.phases[1].best == std::vector<std::size_t>{3}); // drama
+
+    // Asked for the film in the quiet room it is in: comedy.
+    const auto film = talk->decide("film", d);
+    REQUIRE(film);
+    CHECK(film->phase == "film");
+    CHECK(film->action == "comedy");
+    CHECK(film->ties == std::vector<std::string>{"comedy"});
+    CHECK(film->reward == 1);
+    CHECK(film->value == 1);
+    CHECK(film->rule == "reward comedy when noise = quiet => +1");
+    REQUIRE(film->alternatives.size() == 2);
+    CHECK(film->alternatives[0].action == "drama");
+    CHECK(film->alternatives[0].reward == 0);
+    CHECK(film->alternatives[0].rule == "no rule matched: the default reward 0");
+    CHECK(film->alternatives[1].action == "news");
+
+    // Phase 0: the kitchen, valued with the loud room it leads to.
+    const auto room = talk->decide("room", d);
+    REQUIRE(room);
+    CHECK(room->action == "kitchen");
+    CHECK(room->value == doctest::Approx(0.5 + 0.95 * 1));
+    CHECK(room->alternatives[0].value == doctest::Approx(0.95));
+
+    // The room got loud: now drama.
+    REQUIRE(talk->observe({{"noise", "loud"}}, d));
+    CHECK(talk->decide("film", d)->action == "drama");
+    CHECK(d.empty());
+}
+
+TEST_CASE("actions refused in this interaction are left out") {
+    World w;
+    Diagnostics d;
+    auto robot = Robot::load(w.setup(Learning::on_demand), d);
+    REQUIRE(robot);
+    auto talk = robot->start(ann, d);
+    REQUIRE(talk);
+    const auto first = talk->decide("film", d);
+    REQUIRE(talk->accept(*first, d));
+    REQUIRE(talk->answer("no", d));
+    const auto second = talk->decide("film", d);
+    REQUIRE(second);
+    CHECK(second->action == "drama");
+    CHECK(second->ties == std::vector<std::string>{"drama", "news"});
+    REQUIRE(second->alternatives.size() == 1);
+    CHECK(second->alternatives[0].action == "news");
+    // A yes refuses nothing.
+    REQUIRE(talk->accept(*second, d));
+    REQUIRE(talk->answer("yes", d));
+    CHECK(talk->decide("film", d)->action == "drama");
+    // Everything refused: no action, and nothing to accept.
+    REQUIRE(talk->act("drama", d));
+    REQUIRE(talk->answer("no", d));
+    REQUIRE(talk->act("news", d));
+    REQUIRE(talk->answer("no", d));
+    const auto none = talk->decide("film", d);
+    REQUIRE(none);
+    CHECK(none->action.empty());
+    CHECK(none->ties.empty());
+    CHECK(none->alternatives.empty());
+    CHECK(d.empty());
+    CHECK_FALSE(talk->accept(*none, d));
+    CHECK(mentions(d, "no action to accept"));
+    // Another interaction starts afresh; other phases were never concerned.
+    d.clear();
+    CHECK(talk->decide("room", d)->action == "kitchen");
+    auto again = robot->start(ann, d);
+    CHECK(again->decide("film", d)->action == "comedy");
+}
+
+TEST_CASE("end stores the interaction as one trace") {
+    World w;
+    Diagnostics d;
+    auto robot = Robot::load(w.setup(Learning::on_demand), d);
+    REQUIRE(robot);
+    auto talk = robot->start(ann, d);
+    REQUIRE(talk);
+    REQUIRE(talk->accept(*talk->decide("room", d), d));
+    REQUIRE(talk->answer("yes", d));
+    REQUIRE(talk->observe({{"noise", "loud"}}, d));
+    REQUIRE(talk->act("comedy", d));
+    REQUIRE(talk->answer("no", d));
+    const auto ended = talk->end(d);
+    REQUIRE(ended);
+    CHECK(d.empty());
+    CHECK(ended->feedback_rewards == 2);
+    CHECK_FALSE(ended->learned); // on demand
+    CHECK(ended->trace.rfind("ann@", 0) == 0);
+    // The interaction is over.
+    CHECK_FALSE(talk->decide("film", d));
+    CHECK(mentions(d, "has ended"));
+    CHECK_FALSE(talk->end(d));
+
+    rapport::kb::KnowledgeBase kb(w.scratch.file("robot.db"), rapport::kb::OpenMode::read_only);
+    std::vector<rapport::Trace> traces;
+    kb.for_each_trace([&](const rapport::Trace& t) { traces.push_back(t); });
+    REQUIRE(traces.size() == 1);
+    const rapport::Trace& t = traces[0];
+    CHECK(t.id == ended->trace);
+    CHECK(t.user == "ann");
+    CHECK(t.activity == "watch");
+    CHECK(t.profile == std::vector<std::pair<std::string, std::string>>{{"age", "adult"}});
+    REQUIRE(t.obsels.size() == 6);
+    using rapport::ObselKind;
+    CHECK(t.obsels[0].kind == ObselKind::env);
+    CHECK(t.obsels[0].attrs ==
+          std::vector<std::pair<std::string, std::string>>{{"noise", "quiet"}});
+    CHECK(t.obsels[1].action == "kitchen");
+    CHECK(t.obsels[2].feedback == "yes");
+    CHECK(t.obsels[3].attrs == std::vector<std::pair<std::string, std::string>>{{"noise", "loud"}});
+    CHECK(t.obsels[4].action == "comedy");
+    CHECK(t.obsels[5].feedback == "no");
+    for (const auto& o : t.obsels)
+        CHECK(!o.at.empty());
+    CHECK(kb.last_feedback_reward_id() == 2);
+    // The learned rule file is the learner's: not there until it learns.
+    CHECK_FALSE(fs::exists(w.scratch.file("learned.rules")));
+}
+
+TEST_CASE("learning after each interaction, or on demand") {
+    World w;
+    auto refuse_comedy = [](Robot& robot, Diagnostics& d) {
+        auto talk = robot.start(ann, d);
+        REQUIRE(talk);
+        REQUIRE(talk->act("comedy", d));
+        REQUIRE(talk->answer("no", d));
+        return talk->end(d);
+    };
+    const std::string learned_comedy = "reward comedy when age = adult and noise = quiet => -1";
+
+    SUBCASE("after each interaction") {
+        Diagnostics d;
+        auto robot = Robot::load(w.setup(), d);
+        REQUIRE(robot);
+        const auto ended = refuse_comedy(*robot, d);
+        REQUIRE(ended);
+        CHECK(d.empty());
+        REQUIRE(ended->learned);
+        CHECK(ended->learned->algorithm == "direct");
+        CHECK(ended->learned->consumed == 1);
+        CHECK(ended->learned->written);
+        CHECK(ended->learned->changes == std::vector<std::string>{"added: " + learned_comedy});
+        // Replanned: the learned rule, more specific than the hand-written one, decides.
+        auto next = robot->start(ann, d);
+        const auto film = next->decide("film", d);
+        CHECK(film->action == "drama");
+        bool shown = false;
+        for (const auto& o : film->alternatives)
+            if (o.action == "comedy") shown = o.reward == -1 && o.rule == learned_comedy;
+        CHECK(shown);
+        // Nothing new to learn.
+        const auto again = robot->learn(d);
+        REQUIRE(again);
+        CHECK(again->consumed == 0);
+        CHECK_FALSE(again->written);
+    }
+    SUBCASE("on demand") {
+        Diagnostics d;
+        auto robot = Robot::load(w.setup(Learning::on_demand), d);
+        REQUIRE(robot);
+        const auto ended = refuse_comedy(*robot, d);
+        REQUIRE(ended);
+        CHECK_FALSE(ended->learned);
+        CHECK_FALSE(fs::exists(w.scratch.file("learned.rules")));
+        CHECK(robot->start(ann, d)->decide("film", d)->action == "comedy");
+        const auto learned = robot->learn(d);
+        REQUIRE(learned);
+        CHECK(learned->consumed == 1);
+        CHECK(fs::exists(w.scratch.file("learned.rules")));
+        CHECK(robot->start(ann, d)->decide("film", d)->action == "drama");
+        CHECK(d.empty());
+        // A robot loaded afresh reads what was learned.
+        auto reloaded = Robot::load(w.setup(Learning::on_demand), d);
+        REQUIRE(reloaded);
+        CHECK(reloaded->start(ann, d)->decide("film", d)->action == "drama");
+    }
+    SUBCASE("without a learned rule file the robot only stores") {
+        Diagnostics d;
+        Setup setup = w.setup();
+        setup.learned_rules.clear();
+        auto robot = Robot::load(setup, d);
+        REQUIRE(robot);
+        const auto ended = refuse_comedy(*robot, d);
+        REQUIRE(ended);
+        CHECK_FALSE(ended->learned);
+        CHECK_FALSE(robot->learn(d));
+        CHECK(mentions(d, "no learned rule file"));
+    }
+    SUBCASE("a learned rule file broken by hand: the learn fails, the trace is kept") {
+        Diagnostics d;
+        auto robot = Robot::load(w.setup(), d);
+        REQUIRE(robot);
+        w.scratch.write("learned.rules", "rules for watch\nreward comdy => -1\n");
+        const auto ended = refuse_comedy(*robot, d);
+        REQUIRE(ended);
+        CHECK_FALSE(ended->learned);
+        CHECK(has_errors(d));
+        CHECK(d[0].file.find("learned.rules") != std::string::npos);
+        CHECK(d[0].line == 2);
+    }
+}
