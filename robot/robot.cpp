@@ -58,10 +58,19 @@ auto guarded(Diagnostics& out, Body body) -> decltype(body(std::declval<rapport:
     R result{};
     try {
         result = body(d);
+    } catch (const IoError& e) { // kb::DatabaseError too: "FILE: what happened; what to do"
+        const std::string what = e.what();
+        const auto colon = what.find(": ");
+        if (colon != std::string::npos && colon > 0 &&
+            what.find_first_of(" \t\n") > colon) // a file name before the colon
+            add(d, what.substr(0, colon), what.substr(colon + 2));
+        else
+            add(d, "", what);
+        result = R{};
     } catch (const std::bad_alloc&) {
         add(d, "", "out of memory");
         result = R{};
-    } catch (const std::exception& e) { // IoError, kb::DatabaseError (they name the file), ...
+    } catch (const std::exception& e) {
         add(d, "", e.what());
         result = R{};
     }

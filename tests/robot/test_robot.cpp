@@ -48,10 +48,10 @@ reward comedy when noise = quiet => +1
 reward drama when noise = loud => +1
 )";
 
+// Some error says `text` (in its file name or its message).
 bool mentions(const Diagnostics& diagnostics, const std::string& text) {
     for (const auto& d : diagnostics)
-        if (d.severity == Severity::error && d.message.find(text) != std::string::npos &&
-            d.rendered.find(text) != std::string::npos)
+        if (d.severity == Severity::error && d.rendered.find(text) != std::string::npos)
             return true;
     return false;
 }
@@ -82,8 +82,10 @@ TEST_CASE("a missing or wrong file is a diagnostic, not an exception") {
     Setup setup = w.setup();
     setup.rules.push_back(w.scratch.file("missing.rules"));
     CHECK_FALSE(Robot::load(setup, d));
-    CHECK(has_errors(d));
-    CHECK(mentions(d, "missing.rules"));
+    REQUIRE(d.size() == 1);
+    CHECK(d[0].file == w.scratch.file("missing.rules"));
+    CHECK(d[0].rendered ==
+          w.scratch.file("missing.rules") + ": error: cannot open: No such file or directory\n");
 
     d.clear();
     setup = w.setup();
