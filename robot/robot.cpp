@@ -13,10 +13,13 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <ctime>
 #include <filesystem>
 #include <limits>
 #include <new>
+#include <string_view>
+#include <utility>
 
 namespace rapport::robot {
 
