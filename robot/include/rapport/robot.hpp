@@ -117,7 +117,8 @@ struct Start {
 class Robot;
 
 // One interaction with one user: decide, record, end. Belongs to the Robot that started it
-// (must not outlive it). After end() every call is refused.
+// (must not outlive it; moving the Robot is fine). After end() every call is refused; a
+// moved-from Interaction may only be destroyed or assigned to.
 class Interaction {
 public:
     ~Interaction();
@@ -136,6 +137,8 @@ public:
     bool observe(const Values& context, Diagnostics& diagnostics);
     // Stores the interaction as one trace in the knowledge base (when there is one) and, when
     // the robot learns after each interaction, learns from it and replans.
+    // Empty when nothing was stored (the interaction stays open: end may be called again). A
+    // failure to learn after storing leaves `learned` empty and says why in `diagnostics`.
     std::optional<Ended> end(Diagnostics& diagnostics);
 
     const std::string& user() const;
@@ -156,6 +159,7 @@ public:
     Robot(Robot&&) noexcept;
     Robot& operator=(Robot&&) noexcept;
 
+    // Every name is checked: an unknown attribute or value, or one missing, is an error.
     std::optional<Interaction> start(const Start& start, Diagnostics& diagnostics);
     // Learns from what the knowledge base holds and the learned rule file has not consumed yet,
     // rewrites the file, reloads it and replans.
