@@ -96,12 +96,6 @@ std::string now_iso8601() {
     return text;
 }
 
-std::optional<learn::Algorithm> algorithm_of(const std::string& name) {
-    // Only the learners a user picks (not the experiment's baselines).
-    if (name != "direct" && name != "generalised" && name != "robust") return std::nullopt;
-    return learn::algorithm_named(name);
-}
-
 } // namespace
 
 bool has_errors(const Diagnostics& diagnostics) {
@@ -424,10 +418,11 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
                 "(Setup::knowledge_base)");
             return std::nullopt;
         }
-        if (!setup.algorithm.empty() && !(impl->algorithm = algorithm_of(setup.algorithm))) {
+        if (!setup.algorithm.empty() &&
+            !(impl->algorithm = learn::algorithm_named(setup.algorithm))) {
             add(d, "",
-                "unknown learning algorithm '" + setup.algorithm +
-                    "'; the robot learns with direct, generalised or robust");
+                "unknown learning algorithm '" + setup.algorithm + "'; the robot learns with " +
+                    learn::algorithm_names());
             return std::nullopt;
         }
         for (const auto& r : setup.rules)
