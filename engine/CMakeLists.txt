@@ -9,4 +9,4 @@ rapport_library(rapport_engine
     simulator.cpp
     solver.cpp
     state_space.cpp)
-target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen PRIVATE rapport_grammar)
+target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen)
