@@ -1,5 +1,4 @@
-# The planner: state space, reward compiler, MDP solvers, the per-situation planner, and the
-# short public API (robot.hpp) that loads files through grammar/.
+# The planner: state space, reward compiler, MDP solvers, the per-situation planner.
 rapport_library(rapport_engine
     behaviour_diff.cpp
     compiler.cpp
@@ -7,8 +6,7 @@ rapport_library(rapport_engine
     mdp.cpp
     npy.cpp
     planner.cpp
-    robot.cpp
     simulator.cpp
     solver.cpp
     state_space.cpp)
-target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen PRIVATE rapport_grammar)
+target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen)

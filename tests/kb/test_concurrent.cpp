@@ -108,21 +108,24 @@ TEST_CASE("two learns on two rule files of one folder wait for each other and wr
         const fs::path folder = dir / ("together" + std::to_string(round));
         fs::create_directories(folder);
         const fs::path kb = dir / ("together" + std::to_string(round) + ".db");
+        // Outputs of their own: a child truncates its file only once it runs, and the previous
+        // round's notices must not be read as this one's.
+        const fs::path out_a = dir / ("out-a" + std::to_string(round));
+        const fs::path out_b = dir / ("out-b" + std::to_string(round));
         fs::copy_file(kb_path, kb);
         // Hold the folder's lock, as a learn does, so that both start while it is taken.
         const int lock = ::open(folder.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
         REQUIRE(lock >= 0);
         REQUIRE(::flock(lock, LOCK_EX) == 0);
-        const pid_t a =
-            testing::spawn(learn(kb, folder / "a.rules", "direct"), (dir / "out-a").string());
+        const pid_t a = testing::spawn(learn(kb, folder / "a.rules", "direct"), out_a.string());
         const pid_t b =
-            testing::spawn(learn(kb, folder / "b.rules", "generalised"), (dir / "out-b").string());
+            testing::spawn(learn(kb, folder / "b.rules", "generalised"), out_b.string());
         // Both reach the lock and say they wait (slow starters too: a sanitizer build takes
         // seconds), and neither gives up.
         const std::string notice = "learn: waiting for another learn writing in ";
         for (int tries = 0; tries < 2400; ++tries) {
-            if (slurp(dir / "out-a").find(notice) != std::string::npos &&
-                slurp(dir / "out-b").find(notice) != std::string::npos)
+            if (slurp(out_a).find(notice) != std::string::npos &&
+                slurp(out_b).find(notice) != std::string::npos)
                 break;
             std::this_thread::sleep_for(std::chrono::milliseconds(50));
         }
@@ -134,10 +137,9 @@ TEST_CASE("two learns on two rule files of one folder wait for each other and wr
         ::close(lock);
         if (!a_ended) CHECK(testing::wait_for(a) == 0);
         if (!b_ended) CHECK(testing::wait_for(b) == 0);
-        INFO(slurp(dir / "out-a"), slurp(dir / "out-b"));
-        CHECK(slurp(dir / "out-a")
-                  .find("learn: waiting for another learn writing in " + folder.string() +
-                        "\n") != std::string::npos);
+        INFO(slurp(out_a), slurp(out_b));
+        CHECK(slurp(out_a).find("learn: waiting for another learn writing in " + folder.string() +
+                                "\n") != std::string::npos);
         CHECK(slurp(folder / "a.rules") == expected_a);
         CHECK(slurp(folder / "b.rules") == expected_b);
     }
