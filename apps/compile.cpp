@@ -458,7 +458,8 @@ void remove_stale_temporaries(const fs::path& out) {
 void compile_one(const Options& o, const fs::path& each_real, Job& job) {
     prepare_folder(job.out, true);
     const grammar::FolderLock lock(job.out.string(), [&] {
-        std::fprintf(stderr, "rapport: %s: another rapport compile is writing here; waiting for it\n",
+        std::fprintf(stderr,
+                     "rapport: %s: another rapport compile is writing here; waiting for it\n",
                      printable(job.out.string()).c_str());
     });
     const auto started = std::chrono::steady_clock::now();

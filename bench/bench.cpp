@@ -397,10 +397,11 @@ std::string write_traces(std::size_t traces, std::size_t& obsels) {
     const fs::path path = scratch / "traces.jsonl";
     std::ofstream out(path);
     obsels = 0;
-    engine::simulate(schema, example.users, learn::Method::direct, options, [&](const Trace& trace) {
-        obsels += trace.obsels.size();
-        out << kb::to_json_line(trace) << '\n';
-    });
+    engine::simulate(schema, example.users, learn::Method::direct, options,
+                     [&](const Trace& trace) {
+                         obsels += trace.obsels.size();
+                         out << kb::to_json_line(trace) << '\n';
+                     });
     return path.string();
 }
 

@@ -12,7 +12,6 @@ namespace rapport::kb {
 
 namespace {
 
-
 // Now, or SOURCE_DATE_EPOCH when set (the reproducible-builds convention), so that transcripts
 // of recorded decisions can be compared byte for byte.
 std::string now_iso8601() {

@@ -77,7 +77,8 @@ TEST_CASE("every algorithm sees the same users and contexts; a seed gives the sa
     o.seed = 7;
     std::vector<std::vector<std::string>> seen(3);
     int k = 0;
-    for (const learn::Method a : {learn::Method::direct, learn::Method::generalised, learn::Method::oracle}) {
+    for (const learn::Method a :
+         {learn::Method::direct, learn::Method::generalised, learn::Method::oracle}) {
         simulate(schema, w.users, a, o, [&](const Trace& t) {
             std::string who = t.user;
             for (const auto& [name, value] : t.obsels[0].attrs)

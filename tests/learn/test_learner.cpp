@@ -2,9 +2,9 @@
 // example world, and incremental runs against rebuilds.
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
-#include "rules/learn_dynamics.hpp"
 #include "learn/baselines.hpp"
 #include "learn/robust.hpp"
+#include "rules/learn_dynamics.hpp"
 #include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
@@ -35,8 +35,9 @@ FeedbackReward fr(const Schema& schema, const std::string& action, std::vector<s
     return r;
 }
 
-std::string learned(Algorithm algorithm, const Domain& domain, const std::vector<FeedbackReward>& frs,
-                  std::vector<Contradiction>* found = nullptr) {
+std::string learned(Algorithm algorithm, const Domain& domain,
+                    const std::vector<FeedbackReward>& frs,
+                    std::vector<Contradiction>* found = nullptr) {
     const Schema schema(domain, 0);
     auto learner = make_learner(algorithm, schema, RuleBase{});
     for (const auto& f : frs)
@@ -58,11 +59,11 @@ TEST_CASE("direct: new situations, averaging, contradictions") {
     const Schema schema(domain, 0);
     std::vector<Contradiction> found;
     const std::string out = learned(Algorithm::direct, domain,
-                                  {fr(schema, "draw", {"yes", "red", "yes"}, +1),
-                                   fr(schema, "draw", {"yes", "red", "yes"}, +0.5),
-                                   fr(schema, "draw", {"no", "red", "yes"}, -1),
-                                   fr(schema, "draw", {"yes", "red", "yes"}, -1)},
-                                  &found);
+                                    {fr(schema, "draw", {"yes", "red", "yes"}, +1),
+                                     fr(schema, "draw", {"yes", "red", "yes"}, +0.5),
+                                     fr(schema, "draw", {"no", "red", "yes"}, -1),
+                                     fr(schema, "draw", {"yes", "red", "yes"}, -1)},
+                                    &found);
     // The second feedback averages into the first (+1, +0.5 -> +0.75); the last contradicts it.
     CHECK(out == "rules for show\n\n"
                  "reward draw when pentagon = yes and colour = red and star = yes => +0.75\n"
@@ -137,9 +138,9 @@ TEST_CASE("generalised: the same situation answered both ways goes to EC") {
     const Schema schema(domain, 0);
     std::vector<Contradiction> found;
     const std::string out = learned(Algorithm::generalised, domain,
-                                  {fr(schema, "draw", {"yes", "red", "yes"}, +1),
-                                   fr(schema, "draw", {"yes", "red", "yes"}, -1)},
-                                  &found);
+                                    {fr(schema, "draw", {"yes", "red", "yes"}, +1),
+                                     fr(schema, "draw", {"yes", "red", "yes"}, -1)},
+                                    &found);
     CHECK(out == "rules for show\n\nreward draw => +1\n");
     REQUIRE(found.size() == 1);
     CHECK(found[0].rule == Condition::any(schema));
@@ -237,11 +238,13 @@ TEST_CASE("incremental learning equals a rebuild, for every learner") {
     const ExampleWorld world;
     const Schema schema(world.domain, 0);
     const auto frs = world.random_feedback(3000, 9);
-    for (const Method method : {Method::direct, Method::generalised, Method::oracle, Method::robust}) {
+    for (const Method method :
+         {Method::direct, Method::generalised, Method::oracle, Method::robust}) {
         const bool oracle = method == Method::oracle;
         const RuleBase start = oracle ? true_important_attributes(world.users, schema) : RuleBase{};
         auto make = [&](const RuleBase& from) {
-            return oracle ? make_oracle(schema, from) : make_learner(*algorithm_of(method), schema, from);
+            return oracle ? make_oracle(schema, from)
+                          : make_learner(*algorithm_of(method), schema, from);
         };
         auto whole = make(start);
         for (const auto& f : frs)

@@ -131,7 +131,8 @@ TEST_CASE("experts' resolutions are applied: every feedback reward fed again wit
     // keep-feedback: the contradicted rule goes, the feedback counts, so the file now has a
     // reward for that very situation with the feedback's sign.
     const auto& c = found.front();
-    REQUIRE(kb.resolve(c.id, kb::Resolution::keep_feedback, "", "tester", "") == kb::ResolveOutcome::resolved);
+    REQUIRE(kb.resolve(c.id, kb::Resolution::keep_feedback, "", "tester", "") ==
+            kb::ResolveOutcome::resolved);
     const auto replayed = learn_file(kb, rules, std::nullopt);
     CHECK(replayed.from_scratch);
     const std::string after = read_file(rules);
