@@ -420,10 +420,16 @@ std::int64_t KnowledgeBase::last_feedback_reward_id() {
 }
 
 std::optional<RuleFileState> KnowledgeBase::rule_file(const std::string& path) {
+    // By its key, or else by its absolute path: a file recorded while it was on another tree
+    // than the knowledge base, which a move of the knowledge base alone brought into its tree
+    // (register_rule_file then re-keys it).
     auto s = db_.prepare(
         "SELECT id, algorithm, consumed_through, coalesce(content_hash, ''), "
-        "coalesce(pending_hash, ''), coalesce(pending_through, 0) FROM rule_files WHERE path = ?");
-    s.bind(1, rule_file_key(path));
+        "coalesce(pending_hash, ''), coalesce(pending_through, 0) FROM rule_files WHERE path = ? "
+        "OR path = ? ORDER BY path = ? DESC LIMIT 1");
+    const std::string key = rule_file_key(path);
+    const std::string absolute = fs::weakly_canonical(fs::absolute(path)).string();
+    s.bind_all(key, absolute, key);
     if (!s.step()) return std::nullopt;
     return RuleFileState{s.integer(0), s.text(1), s.integer(2), s.text(3), s.text(4), s.integer(5)};
 }
@@ -432,9 +438,15 @@ RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
                                                 const std::string& activity,
                                                 const std::string& algorithm) {
     // A known file keeps its algorithm until a new state is made current (make_pending_current).
-    db_.prepare("INSERT INTO rule_files (path, activity, algorithm) VALUES (?, ?, ?) ON CONFLICT "
-                "(path) DO NOTHING")
-        .bind_all(rule_file_key(path), activity, algorithm)
+    const std::string key = rule_file_key(path);
+    if (const auto known = rule_file(path)) {
+        db_.prepare("UPDATE rule_files SET path = ? WHERE id = ? AND path != ?")
+            .bind_all(key, known->id, key)
+            .run();
+        return *known;
+    }
+    db_.prepare("INSERT INTO rule_files (path, activity, algorithm) VALUES (?, ?, ?)")
+        .bind_all(key, activity, algorithm)
         .run();
     return *rule_file(path);
 }

@@ -232,9 +232,18 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     }
     // The learner: the one asked for, else the one the file names (git shows it, and it goes
     // with the file when it is copied), else the one recorded here. Switching needs a rebuild.
-    const auto known = file_learner ? file_learner
-                       : state      ? algorithm_named(state->algorithm)
-                                    : std::nullopt;
+    const auto recorded = state ? algorithm_named(state->algorithm) : std::nullopt;
+    if (file_learner && recorded && *file_learner != *recorded && !request.rebuild) {
+        diagnostics.add_line(Severity::error, request.rules, old.learned_by.line,
+                             std::string("the file says learned by ") +
+                                 algorithm_name(*file_learner) + ", but it was learned with " +
+                                 algorithm_name(*recorded) +
+                                 "; give --rebuild to relearn it with " +
+                                 algorithm_name(request.algorithm.value_or(*file_learner)));
+        result.refusal = Refusal::request;
+        return result;
+    }
+    const auto known = file_learner ? file_learner : recorded;
     const Algorithm algorithm = request.algorithm ? *request.algorithm
                                 : known           ? *known
                                                   : Algorithm::generalised;
@@ -266,7 +275,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     if (replay)
         notice("applying " + std::to_string(verdicts.size()) + " expert resolution" +
                (verdicts.size() == 1 ? "" : "s") + ": replaying every feedback reward");
-    const bool from_scratch = request.rebuild || replay;
+    // A learned file deleted since: what it held is gone, so everything is fed again.
+    const bool lost = state && !exists;
+    if (lost && !request.rebuild)
+        notice(request.rules + " is not there any more: relearning it from every feedback reward");
+    const bool from_scratch = request.rebuild || replay || lost;
     result.report.from_scratch = from_scratch;
     const std::int64_t consumed = from_scratch || !state ? 0 : state->consumed_through;
     const std::int64_t last = kb.last_feedback_reward_id();

@@ -7,6 +7,7 @@
 #include "learn/learner.hpp"
 #include "learn/session.hpp"
 #include "rules/error.hpp"
+#include "rules/limits.hpp"
 #include "rules/suggest.hpp"
 #include "rules/trace.hpp"
 
@@ -28,8 +29,6 @@ namespace {
 namespace fs = std::filesystem;
 
 // What the planner uses where nothing says otherwise (`rapport policy`, `explain`).
-constexpr double discount = 0.95;
-constexpr std::size_t max_name = 256; // a user id, as in a trace
 
 void add(rapport::Diagnostics& d, const std::string& file, const std::string& message) {
     d.add_file(rapport::Severity::error, file, message);
@@ -218,7 +217,7 @@ struct Interaction::State {
         }
         // The phase in the context as it is now, not as plan_situation would predict it.
         const auto plan = engine::plan_phase(schema(), robot->rules, situation, *phase,
-                                             engine::Combine::most_specific, discount);
+                                             engine::Combine::most_specific, default_discount);
         std::vector<std::size_t> open_actions; // allowed and not refused, by index in plan
         double best = -std::numeric_limits<double>::infinity();
         for (std::size_t k = 0; k < plan.actions.size(); ++k)
@@ -439,6 +438,23 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
         if (!domain) return std::nullopt;
         impl->domain = std::make_unique<const Domain>(std::move(*domain));
         const Domain& dom = *impl->domain;
+        // A learner other than the one the learned file names would refuse at every end():
+        // say so now.
+        if (impl->algorithm && !setup.learned_rules.empty() && fs::exists(setup.learned_rules)) {
+            rapport::Diagnostics unread; // a broken file is reported below, when it is read
+            const auto text = grammar::load_source(setup.learned_rules, unread);
+            const auto rules = text ? grammar::read_rules(*text, dom, unread) : std::nullopt;
+            const std::string wanted = learn::algorithm_name(*impl->algorithm);
+            if (rules && !rules->learned_by.learner.empty() &&
+                rules->learned_by.learner != wanted) {
+                add(d, setup.learned_rules,
+                    "was learned by " + rules->learned_by.learner + ", not " + wanted +
+                        " (Setup::algorithm): leave Setup::algorithm empty, or relearn the file "
+                        "with `rapport learn --rebuild --algorithm " +
+                        wanted + "`");
+                return std::nullopt;
+            }
+        }
 
         std::optional<RuleBase> hand;
         bool ok = true;
@@ -525,8 +541,11 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
         const Schema& schema = *impl_->schema;
         const Activity& activity = schema.activity();
         bool ok = true;
-        if (start.user.empty() || start.user.size() > max_name) {
-            add(d, "", start.user.empty() ? "empty user name" : "user name longer than 256 bytes");
+        if (start.user.empty() || start.user.size() > max_name_bytes) {
+            add(d, "",
+                start.user.empty()
+                    ? "empty user name"
+                    : "user name longer than " + std::to_string(max_name_bytes) + " bytes");
             ok = false;
         }
         auto state = std::make_unique<Interaction::State>();

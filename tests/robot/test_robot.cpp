@@ -129,6 +129,18 @@ TEST_CASE("a missing or wrong file is a diagnostic, not an exception") {
     setup.learned_rules = w.rules;
     CHECK_FALSE(Robot::load(setup, d));
     CHECK(mentions(d, "as the learned one"));
+
+    // A learned file of another learner than Setup::algorithm: refused at load, since every
+    // learn would refuse it; without Setup::algorithm the file's learner goes on.
+    d.clear();
+    setup = w.setup();
+    w.scratch.write("learned.rules", "rules for watch\nlearned by robust\n");
+    CHECK_FALSE(Robot::load(setup, d));
+    CHECK(mentions(d, "was learned by robust, not direct"));
+    d.clear();
+    setup.algorithm.clear();
+    CHECK(Robot::load(setup, d));
+    CHECK_FALSE(has_errors(d));
 }
 
 TEST_CASE("wrong names are errors returned, with what was meant") {
