@@ -151,6 +151,8 @@ private:
     std::unique_ptr<State> state_;
 };
 
+// A robot: its domain, rules, knowledge base and learner. Movable, not copyable; a moved-from
+// Robot may only be destroyed or assigned to.
 class Robot {
 public:
     // Reads and checks every file; opens (or creates) the knowledge base.
