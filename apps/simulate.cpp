@@ -19,6 +19,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
+#include <functional>
 #include <limits>
 #include <malloc.h>
 #include <memory>
@@ -42,7 +43,7 @@ constexpr std::uint64_t max_traces = 1'000'000;
 constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
-    std::string domain, users, algorithm = "all", csv, plot, kb, rules_out;
+    std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out;
     engine::SimulationOptions sim;
     std::size_t seeds = 1;
     bool block_given = false; // --block on the command line, not its default
@@ -120,18 +121,29 @@ void print_table(const std::vector<engine::SimulationResult>& results) {
     line(last);
 }
 
+// One CSV row per block; `seed` is the seed column of a --seeds run, empty for a single run
+// (whose columns stay as they always were).
+std::string csv_rows(learn::Method method, const std::string& seed,
+                     const std::vector<engine::BlockFigures>& blocks) {
+    std::string out;
+    for (const auto& f : blocks) {
+        char pct[32];
+        std::snprintf(pct, sizeof pct, "%.2f", percent(f.negative_actions, f.actions));
+        out += std::string(learn::method_name(method)) + "," + (seed.empty() ? "" : seed + ",") +
+               std::to_string(f.block_end) + "," + std::to_string(f.traces) + "," +
+               std::to_string(f.actions) + "," + std::to_string(f.negative_actions) + "," + pct +
+               "," + std::to_string(f.positive_traces) + "\n";
+    }
+    return out;
+}
+
+const char* const csv_columns = "block_end,traces,actions,negative_actions,negative_pct,"
+                                "positive_traces\n";
+
 std::string csv_of(const std::vector<engine::SimulationResult>& results) {
-    std::string out =
-        "algorithm,block_end,traces,actions,negative_actions,negative_pct,positive_traces\n";
+    std::string out = std::string("algorithm,") + csv_columns;
     for (const auto& r : results)
-        for (const auto& f : r.blocks) {
-            char pct[32];
-            std::snprintf(pct, sizeof pct, "%.2f", percent(f.negative_actions, f.actions));
-            out += std::string(learn::method_name(r.method)) + "," + std::to_string(f.block_end) +
-                   "," + std::to_string(f.traces) + "," + std::to_string(f.actions) + "," +
-                   std::to_string(f.negative_actions) + "," + pct + "," +
-                   std::to_string(f.positive_traces) + "\n";
-        }
+        out += csv_rows(r.method, "", r.blocks);
     return out;
 }
 
@@ -146,32 +158,134 @@ std::string gnuplot_quoted(std::string_view text) {
     return out + "'";
 }
 
-// The script of the two curves of the paper's Fig. 4. It names no file: gnuplot writes the
-// image to its standard output (`set output` without a name).
-std::string plot_script(const std::vector<engine::SimulationResult>& results, bool png,
-                        const std::string& title) {
+// A text gnuplot shows as given: quoted, and `noenhanced`, or enhanced text would read `_` as
+// a subscript and `^`, `{`, `@`, `&`, `~` as markup ("video_projection" as "videoₚrojection").
+// The terminal is noenhanced too; this keeps each name literal whatever the terminal says.
+std::string gnuplot_literal(std::string_view text) {
+    return gnuplot_quoted(text) + " noenhanced";
+}
+
+// The value at `p` (0 to 1) of sorted values, interpolated between the two nearest (numpy's
+// default): p = 0.5 is the median.
+double quantile(const std::vector<double>& sorted, double p) {
+    const double at = p * static_cast<double>(sorted.size() - 1);
+    const auto below = static_cast<std::size_t>(at);
+    if (below + 1 >= sorted.size()) return sorted.back();
+    return sorted[below] + (at - static_cast<double>(below)) * (sorted[below + 1] - sorted[below]);
+}
+
+// One algorithm's curve: per block, the negative share (%) and the positive traces; over
+// several seeds their medians, with the quartiles for the band.
+struct CurvePoint {
+    std::size_t block_end = 0;
+    double negative = 0, negative_q1 = 0, negative_q3 = 0;
+    double positive = 0, positive_q1 = 0, positive_q3 = 0;
+};
+struct Curve {
+    learn::Method method = learn::Method::direct;
+    std::vector<CurvePoint> points;
+};
+
+Curve curve_of(const engine::SimulationResult& r) {
+    Curve c{r.method, {}};
+    for (const auto& f : r.blocks) {
+        const double neg = percent(f.negative_actions, f.actions);
+        const auto pos = static_cast<double>(f.positive_traces);
+        c.points.push_back({f.block_end, neg, neg, neg, pos, pos, pos});
+    }
+    return c;
+}
+
+// The median and quartiles, block by block, of one algorithm's runs (every seed has the same
+// blocks: the same --traces and --block).
+Curve median_curve(learn::Method method,
+                   const std::vector<std::vector<engine::BlockFigures>>& runs) {
+    Curve c{method, {}};
+    for (std::size_t b = 0; b < runs.front().size(); ++b) {
+        std::vector<double> neg, pos;
+        for (const auto& blocks : runs) {
+            neg.push_back(percent(blocks[b].negative_actions, blocks[b].actions));
+            pos.push_back(static_cast<double>(blocks[b].positive_traces));
+        }
+        std::sort(neg.begin(), neg.end());
+        std::sort(pos.begin(), pos.end());
+        c.points.push_back({runs.front()[b].block_end, quantile(neg, 0.5), quantile(neg, 0.25),
+                            quantile(neg, 0.75), quantile(pos, 0.5), quantile(pos, 0.25),
+                            quantile(pos, 0.75)});
+    }
+    return c;
+}
+
+// Each algorithm keeps its colour from figure to figure, every one dark enough to read on white.
+const char* colour_of(learn::Method method) {
+    switch (method) {
+    case learn::Method::direct:
+        return "#9400d3"; // violet
+    case learn::Method::generalised:
+        return "#009e73"; // green
+    case learn::Method::oracle:
+        return "#0072b2"; // blue
+    case learn::Method::robust:
+        return "#d55e00"; // vermilion
+    case learn::Method::omniscient:
+        return "#404040"; // dark grey
+    }
+    return "#000000";
+}
+
+// The script of the two curves of the paper's Fig. 4: with `bands`, the median curves over
+// seeds, each over its interquartile band. It names no file: gnuplot writes the image to its
+// standard output (`set output` without a name). The ranges are given, not autoscaled: a
+// single block (--traces 100) would otherwise make gnuplot warn of an empty x range.
+std::string plot_script(const std::vector<Curve>& curves, bool png, const std::string& title,
+                        std::size_t block, bool bands) {
     std::string script = png ? "set terminal pngcairo size 900,700 font ',10' noenhanced\n"
                              : "set terminal svg size 900,700 font 'sans,11' noenhanced\n";
-    script += "set output\nset multiplot layout 2,1 title " + gnuplot_quoted(title) +
+    script += "set output\nset multiplot layout 2,1 title " + gnuplot_literal(title) +
               "\nset grid\nset key outside right\n";
-    for (const auto& r : results) {
-        script += std::string("$") + learn::method_name(r.method) + " << EOD\n";
-        for (const auto& f : r.blocks)
-            script += std::to_string(f.block_end) + " " +
-                      fixed1(percent(f.negative_actions, f.actions)) + " " +
-                      std::to_string(f.positive_traces) + "\n";
+    std::size_t last = 0;
+    double highest = 0;
+    for (const auto& c : curves) {
+        script += std::string("$") + learn::method_name(c.method) + " << EOD\n";
+        for (const auto& p : c.points) {
+            last = std::max(last, p.block_end);
+            highest = std::max(highest, bands ? p.negative_q3 : p.negative);
+            script += std::to_string(p.block_end) + " " + fixed1(p.negative) + " " +
+                      (bands ? fixed1(p.negative_q1) + " " + fixed1(p.negative_q3) + " " : "") +
+                      fixed1(p.positive) +
+                      (bands ? " " + fixed1(p.positive_q1) + " " + fixed1(p.positive_q3) : "") +
+                      "\n";
+        }
         script += "EOD\n";
     }
-    auto curves = [&](int column) {
+    script += "set xrange [0:" + std::to_string(last) + "]\n";
+    // Columns: x, the figure, and with bands its quartiles; `first` is the figure's column.
+    auto plot = [&](int first) {
         std::string s = "plot ";
-        for (std::size_t i = 0; i < results.size(); ++i)
-            s += std::string(i ? ", " : "") + "$" + learn::method_name(results[i].method) +
-                 " using 1:" + std::to_string(column) + " with linespoints title " +
-                 gnuplot_quoted(learn::method_name(results[i].method));
+        for (std::size_t i = 0; i < curves.size(); ++i) {
+            const std::string data = std::string("$") + learn::method_name(curves[i].method);
+            const std::string colour = std::string(" lc rgb '") + colour_of(curves[i].method) + "'";
+            if (i) s += ", \\\n     ";
+            if (bands)
+                s += data + " using 1:" + std::to_string(first + 1) + ":" +
+                     std::to_string(first + 2) +
+                     " with filledcurves fs transparent solid 0.2 noborder" + colour +
+                     " notitle, \\\n     ";
+            s += data + " using 1:" + std::to_string(first) +
+                 " with linespoints lw 1.5 pt 7 ps 0.6" + colour + " title " +
+                 gnuplot_literal(learn::method_name(curves[i].method));
+        }
         return s + "\n";
     };
-    script += "set ylabel 'negative actions (%)'\nset yrange [0:*]\n" + curves(2);
-    script += "set xlabel 'traces'\nset ylabel 'positive traces per block'\n" + curves(3);
+    // The share up to the next multiple of 10 above the highest (at least 10%): a run without
+    // any negative action still has a y range. Each range reaches a little past 0% and past a
+    // whole block, so that a curve at either end is not drawn over the frame.
+    const int top = std::max(10, static_cast<int>(std::ceil(highest / 10)) * 10);
+    script += "set ylabel 'negative actions (%)'\nset yrange [" + fixed1(-top / 50.0) + ":" +
+              std::to_string(top) + "]\n" + plot(2);
+    script += "set xlabel 'traces'\nset ylabel 'positive traces per block'\nset yrange [" +
+              fixed1(-static_cast<double>(block) / 50) + ":" + fixed1(block * 1.02) + "]\n" +
+              plot(bands ? 5 : 3);
     script += "unset multiplot\n";
     return script;
 }
@@ -373,6 +487,41 @@ std::string important_report(const RuleBase& learned, const RuleBase& truth, con
            " actions exact):\n  action                       learned                true\n" + out;
 }
 
+// The settings a plot is drawn with, in its title, so that two plots tell their runs apart.
+std::string plot_title(const Options& o, const Schema& schema) {
+    char noise[32];
+    std::snprintf(noise, sizeof noise, "%g", o.sim.noise);
+    std::string title = "Rapport: " + schema.activity().name + ", " + std::to_string(o.sim.traces) +
+                        " traces, noise " + noise + ", re-plan every " +
+                        std::to_string(o.sim.replan_every);
+    if (o.sim.learn_dynamics) title += ", learned dynamics";
+    if (o.sim.ignore_dynamics) title += ", dynamics ignored";
+    if (o.seeds == 1) return title + ", seed " + std::to_string(o.sim.seed);
+    return title + ", seeds " + std::to_string(o.sim.seed) + " to " +
+           std::to_string(o.sim.seed + o.seeds - 1) + ": medians, quartiles shaded";
+}
+
+// --plot, --plot-script and --csv at the end of a run, and `also` (--rules-out). The plot is
+// drawn first: when gnuplot fails, nothing has been written yet; the image is written last.
+int write_outputs(const Options& o, const std::vector<Curve>& curves, const std::string& title,
+                  bool bands, const std::string& csv, const std::function<void()>& also = {}) {
+    const std::size_t block = o.sim.block;
+    std::optional<std::string> image;
+    if (!o.plot.empty()) {
+        image =
+            run_gnuplot(plot_script(curves, o.plot.ends_with(".png"), title, block, bands), o.plot);
+        if (!image) return io_error;
+    }
+    // Without --plot, the script is for an SVG.
+    if (!o.plot_script.empty())
+        grammar::write_file_atomically(
+            o.plot_script, plot_script(curves, o.plot.ends_with(".png"), title, block, bands));
+    if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv);
+    if (also) also();
+    if (image) grammar::write_file_atomically(o.plot, *image);
+    return success;
+}
+
 int run_simulate(const Options& o) {
     // The robot re-plans after every trace, building and freeing a rule base and its tables
     // each time; by default glibc gives the freed top of the heap back to the kernel at once and
@@ -394,9 +543,15 @@ int run_simulate(const Options& o) {
                          std::to_string(o.seeds) + " passes the largest seed, 2^64 - 1");
     if (!o.kb.empty() && algorithms.size() != 1)
         throw UsageError("--kb records the traces of one algorithm: give --algorithm too");
-    if (o.seeds > 1 && (!o.kb.empty() || !o.csv.empty() || !o.plot.empty() || !o.rules_out.empty()))
-        throw UsageError("--seeds summarises several runs; --csv, --plot, --kb and --rules-out "
-                         "take one (drop --seeds)");
+    // --csv and --plot take every seed; a knowledge base or a folder of rule files holds one run.
+    if (o.seeds > 1 && !o.kb.empty())
+        throw UsageError("--kb records the traces of one run, and --seeds " +
+                         std::to_string(o.seeds) + " makes " + std::to_string(o.seeds) +
+                         " runs: drop --seeds, or give --seed for the run to record");
+    if (o.seeds > 1 && !o.rules_out.empty())
+        throw UsageError("--rules-out writes the rules one run learned, and --seeds " +
+                         std::to_string(o.seeds) + " makes " + std::to_string(o.seeds) +
+                         " runs: drop --seeds, or give --seed for the run to keep");
     const Schema schema(*domain, users->activity);
     const bool has_likes =
         std::any_of(users->statements.begin(), users->statements.end(),
@@ -424,6 +579,7 @@ int run_simulate(const Options& o) {
         check_output_file("--plot", o.plot);
         if (!on_path("gnuplot")) throw IoError(o.plot + ": " + gnuplot_missing);
     }
+    if (!o.plot_script.empty()) check_output_file("--plot-script", o.plot_script);
     if (!o.csv.empty()) check_output_file("--csv", o.csv);
     if (!o.rules_out.empty()) check_output_folder("--rules-out", o.rules_out);
 
@@ -439,7 +595,11 @@ int run_simulate(const Options& o) {
         std::printf("medians over %zu seeds  %-18s %-18s %-18s %s\n", o.seeds, "negative, block 1",
                     "positive, block 1", "no negative after", "negative actions per block, 3rd on");
         const RuleBase truth = learn::true_important_attributes(*users, schema);
+        // Every seed's blocks, per algorithm, when --csv or a plot needs them.
+        const bool keep = !o.csv.empty() || !o.plot.empty() || !o.plot_script.empty();
+        std::vector<std::vector<std::vector<engine::BlockFigures>>> runs;
         for (const learn::Method a : algorithms) {
+            if (keep) runs.emplace_back();
             std::vector<double> neg, pos, conv, later;
             std::size_t unconverged = 0, exact_sets = 0;
             for (std::size_t k = 0; k < o.seeds; ++k) {
@@ -450,6 +610,7 @@ int run_simulate(const Options& o) {
                     progress.tick(t - done);
                     done = t;
                 });
+                if (keep) runs.back().push_back(r.blocks);
                 const auto& b = r.blocks.front();
                 neg.push_back(percent(b.negative_actions, b.actions));
                 std::size_t later_negative = 0, later_blocks = 0;
@@ -486,7 +647,16 @@ int run_simulate(const Options& o) {
         std::fprintf(
             stderr, "simulate: %zu runs in %.2f s\n", algorithms.size() * o.seeds,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
-        return success;
+        if (!keep) return success;
+        std::vector<Curve> curves;
+        std::string csv = std::string("algorithm,seed,") + csv_columns;
+        for (std::size_t i = 0; i < algorithms.size(); ++i) {
+            curves.push_back(median_curve(algorithms[i], runs[i]));
+            if (!o.csv.empty())
+                for (std::size_t k = 0; k < o.seeds; ++k)
+                    csv += csv_rows(algorithms[i], std::to_string(o.sim.seed + k), runs[i][k]);
+        }
+        return write_outputs(o, curves, plot_title(o, schema), true, csv);
     }
 
     std::unique_ptr<kb::KnowledgeBase> kb;
@@ -533,20 +703,14 @@ int run_simulate(const Options& o) {
             .c_str());
     std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
                  algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
-    // The plot first: when gnuplot fails, no output has been written yet.
-    std::optional<std::string> image;
-    if (!o.plot.empty()) {
-        image = run_gnuplot(plot_script(results, o.plot.ends_with(".png"),
-                                        "Rapport: " + schema.activity().name + ", seed " +
-                                            std::to_string(o.sim.seed)),
-                            o.plot);
-        if (!image) return io_error;
-    }
-    if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv_of(results));
-    if (!o.rules_out.empty()) {
+    std::vector<Curve> curves;
+    for (const auto& r : results)
+        curves.push_back(curve_of(r));
+    // A learner's file says which one made it, so that `rapport learn` can go on.
+    const auto write_rules = [&] {
+        if (o.rules_out.empty()) return;
         grammar::ensure_folder(o.rules_out);
         for (const auto& r : results) {
-            // A learner's file says which one made it, so that `rapport learn` can go on.
             RuleBase learned = r.learned;
             if (const auto a = learn::algorithm_of(r.method))
                 learned.learned_by.learner = learn::algorithm_name(*a);
@@ -555,9 +719,9 @@ int run_simulate(const Options& o) {
                     .string(),
                 grammar::print_rules(learned, *domain));
         }
-    }
-    if (image) grammar::write_file_atomically(o.plot, *image);
-    return success;
+    };
+    return write_outputs(o, curves, plot_title(o, schema), false,
+                         o.csv.empty() ? "" : csv_of(results), write_rules);
 }
 
 } // namespace
@@ -597,6 +761,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
                 return "the file must end in .svg or .png, found '" + path + "'";
             },
             "FILE.svg|FILE.png"));
+    cmd->add_option("--plot-script", o->plot_script,
+                    "Write the gnuplot script of the plot (`gnuplot FILE > plot.svg` draws it)");
     cmd->add_option("--kb", o->kb,
                     "Record the simulated traces in a knowledge base (one algorithm)");
     cmd->add_option("--rules-out", o->rules_out,
@@ -606,7 +772,9 @@ void add_simulate(CLI::App& app, int& exit_code) {
         "The robot plans with dynamics it learns from its own traces instead of the declared ones");
     cmd->add_flag("--ignore-dynamics", o->sim.ignore_dynamics,
                   "The robot plans as if the context stayed as it is (the world still moves it)");
-    cmd->add_option("--seeds", o->seeds, "Run N seeds from --seed on and print the medians")
+    cmd->add_option("--seeds", o->seeds,
+                    "Run N seeds from --seed on and print the medians (--plot draws them, --csv "
+                    "writes every seed)")
         ->capture_default_str()
         ->check(whole_number(1, max_seeds));
     cmd->footer(
