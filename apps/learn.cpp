@@ -7,6 +7,8 @@
 #include "learn/session.hpp"
 #include "rules/printable.hpp"
 
+#include <nlohmann/json.hpp>
+
 #include <cstdio>
 
 namespace rapport::cli {
@@ -15,10 +17,29 @@ namespace {
 
 struct Options {
     std::string kb, domain, rules, algorithm, activity;
+    std::string format = "text";
     bool rebuild = false;
+    bool verbose = false; // every change, not the first 40
 };
 
+// The whole report, for programs (docs/formats.md, "Learn report").
+void print_json(const std::string& rules, const learn::LearnReport& r) {
+    nlohmann::ordered_json out;
+    out["rules"] = rules;
+    out["algorithm"] = learn::algorithm_name(r.algorithm);
+    out["consumed"] = r.consumed;
+    out["total"] = r.total;
+    out["from_scratch"] = r.from_scratch;
+    out["written"] = r.written;
+    out["changes"] = r.changes;
+    out["new_contradictions"] = r.new_contradictions;
+    // A path is the user's bytes: not valid UTF-8 is replaced, not a throw.
+    std::printf("%s\n", out.dump(2, ' ', false, nlohmann::json::error_handler_t::replace).c_str());
+}
+
 int run_learn(const Options& o) {
+    if (o.format != "text" && o.format != "json")
+        throw UsageError("--format: expected text or json, found '" + o.format + "'");
     Diagnostics diagnostics;
     const auto domain = load_domain(o.domain, diagnostics);
     if (!domain) {
@@ -45,15 +66,20 @@ int run_learn(const Options& o) {
         return result.refusal == learn::Refusal::request ? usage_error : input_error;
     }
     const auto& r = result.report;
+    if (o.format == "json") {
+        print_json(o.rules, r);
+        return success;
+    }
     std::printf("learn: %s (%s): %zu %sfeedback reward%s consumed, %lld in all\n",
                 printable(o.rules).c_str(), learn::algorithm_name(r.algorithm), r.consumed,
                 r.from_scratch ? "" : "new ", r.consumed == 1 ? "" : "s",
                 static_cast<long long>(r.total));
-    constexpr std::size_t shown = 40;
+    const std::size_t shown = o.verbose ? r.changes.size() : 40;
     for (std::size_t i = 0; i < r.changes.size() && i < shown; ++i)
         std::printf("  %s\n", r.changes[i].c_str());
     if (r.changes.size() > shown)
-        std::printf("  ... and %zu more changes\n", r.changes.size() - shown);
+        std::printf("  ... and %zu more changes (--verbose lists them all)\n",
+                    r.changes.size() - shown);
     if (r.new_contradictions > 0)
         std::printf("  %zu new contradiction%s found (rapport review lists them)\n",
                     r.new_contradictions, r.new_contradictions == 1 ? "" : "s");
@@ -77,6 +103,10 @@ void add_learn(CLI::App& app, int& exit_code) {
                     "The activity of a new rule file (when the domain has several)");
     cmd->add_flag("--rebuild", o->rebuild,
                   "Start from an empty rule base and replay every feedback reward");
+    cmd->add_flag("--verbose", o->verbose, "List every change (by default the first 40)");
+    cmd->add_option("--format", o->format,
+                    "text, or json: the whole report as one object (docs/formats.md)")
+        ->capture_default_str();
     cmd->footer(
         "Feeds the feedback rewards of the rule file's activity that it has not consumed yet, in "
         "trace "

@@ -11,13 +11,61 @@
 #include <cstring>
 #include <filesystem>
 #include <new>
+#include <string>
 #include <string_view>
+#include <vector>
 
 #ifndef RAPPORT_VERSION
 #define RAPPORT_VERSION "unknown"
 #endif
 
 namespace {
+
+// An option's help text inside a sentence: its first letter in lower case, without the
+// parenthesised remark that may end it ("The knowledge base (an SQLite file; ...)").
+std::string lowered(std::string text) {
+    if (const auto remark = text.find(" ("); remark != std::string::npos) text.erase(remark);
+    if (!text.empty() && text[0] >= 'A' && text[0] <= 'Z') text[0] = char(text[0] - 'A' + 'a');
+    return text;
+}
+
+// What CLI11's "rules is required" or "A subcommand is required" means, in the user's words:
+// the first command on the line (from `rapport` down through the commands given) that lacks a
+// required option, argument or command, named as its --help shows them. Empty when the error is
+// none of these (CLI11's own words are printed then).
+std::string missing(const CLI::App& command, const std::string& said) {
+    std::vector<std::string> lacking;
+    for (const CLI::Option* option : command.get_options()) {
+        if (!option->get_required() || option->count() > 0) continue;
+        // A positional by its name in capitals (RULES...), an option by its long name.
+        std::string name =
+            option->get_positional() ? option->get_name() : option->get_name(false, true);
+        if (option->get_positional()) {
+            for (auto& c : name)
+                c = char(c >= 'a' && c <= 'z' ? c - 'a' + 'A' : c);
+            if (option->get_items_expected_max() > 1) name += "...";
+        } else if (const auto comma = name.find(','); comma != std::string::npos) {
+            name = name.substr(comma + 1); // -o,--out: --out
+        }
+        lacking.push_back(name + " (" + lowered(option->get_description()) + ")");
+    }
+    if (!lacking.empty()) {
+        std::string list;
+        for (std::size_t i = 0; i < lacking.size(); ++i)
+            list += (i == 0 ? "" : i + 1 == lacking.size() ? " and " : ", ") + lacking[i];
+        return said + " needs " + list + "; " + said + " --help shows its usage";
+    }
+    const auto given = command.get_subcommands();
+    if (command.get_require_subcommand_min() > 0 && given.empty()) {
+        std::string names;
+        for (const auto* sub : command.get_subcommands([](const CLI::App*) { return true; }))
+            names += (names.empty() ? "" : ", ") + sub->get_name();
+        return said + " needs a command: " + names + " (" + said + " --help says what each does)";
+    }
+    for (const auto* sub : given)
+        if (auto why = missing(*sub, said + " " + sub->get_name()); !why.empty()) return why;
+    return "";
+}
 
 int run(int argc, char** argv) {
     using namespace rapport;
@@ -69,6 +117,21 @@ int run(int argc, char** argv) {
         return app.exit(e);
     } catch (const CLI::CallForVersion& e) {
         return app.exit(e);
+    } catch (const CLI::RequiredError& e) {
+        if (const auto why = missing(app, "rapport"); !why.empty()) {
+            std::fprintf(stderr, "rapport: error: %s\n", why.c_str());
+            // CLI11 checks what is required before what it could not place: a misspelt
+            // `--domian` would go unsaid, though it is often why --domain is missing.
+            std::string extras;
+            for (const auto& extra : app.remaining(true))
+                if (extra != "--") extras += " '" + printable(extra) + "'";
+            if (!extras.empty())
+                std::fprintf(stderr, "rapport: error: not understood:%s\n", extras.c_str());
+            return cli::usage_error;
+        }
+        std::fprintf(stderr, "%s\nRun with --help for more information.\n",
+                     printable(e.what()).c_str());
+        return cli::usage_error;
     } catch (const CLI::ParseError& e) {
         // CLI11's own words quote the argument as given: escaped, like any text from a user.
         std::fprintf(stderr, "%s\nRun with --help for more information.\n",

@@ -344,9 +344,15 @@ double median(std::vector<double> v) {
     return n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
 }
 
-// The important attributes learned versus the true ones, action by action.
-std::string important_report(const RuleBase& learned, const RuleBase& truth, const Schema& schema) {
-    std::string out;
+// The important attributes learned versus the true ones, action by action. The direct learner
+// marks no attribute important and the omniscient robot learns nothing: for them there is no
+// table (every row would differ).
+std::string important_report(learn::Method method, const RuleBase& learned, const RuleBase& truth,
+                             const Schema& schema) {
+    if (method == learn::Method::direct)
+        return "learns no important attributes (the generalised and robust learners do)\n";
+    if (method == learn::Method::omniscient)
+        return "learns no important attributes (it is told the users' likes)\n";
     const auto& actions = schema.activity().actions;
     auto of = [](const RuleBase& r, std::size_t a) {
         for (const auto& s : r.statements)
@@ -359,18 +365,34 @@ std::string important_report(const RuleBase& learned, const RuleBase& truth, con
             s += (s.empty() ? "" : ", ") + schema.attribute(x).name;
         return s.empty() ? std::string("-") : s;
     };
-    std::size_t exact = 0;
+    struct Row {
+        std::string action, learned, truth;
+        bool exact;
+    };
+    std::vector<Row> rows;
+    // The columns as wide as before at least, wider when a cell needs it: two spaces between
+    // columns always (names are ASCII, so bytes are columns).
+    std::size_t action_width = 27, learned_width = 21;
     for (std::size_t a = 0; a < actions.size(); ++a) {
         const auto l = of(learned, a), t = of(truth, a);
-        exact += l == t;
-        char line[256];
-        std::snprintf(line, sizeof line, "  %-28s %-22s %s%s\n", actions[a].name.c_str(),
-                      names(l).c_str(), names(t).c_str(), l == t ? "" : "  (differs)");
-        out += line;
+        rows.push_back({actions[a].name, names(l), names(t), l == t});
+        action_width = std::max(action_width, rows.back().action.size());
+        learned_width = std::max(learned_width, rows.back().learned.size());
+    }
+    auto padded = [](std::string text, std::size_t width) {
+        text.resize(width + 2, ' ');
+        return text;
+    };
+    std::string out =
+        "  " + padded("action", action_width) + padded("learned", learned_width) + "true\n";
+    std::size_t exact = 0;
+    for (const auto& r : rows) {
+        exact += r.exact;
+        out += "  " + padded(r.action, action_width) + padded(r.learned, learned_width) + r.truth +
+               (r.exact ? "" : "  (differs)") + "\n";
     }
     return "important attributes (" + std::to_string(exact) + " of " +
-           std::to_string(actions.size()) +
-           " actions exact):\n  action                       learned                true\n" + out;
+           std::to_string(actions.size()) + " actions exact):\n" + out;
 }
 
 int run_simulate(const Options& o) {
@@ -393,7 +415,9 @@ int run_simulate(const Options& o) {
         throw UsageError("--seed " + std::to_string(o.sim.seed) + " with --seeds " +
                          std::to_string(o.seeds) + " passes the largest seed, 2^64 - 1");
     if (!o.kb.empty() && algorithms.size() != 1)
-        throw UsageError("--kb records the traces of one algorithm: give --algorithm too");
+        throw UsageError("--kb records the traces of one algorithm, and --algorithm " +
+                         o.algorithm + " runs " + std::to_string(algorithms.size()) +
+                         ": name one (for example --algorithm generalised)");
     if (o.seeds > 1 && (!o.kb.empty() || !o.csv.empty() || !o.plot.empty() || !o.rules_out.empty()))
         throw UsageError("--seeds summarises several runs; --csv, --plot, --kb and --rules-out "
                          "take one (drop --seeds)");
@@ -527,10 +551,10 @@ int run_simulate(const Options& o) {
             return r.method == learn::Method::generalised;
         });
     const auto& shown = reported != results.end() ? *reported : results.front();
-    std::printf(
-        "\n%s: %s", learn::method_name(shown.method),
-        important_report(shown.learned, learn::true_important_attributes(*users, schema), schema)
-            .c_str());
+    std::printf("\n%s: %s", learn::method_name(shown.method),
+                important_report(shown.method, shown.learned,
+                                 learn::true_important_attributes(*users, schema), schema)
+                    .c_str());
     std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
                  algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
     // The plot first: when gnuplot fails, no output has been written yet.

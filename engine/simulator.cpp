@@ -7,6 +7,7 @@
 #include "rules/learn_dynamics.hpp"
 
 #include <algorithm>
+#include <ctime>
 #include <memory>
 
 namespace rapport::engine {
@@ -23,6 +24,20 @@ bool SimulatedUsers::likes(std::size_t action, const Situation& situation) const
 }
 
 namespace {
+
+// Simulated obsels' times (ISO 8601 UTC): a simulated clock, not the machine's, so that a run's
+// traces are the same for the same seed and options. It starts at a fixed epoch and moves one
+// second per obsel and one minute between traces. No learner reads them.
+constexpr std::time_t simulated_epoch = 1704067200; // 2024-01-01T00:00:00Z
+
+std::string simulated_time(std::uint64_t seconds) {
+    const std::time_t t = simulated_epoch + static_cast<std::time_t>(seconds);
+    std::tm utc{};
+    gmtime_r(&t, &utc);
+    char text[32];
+    std::strftime(text, sizeof text, "%Y-%m-%dT%H:%M:%SZ", &utc);
+    return text;
+}
 
 // The robot's current plan: Q per (phase state, action), from the last recompilation. The
 // MDP's structure only changes with validity (forbid rules), so it is kept between re-plans
@@ -129,7 +144,10 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
     plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
+    std::uint64_t clock = 0; // seconds since simulated_epoch
+    auto stamp = [&](Obsel& obsel) { obsel.at = simulated_time(clock++); };
     for (std::size_t t = 1; t <= options.traces; ++t) {
+        if (t > 1) clock += 60;
         Situation s(schema.size());
         for (std::size_t i = 0; i < schema.size(); ++i)
             s[i] = static_cast<std::uint8_t>(std::uniform_int_distribution<std::size_t>(
@@ -147,6 +165,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         env.kind = ObselKind::env;
         for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
             env.attrs.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
+        stamp(env);
         trace.obsels.push_back(env);
 
         bool positive_trace = true;
@@ -169,6 +188,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                 Obsel reply;
                 reply.kind = ObselKind::user;
                 reply.feedback = domain.feedback[answer ? yes : no].name;
+                stamp(robot);
+                stamp(reply);
                 trace.obsels.push_back(std::move(robot));
                 trace.obsels.push_back(std::move(reply));
                 if (answer) {
@@ -190,7 +211,10 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                             if (moved[i] != s[i])
                                 change.attrs.emplace_back(schema.attribute(i).name,
                                                           schema.attribute(i).values[moved[i]]);
-                        if (!change.attrs.empty()) trace.obsels.push_back(std::move(change));
+                        if (!change.attrs.empty()) {
+                            stamp(change);
+                            trace.obsels.push_back(std::move(change));
+                        }
                         s = std::move(moved);
                     }
                 } else {
