@@ -416,7 +416,8 @@ int run_simulate(const Options& o) {
                          std::to_string(o.seeds) + " passes the largest seed, 2^64 - 1");
     if (!o.kb.empty() && algorithms.size() != 1)
         throw UsageError("--kb records the traces of one algorithm, and --algorithm " +
-                         o.algorithm + " runs " + std::to_string(algorithms.size()) +
+                         o.algorithm + (o.algorithm == "all" ? " (the default)" : "") + " runs " +
+                         std::to_string(algorithms.size()) +
                          ": name one (for example --algorithm generalised)");
     if (o.seeds > 1 && (!o.kb.empty() || !o.csv.empty() || !o.plot.empty() || !o.rules_out.empty()))
         throw UsageError("--seeds summarises several runs; --csv, --plot, --kb and --rules-out "
