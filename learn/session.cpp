@@ -169,8 +169,12 @@ std::pair<Verdicts, std::string> resolutions(kb::KnowledgeBase& kb, std::int64_t
 LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                             const LearnRequest& request, Diagnostics& diagnostics) {
     LearnResult result;
-    auto refuse = [&](Refusal why, std::string message) {
-        diagnostics.add_file(Severity::error, request.rules, std::move(message));
+    // About the whole file, or about one of its lines.
+    auto refuse = [&](Refusal why, std::string message, std::uint32_t line = 0) {
+        if (line > 0)
+            diagnostics.add_line(Severity::error, request.rules, line, std::move(message));
+        else
+            diagnostics.add_file(Severity::error, request.rules, std::move(message));
         result.refusal = why;
         return result;
     };
@@ -234,14 +238,12 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     // with the file when it is copied), else the one recorded here. Switching needs a rebuild.
     const auto recorded = state ? algorithm_named(state->algorithm) : std::nullopt;
     if (file_learner && recorded && *file_learner != *recorded && !request.rebuild) {
-        diagnostics.add_line(Severity::error, request.rules, old.learned_by.line,
-                             std::string("the file says learned by ") +
-                                 algorithm_name(*file_learner) + ", but it was learned with " +
-                                 algorithm_name(*recorded) +
-                                 "; give --rebuild to relearn it with " +
-                                 algorithm_name(request.algorithm.value_or(*file_learner)));
-        result.refusal = Refusal::request;
-        return result;
+        return refuse(Refusal::request,
+                      std::string("the file says learned by ") + algorithm_name(*file_learner) +
+                          ", but it was learned with " + algorithm_name(*recorded) +
+                          "; give --rebuild to relearn it with " +
+                          algorithm_name(request.algorithm.value_or(*file_learner)),
+                      old.learned_by.line);
     }
     const auto known = file_learner ? file_learner : recorded;
     const Algorithm algorithm = request.algorithm ? *request.algorithm
@@ -252,10 +254,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         const std::string why = std::string("was learned with ") + algorithm_name(*known) +
                                 "; give --rebuild to relearn it with " + algorithm_name(algorithm);
         if (!file_learner) return refuse(Refusal::request, why);
-        diagnostics.add_line(Severity::error, request.rules, old.learned_by.line,
-                             "the file " + why);
-        result.refusal = Refusal::request;
-        return result;
+        return refuse(Refusal::request, "the file " + why, old.learned_by.line);
     }
     const bool edited = state && exists && !state->content_hash.empty() &&
                         state->content_hash != grammar::content_hash(old_text);
@@ -344,7 +343,8 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                     " learner, which would drop it: move it to a rule file of its own "
                     "(compile and policy take several), or delete it");
         }
-        if (diagnostics.has_errors()) {
+        // Refused only for lines this run reports: the caller's diagnostics may hold others.
+        if (dropped > 0 && !from_scratch) {
             result.refusal = Refusal::input;
             return result;
         }

@@ -28,8 +28,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// What the planner uses where nothing says otherwise (`rapport policy`, `explain`).
-
 void add(rapport::Diagnostics& d, const std::string& file, const std::string& message) {
     d.add_file(rapport::Severity::error, file, message);
 }
@@ -40,6 +38,19 @@ std::string suggestion(const std::string& name, const Items& items, Name name_of
     for (const auto& item : items)
         names.push_back(name_of(item));
     return did_you_mean(name, names);
+}
+
+// The index of `value` among attribute `a`'s values, or nullopt with an error that says what
+// was meant.
+std::optional<std::size_t> value_of(const Attribute& a, const std::string& value,
+                                    rapport::Diagnostics& d) {
+    const auto v = a.value_index(value);
+    if (!v)
+        add(d, "",
+            "unknown value '" + value + "' for attribute '" + a.name + "'" +
+                suggestion(value, a.values,
+                           [](const std::string& s) -> std::string_view { return s; }));
+    return v;
 }
 
 // The public form of the library's diagnostics.
@@ -316,13 +327,8 @@ struct Interaction::State {
                 ok = false;
                 continue;
             }
-            const Attribute& a = schema().attribute(*x);
-            const auto v = a.value_index(value);
+            const auto v = value_of(schema().attribute(*x), value, d);
             if (!v) {
-                add(d, "",
-                    "unknown value '" + value + "' for attribute '" + name + "'" +
-                        suggestion(value, a.values,
-                                   [](const std::string& s) -> std::string_view { return s; }));
                 ok = false;
                 continue;
             }
@@ -565,13 +571,8 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
                 ok = false;
                 continue;
             }
-            const Attribute& a = schema.attribute(*x);
-            const auto v = a.value_index(value);
+            const auto v = value_of(schema.attribute(*x), value, d);
             if (!v) {
-                add(d, "",
-                    "unknown value '" + value + "' for attribute '" + name + "'" +
-                        suggestion(value, a.values,
-                                   [](const std::string& s) -> std::string_view { return s; }));
                 ok = false;
                 continue;
             }
