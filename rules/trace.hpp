@@ -29,6 +29,12 @@ struct Obsel {
     std::string action;                                     // robot
     std::string feedback;                                   // user
     std::vector<std::pair<std::string, std::string>> attrs; // env: context attribute = value
+    // robot: the probability that the deciding policy chose this action (for off-policy
+    // evaluation); absent when no decision was logged with it.
+    std::optional<double> probability;
+    // user: the index in the trace's obsels of the robot obsel this answers; absent: the last
+    // robot action not yet answered.
+    std::optional<std::size_t> answers;
     bool operator==(const Obsel&) const = default;
 };
 
