@@ -249,9 +249,9 @@ TEST_CASE("schema 6: names of 256 bytes, the longest the grammar takes, round-tr
     t.user = "u";
     t.activity = "watch";
     t.profile = {{attribute, value}};
-    t.obsels = {{ObselKind::env, "", "", "", "", {{std::string(255, 'c') + "b", value}}},
-                {ObselKind::robot, "", "", action, "", {}},
-                {ObselKind::user, "", "", "", "no", {}}};
+    t.obsels = {{ObselKind::env, "", "", "", "", {{std::string(255, 'c') + "b", value}}, {}, {}},
+                {ObselKind::robot, "", "", action, "", {}, {}, {}},
+                {ObselKind::user, "", "", "", "no", {}, {}, {}}};
     REQUIRE(validate_trace(t, *domain).empty());
     Scratch scratch;
     const std::string path = (scratch.dir / "kb.db").string();

@@ -460,11 +460,11 @@ TEST_CASE("learned dynamics: counts after accepted actions, a minimum count and 
         t.id = "t";
         t.user = "u";
         t.activity = "a";
-        Obsel env{ObselKind::env, "", "", "", "", {{"noise", "quiet"}}};
-        Obsel robot{ObselKind::robot, "", "", action, "", {}};
-        Obsel user{ObselKind::user, "", "", "", answer, {}};
+        Obsel env{ObselKind::env, "", "", "", "", {{"noise", "quiet"}}, {}, {}};
+        Obsel robot{ObselKind::robot, "", "", action, "", {}, {}, {}};
+        Obsel user{ObselKind::user, "", "", "", answer, {}, {}, {}};
         t.obsels = {env, robot, user};
-        if (after) t.obsels.push_back({ObselKind::env, "", "", "", "", {{"noise", after}}});
+        if (after) t.obsels.push_back({ObselKind::env, "", "", "", "", {{"noise", after}}, {}, {}});
         return t;
     };
     for (int k = 0; k < 7; ++k)
@@ -493,10 +493,10 @@ TEST_CASE("learned dynamics: rounding never leaves a negative probability for th
         t.id = "t";
         t.user = "u";
         t.activity = "a";
-        t.obsels = {{ObselKind::env, "", "", "", "", {{"noise", "a"}}},
-                    {ObselKind::robot, "", "", "kitchen", "", {}},
-                    {ObselKind::user, "", "", "", "yes", {}}};
-        if (after) t.obsels.push_back({ObselKind::env, "", "", "", "", {{"noise", after}}});
+        t.obsels = {{ObselKind::env, "", "", "", "", {{"noise", "a"}}, {}, {}},
+                    {ObselKind::robot, "", "", "kitchen", "", {}, {}, {}},
+                    {ObselKind::user, "", "", "", "yes", {}, {}, {}}};
+        if (after) t.obsels.push_back({ObselKind::env, "", "", "", "", {{"noise", after}}, {}, {}});
         return t;
     };
     counts.add(trace(nullptr)); // stayed a
