@@ -20,7 +20,7 @@ find_package(Threads REQUIRED)
 add_compile_options(-Wall -Wextra -Wpedantic)
 
 # Every folder is one library; the build enforces that dependencies point one way:
-# rules <- grammar <- kb <- learn <- engine <- {robot, apps}.
+# rules <- grammar <- kb <- learn <- engine <- robot <- service <- apps.
 # Their headers are internal: only robot/include/ is installed (see Installation below).
 include(GNUInstallDirs)
 function(rapport_library name)
@@ -35,6 +35,7 @@ add_subdirectory(kb)
 add_subdirectory(learn)
 add_subdirectory(engine)
 add_subdirectory(robot)
+add_subdirectory(service)
 add_subdirectory(apps)
 if(RAPPORT_BUILD_BENCH)
     add_subdirectory(bench)

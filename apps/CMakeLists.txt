@@ -13,6 +13,7 @@ add_executable(rapport
     main.cpp
     policy.cpp
     review.cpp
+    serve.cpp
     simulate.cpp
     situations.cpp)
 # libedit (BSD) for the review console's line editing; readline would make the program GPL.
@@ -22,5 +23,5 @@ target_include_directories(rapport PRIVATE ${EDITLINE_INCLUDE_DIR})
 target_link_libraries(rapport PRIVATE ${EDITLINE_LIBRARY})
 target_compile_definitions(rapport
  PRIVATE RAPPORT_VERSION="${PROJECT_VERSION}")
-target_link_libraries(rapport PRIVATE rapport_engine rapport_learn rapport_grammar rapport_kb rapport_rules CLI11::CLI11
+target_link_libraries(rapport PRIVATE rapport_service rapport_engine rapport_learn rapport_grammar rapport_kb rapport_rules CLI11::CLI11
                                       nlohmann_json::nlohmann_json Threads::Threads)

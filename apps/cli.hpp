@@ -70,6 +70,7 @@ void add_review(CLI::App& app, int& exit_code);
 void add_gen(CLI::App& app, int& exit_code);
 void add_learn_dynamics(CLI::App& app, int& exit_code);
 void add_diff(CLI::App& app, int& exit_code);
+void add_serve(CLI::App& app, int& exit_code);
 
 void add_policy(CLI::App& app, int& exit_code); // and explain
 

@@ -18,6 +18,7 @@
 #include <ctime>
 #include <filesystem>
 #include <limits>
+#include <mutex>
 #include <new>
 #include <string_view>
 #include <utility>
@@ -117,24 +118,45 @@ struct Robot::Impl {
     Setup setup;
     std::unique_ptr<const Domain> domain; // held by pointer: the schema points into it
     std::unique_ptr<const Schema> schema;
-    RuleBase hand;  // the hand-written rule files, merged
-    RuleBase rules; // hand and learned: what decisions are made with
-    std::unique_ptr<kb::KnowledgeBase> kb;
     std::optional<learn::Algorithm> algorithm;
-    rapport::Diagnostics* notes = nullptr; // where notices go during a call
 
-    // Sends the notices of one call to its diagnostics while it runs.
+    // What decisions are made with: the hand-written and learned rules, replaced whole when
+    // they change, so that a decision keeps the rules it started with while learning goes on.
+    mutable std::mutex rules_mutex;
+    std::shared_ptr<const RuleBase> rules;
+    std::shared_ptr<const RuleBase> current_rules() const {
+        const std::lock_guard lock(rules_mutex);
+        return rules;
+    }
+
+    // Interactions write through `kb`, one at a time; learning reads and writes through its
+    // own connection, so that it does not hold up the interactions' commits.
+    std::mutex kb_mutex;
+    std::unique_ptr<kb::KnowledgeBase> kb;
+    std::mutex learn_mutex; // one learning step or reload at a time; guards hand and learn_kb
+    RuleBase hand;          // the hand-written rule files, merged
+    std::unique_ptr<kb::KnowledgeBase> learn_kb;
+
+    // Where the notices of the call running on this thread go.
+    static thread_local rapport::Diagnostics* notes;
     struct NotesTo {
-        NotesTo(Impl& impl, rapport::Diagnostics& d)
-            : impl_(impl) {
-            impl_.notes = &d;
-        }
-        ~NotesTo() { impl_.notes = nullptr; }
-        Impl& impl_;
+        explicit NotesTo(rapport::Diagnostics& d) { notes = &d; }
+        ~NotesTo() { notes = nullptr; }
     };
 
-    void notice(const std::string& text) {
+    static void notice(const std::string& text) {
         if (notes) notes->add_file(rapport::Severity::note, "", text);
+    }
+
+    kb::Notices kb_notices() const {
+        return {[path = setup.knowledge_base](int from, int to) {
+                    notice("upgrading the knowledge base " + path + " from schema " +
+                           std::to_string(from) + " to " + std::to_string(to) + " (once)");
+                },
+                [](const std::string& path, int timeout_ms) {
+                    notice(path + " is locked by another writer; waiting for it (up to " +
+                           std::to_string(timeout_ms / 1000) + " s)");
+                }};
     }
 
     // Reads a rule file into `into`; false with diagnostics when it has errors.
@@ -164,8 +186,31 @@ struct Robot::Impl {
         if (!setup.learned_rules.empty() && fs::exists(setup.learned_rules) &&
             !read(setup.learned_rules, merged, d))
             return false;
-        rules = std::move(*merged);
+        auto next = std::make_shared<const RuleBase>(std::move(*merged));
+        const std::lock_guard lock(rules_mutex);
+        rules = std::move(next);
         return true;
+    }
+
+    // Re-reads every rule file; the rules in use stay when one has errors.
+    bool reread(rapport::Diagnostics& d) {
+        std::optional<RuleBase> fresh;
+        bool ok = true;
+        for (const auto& r : setup.rules)
+            ok = read(r, fresh, d) && ok;
+        if (!ok) return false;
+        if (fresh && fresh->activity != hand.activity) {
+            add(d, setup.rules.front(),
+                "is now for activity '" + domain->activities[fresh->activity].name +
+                    "', not '" + schema->activity().name + "': restart the robot to change it");
+            return false;
+        }
+        RuleBase previous = std::move(hand);
+        hand = fresh ? std::move(*fresh) : RuleBase{};
+        hand.activity = previous.activity;
+        if (reload(d)) return true;
+        hand = std::move(previous);
+        return false;
     }
 
     std::optional<Learned> learn(rapport::Diagnostics& d) {
@@ -182,7 +227,10 @@ struct Robot::Impl {
         request.notice = [&](const std::string& text) {
             d.add_file(rapport::Severity::note, "", text);
         };
-        const auto result = learn::learn_rule_file(*kb, *domain, request, d);
+        if (!learn_kb)
+            learn_kb = std::make_unique<kb::KnowledgeBase>(setup.knowledge_base,
+                                                           kb::OpenMode::read_write, kb_notices());
+        const auto result = learn::learn_rule_file(*learn_kb, *domain, request, d);
         if (result.refusal != learn::Refusal::none) return std::nullopt;
         if (!reload(d)) return std::nullopt;
         const auto& r = result.report;
@@ -191,12 +239,21 @@ struct Robot::Impl {
     }
 };
 
+thread_local rapport::Diagnostics* Robot::Impl::notes = nullptr;
+
 struct Interaction::State {
     Robot::Impl* robot = nullptr;
     Trace trace;
-    Situation situation;             // profile values, then the current context (Schema order)
-    std::vector<bool> refused;       // per action of the activity
-    std::optional<std::size_t> last; // the robot's action when it is the latest obsel
+    Situation situation;       // profile values, then the current context (Schema order)
+    std::vector<bool> refused; // per action of the activity: its latest answer was negative
+    // The robot obsels (indices into trace.obsels) no answer has counted for yet, oldest first:
+    // an answer counts for the one it names, else for the latest (docs/formats.md).
+    std::vector<std::size_t> unanswered;
+    std::optional<std::size_t> last_action; // the action of the latest robot obsel
+    // The latest decision's phase, and the probability it gave each action of that phase.
+    std::optional<std::size_t> decided_phase;
+    std::vector<double> decided;
+    std::size_t answers = 0, negative_answers = 0;
     bool ended = false;
 
     const Schema& schema() const { return *robot->schema; }
@@ -216,29 +273,71 @@ struct Interaction::State {
         return out;
     }
 
-    std::optional<Decision> decide(const std::string& phase_name, rapport::Diagnostics& d) {
-        if (!open(d)) return std::nullopt;
-        const auto phase = activity().phase_index(phase_name);
-        if (!phase) {
+    std::optional<std::size_t> action_named(const std::string& name,
+                                            rapport::Diagnostics& d) const {
+        const auto action = activity().action_index(name);
+        if (!action)
             add(d, "",
-                "unknown phase '" + phase_name + "' of activity '" + activity().name + "'" +
-                    suggestion(phase_name, activity().phases,
+                "unknown action '" + name + "' of activity '" + activity().name + "'" +
+                    suggestion(name, activity().actions,
+                               [](const Action& a) -> std::string_view { return a.name; }));
+        return action;
+    }
+
+    std::optional<std::size_t> next_phase() const {
+        if (!last_action) return 0;
+        const std::size_t phase = activity().actions[*last_action].phase;
+        if (refused[*last_action]) return phase;
+        if (phase + 1 < activity().phases.size()) return phase + 1;
+        return std::nullopt;
+    }
+
+    std::optional<Decision> decide(const Ask& ask, rapport::Diagnostics& d) {
+        if (!open(d)) return std::nullopt;
+        std::optional<std::size_t> phase;
+        if (ask.phase.empty()) {
+            phase = next_phase();
+            if (!phase) {
+                add(d, "",
+                    "every phase of activity '" + activity().name +
+                        "' has had its action; end the interaction or name a phase");
+                return std::nullopt;
+            }
+        } else if (!(phase = activity().phase_index(ask.phase))) {
+            add(d, "",
+                "unknown phase '" + ask.phase + "' of activity '" + activity().name + "'" +
+                    suggestion(ask.phase, activity().phases,
                                [](const Phase& p) -> std::string_view { return p.name; }));
             return std::nullopt;
         }
+        std::vector<bool> excluded = refused;
+        if (ask.exclude) {
+            excluded.assign(activity().actions.size(), false);
+            for (const auto& name : *ask.exclude) {
+                const auto action = action_named(name, d);
+                if (!action) return std::nullopt;
+                excluded[*action] = true;
+            }
+        }
         // The phase in the context as it is now, not as plan_situation would predict it.
-        const auto plan = engine::plan_phase(schema(), robot->rules, situation, *phase,
+        const auto rules = robot->current_rules(); // kept alive: the plan points into it
+        const auto plan = engine::plan_phase(schema(), *rules, situation, *phase,
                                              engine::Combine::most_specific, default_discount);
-        std::vector<std::size_t> open_actions; // allowed and not refused, by index in plan
+        std::vector<std::size_t> open_actions; // allowed and not excluded, by index in plan
         double best = -std::numeric_limits<double>::infinity();
         for (std::size_t k = 0; k < plan.actions.size(); ++k)
-            if (plan.actions[k].valid && !refused[plan.actions[k].action]) {
+            if (plan.actions[k].valid && !excluded[plan.actions[k].action]) {
                 open_actions.push_back(k);
                 best = std::max(best, plan.q[k]);
             }
         Decision decision;
-        decision.phase = phase_name;
-        if (open_actions.empty()) return decision;
+        decision.phase = activity().phases[*phase].name;
+        decided_phase = phase;
+        decided.assign(activity().actions.size(), 0.0);
+        if (open_actions.empty()) {
+            decision.probability = 0;
+            return decision;
+        }
         // The planner's tolerance for ties; the first tie in declaration order is chosen.
         for (const std::size_t k : open_actions)
             if (plan.q[k] >= best - 1e-9 * (1 + std::abs(best)))
@@ -250,6 +349,7 @@ struct Interaction::State {
                 decision.alternatives.push_back(std::move(option));
                 continue;
             }
+            decided[a.action] = 1.0;
             decision.action = option.action;
             decision.reward = option.reward;
             decision.value = option.value;
@@ -260,52 +360,129 @@ struct Interaction::State {
         return decision;
     }
 
-    bool act(const std::string& name, rapport::Diagnostics& d) {
-        if (!open(d)) return false;
-        const auto action = activity().action_index(name);
-        if (!action) {
+    // The internal form of a public obsel, its names checked; nullopt with the errors.
+    std::optional<rapport::Obsel> to_obsel(const Obsel& given, rapport::Diagnostics& d) const {
+        rapport::Obsel o;
+        const auto kind = obsel_kind_named(given.kind);
+        if (!kind) {
             add(d, "",
-                "unknown action '" + name + "' of activity '" + activity().name + "'" +
-                    suggestion(name, activity().actions,
-                               [](const Action& a) -> std::string_view { return a.name; }));
-            return false;
+                "unknown obsel kind '" + given.kind + "'; expected " + obsel_kind_list());
+            return std::nullopt;
         }
-        Obsel o;
-        o.kind = ObselKind::robot;
-        o.at = now_iso8601();
-        o.action = name;
-        trace.obsels.push_back(std::move(o));
-        last = *action;
+        o.kind = *kind;
+        o.at = given.at.empty() ? now_iso8601() : given.at;
+        o.subject = given.subject;
+        const char* kind_name = obsel_kind_name(*kind);
+        auto only = [&](bool present, const char* field) {
+            if (present)
+                add(d, "",
+                    std::string("a ") + kind_name + " obsel has no " + field +
+                        " (only an env obsel has attrs, a robot obsel an action, a user obsel "
+                        "a feedback and answers)");
+            return !present;
+        };
+        bool ok = true;
+        switch (*kind) {
+        case ObselKind::env: {
+            ok = only(!given.action.empty(), "action") && only(!given.feedback.empty(), "feedback") &&
+                 only(given.answers.has_value(), "answers");
+            const auto changes = ok ? context_values(given.attrs, d) : std::nullopt;
+            if (!changes) return std::nullopt;
+            for (const auto& [x, v] : *changes)
+                o.attrs.emplace_back(schema().attribute(x).name, schema().attribute(x).values[v]);
+            break;
+        }
+        case ObselKind::robot: {
+            ok = only(!given.attrs.empty(), "attrs") && only(!given.feedback.empty(), "feedback") &&
+                 only(given.answers.has_value(), "answers");
+            const auto action = ok ? action_named(given.action, d) : std::nullopt;
+            if (!action) return std::nullopt;
+            o.action = given.action;
+            if (decided_phase && activity().actions[*action].phase == *decided_phase)
+                o.probability = decided[*action];
+            break;
+        }
+        case ObselKind::user: {
+            ok = only(!given.attrs.empty(), "attrs") && only(!given.action.empty(), "action");
+            if (!ok) return std::nullopt;
+            const Domain& domain = schema().domain();
+            if (!domain.feedback_index(given.feedback)) {
+                add(d, "",
+                    "unknown feedback '" + given.feedback + "'" +
+                        suggestion(given.feedback, domain.feedback,
+                                   [](const FeedbackValue& f) -> std::string_view {
+                                       return f.name;
+                                   }));
+                return std::nullopt;
+            }
+            if (given.answers && (*given.answers >= trace.obsels.size() ||
+                                  trace.obsels[*given.answers].kind != ObselKind::robot)) {
+                add(d, "",
+                    "answers obsel " + std::to_string(*given.answers) +
+                        (*given.answers >= trace.obsels.size()
+                             ? ", but the interaction has " +
+                                   std::to_string(trace.obsels.size()) + " obsels"
+                             : ", which is not a robot action"));
+                return std::nullopt;
+            }
+            o.feedback = given.feedback;
+            o.answers = given.answers;
+            break;
+        }
+        }
+        return o;
+    }
+
+    bool record(const Obsel& given, rapport::Diagnostics& d) {
+        if (!open(d)) return false;
+        auto o = to_obsel(given, d);
+        if (!o) return false;
+        // The checks ingest makes (times, lengths, a known context), on the trace as it would be.
+        trace.obsels.push_back(*o);
+        const std::string field = "obsels[" + std::to_string(trace.obsels.size() - 1) + "]";
+        bool ok = true;
+        for (const auto& e : validate_trace(trace, schema().domain()))
+            if (e.field.starts_with(field)) {
+                const auto dot = e.field.find('.', field.size());
+                add(d, "",
+                    (dot == std::string::npos ? "" : e.field.substr(dot + 1) + ": ") + e.message);
+                ok = false;
+            }
+        trace.obsels.pop_back();
+        if (!ok) return false;
+        apply(*o);
+        trace.obsels.push_back(std::move(*o));
         return true;
     }
 
-    bool answer(const std::string& name, rapport::Diagnostics& d) {
-        if (!open(d)) return false;
-        const Domain& domain = schema().domain();
-        const auto feedback = domain.feedback_index(name);
-        if (!feedback) {
-            add(d, "",
-                "unknown feedback '" + name + "'" +
-                    suggestion(name, domain.feedback,
-                               [](const FeedbackValue& f) -> std::string_view { return f.name; }));
-            return false;
+    // What an obsel changes: the context, the open actions, the refusals.
+    void apply(const rapport::Obsel& o) {
+        switch (o.kind) {
+        case ObselKind::env:
+            for (const auto& [name, value] : o.attrs) {
+                const auto x = *schema().find(name);
+                situation[x] = static_cast<std::uint8_t>(*schema().attribute(x).value_index(value));
+            }
+            break;
+        case ObselKind::robot:
+            last_action = *activity().action_index(o.action);
+            unanswered.push_back(trace.obsels.size());
+            break;
+        case ObselKind::user: {
+            const Domain& domain = schema().domain();
+            const bool negative = domain.feedback[*domain.feedback_index(o.feedback)].value < 0;
+            ++answers;
+            negative_answers += negative;
+            const auto it = o.answers ? std::find(unanswered.begin(), unanswered.end(), *o.answers)
+                            : unanswered.empty() ? unanswered.end()
+                                                 : unanswered.end() - 1;
+            if (it == unanswered.end()) break; // already answered: it counts for nothing
+            const std::size_t action = *activity().action_index(trace.obsels[*it].action);
+            refused[action] = negative;
+            unanswered.erase(it);
+            break;
         }
-        const bool after_action =
-            std::any_of(trace.obsels.begin(), trace.obsels.end(),
-                        [](const Obsel& o) { return o.kind == ObselKind::robot; });
-        if (!after_action) {
-            add(d, "", "an answer must follow an action of the robot; record the action first");
-            return false;
         }
-        Obsel o;
-        o.kind = ObselKind::user;
-        o.at = now_iso8601();
-        o.feedback = name;
-        trace.obsels.push_back(std::move(o));
-        // An answer directly after an action is its feedback: a negative one refuses it.
-        if (last) refused[*last] = domain.feedback[*feedback].value < 0;
-        last.reset();
-        return true;
     }
 
     // Checks `values` against the context attributes; the indices of their values, or nullopt.
@@ -339,33 +516,25 @@ struct Interaction::State {
         return out;
     }
 
-    bool observe(const Values& values, rapport::Diagnostics& d) {
-        if (!open(d)) return false;
-        const auto changes = context_values(values, d);
-        if (!changes) return false;
-        if (changes->empty()) return true;
-        Obsel o;
-        o.kind = ObselKind::env;
-        o.at = now_iso8601();
-        for (const auto& [x, v] : *changes) {
-            situation[x] = static_cast<std::uint8_t>(v);
-            o.attrs.emplace_back(schema().attribute(x).name, schema().attribute(x).values[v]);
-        }
-        trace.obsels.push_back(std::move(o));
-        last.reset();
-        return true;
-    }
-
     std::optional<Ended> end(rapport::Diagnostics& d) {
         if (!open(d)) return std::nullopt;
         const Domain& domain = *robot->domain;
         Ended ended_as;
         if (robot->kb) {
-            // The id: the user and when the interaction started; another suffix if taken.
+            // The id: the one given, else the user and when the interaction started (another
+            // suffix if taken).
+            const bool given = !trace.id.empty();
             const std::string base =
-                (trace.user.size() <= 200 ? trace.user + "@" : "") + trace.obsels.front().at;
+                given ? trace.id
+                      : (trace.user.size() <= 200 ? trace.user + "@" : "") + trace.obsels.front().at;
+            const std::lock_guard lock(robot->kb_mutex);
             kb::Transaction t(robot->kb->database());
             for (int n = 1;; ++n) {
+                if (given && n > 1) {
+                    add(d, "", "a different trace with id '" + base +
+                                   "' is already in the knowledge base");
+                    return std::nullopt;
+                }
                 trace.id = n == 1 ? base : base + "#" + std::to_string(n);
                 const auto errors = validate_trace(trace, domain);
                 if (!errors.empty()) { // not expected: every obsel was checked when recorded
@@ -390,6 +559,7 @@ struct Interaction::State {
         if (robot->setup.learning == Learning::after_each_interaction &&
             !robot->setup.learned_rules.empty()) {
             try {
+                const std::lock_guard lock(robot->learn_mutex);
                 ended_as.learned = robot->learn(d);
             } catch (const std::bad_alloc&) {
                 add(d, "", "out of memory");
@@ -506,19 +676,9 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
         impl->schema = std::make_unique<const Schema>(dom, *activity);
         if (!impl->reload(d)) return std::nullopt;
         if (!setup.knowledge_base.empty()) {
-            Impl* raw = impl.get();
-            kb::Notices notices{
-                [raw, path = setup.knowledge_base](int from, int to) {
-                    raw->notice("upgrading the knowledge base " + path + " from schema " +
-                                std::to_string(from) + " to " + std::to_string(to) + " (once)");
-                },
-                [raw](const std::string& path, int timeout_ms) {
-                    raw->notice(path + " is locked by another writer; waiting for it (up to " +
-                                std::to_string(timeout_ms / 1000) + " s)");
-                }};
-            const Impl::NotesTo to(*impl, d);
-            impl->kb = std::make_unique<kb::KnowledgeBase>(setup.knowledge_base,
-                                                           kb::OpenMode::create, notices);
+            const Impl::NotesTo to(d);
+            impl->kb = std::make_unique<kb::KnowledgeBase>(
+                setup.knowledge_base, kb::OpenMode::create, impl->kb_notices());
         }
         return Robot(std::move(impl));
     });
@@ -535,10 +695,46 @@ std::vector<std::string> Robot::phases() const {
     return out;
 }
 
+std::vector<std::pair<std::string, double>> Robot::feedback() const {
+    std::vector<std::pair<std::string, double>> out;
+    for (const auto& f : impl_->domain->feedback)
+        out.emplace_back(f.name, f.value);
+    return out;
+}
+
+bool Robot::learns() const {
+    return !impl_->setup.learned_rules.empty();
+}
+
+std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics&) -> std::optional<std::vector<Interaction>> {
+        return std::vector<Interaction>{}; // durable interactions: see Setup::durable
+    });
+}
+
 std::optional<Learned> Robot::learn(Diagnostics& diagnostics) {
     return guarded(diagnostics, [&](rapport::Diagnostics& d) {
-        const Impl::NotesTo to(*impl_, d);
+        const Impl::NotesTo to(d);
+        const std::lock_guard lock(impl_->learn_mutex);
         return impl_->learn(d);
+    });
+}
+
+bool Robot::reload(Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) {
+        const std::lock_guard lock(impl_->learn_mutex);
+        return impl_->reread(d);
+    });
+}
+
+std::size_t Robot::open_contradictions(Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) -> std::size_t {
+        if (!impl_->kb) {
+            add(d, "", "this robot has no knowledge base (Setup::knowledge_base)");
+            return 0;
+        }
+        const std::lock_guard lock(impl_->kb_mutex);
+        return static_cast<std::size_t>(impl_->kb->stats().open_contradictions);
     });
 }
 
@@ -594,13 +790,18 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
             ok = false;
         }
         if (!ok) return std::nullopt;
+        if (start.trace.size() > max_name_bytes) {
+            add(d, "", "trace id longer than " + std::to_string(max_name_bytes) + " bytes");
+            return std::nullopt;
+        }
         Trace& trace = state->trace;
+        trace.id = start.trace;
         trace.user = start.user;
         trace.activity = activity.name;
         for (std::size_t x = 0; x < schema.profile_size(); ++x)
             trace.profile.emplace_back(schema.attribute(x).name,
                                        schema.attribute(x).values[state->situation[x]]);
-        Obsel env;
+        rapport::Obsel env;
         env.kind = ObselKind::env;
         env.at = now_iso8601();
         for (std::size_t x = schema.profile_size(); x < schema.size(); ++x)
@@ -620,44 +821,77 @@ Interaction::Interaction(Interaction&&) noexcept = default;
 Interaction& Interaction::operator=(Interaction&&) noexcept = default;
 
 std::optional<Decision> Interaction::decide(const std::string& phase, Diagnostics& diagnostics) {
-    return guarded(diagnostics, [&](rapport::Diagnostics& d) { return state_->decide(phase, d); });
+    return decide(Ask{phase, std::nullopt}, diagnostics);
+}
+
+std::optional<Decision> Interaction::decide(const Ask& ask, Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) { return state_->decide(ask, d); });
+}
+
+std::string Interaction::next_phase() const {
+    const auto phase = state_->next_phase();
+    return phase ? state_->activity().phases[*phase].name : std::string();
+}
+
+bool Interaction::record(const Obsel& obsel, Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) { return state_->record(obsel, d); });
 }
 
 bool Interaction::accept(const Decision& decision, Diagnostics& diagnostics) {
-    return guarded(diagnostics, [&](rapport::Diagnostics& d) {
-        if (decision.action.empty()) {
+    if (decision.action.empty()) {
+        return guarded(diagnostics, [&](rapport::Diagnostics& d) {
             add(d, "",
                 "the decision has no action to accept (every action of phase '" + decision.phase +
                     "' is forbidden or refused)");
             return false;
-        }
-        return state_->act(decision.action, d);
-    });
+        });
+    }
+    return act(decision.action, diagnostics);
 }
 
 bool Interaction::act(const std::string& action, Diagnostics& diagnostics) {
-    return guarded(diagnostics, [&](rapport::Diagnostics& d) { return state_->act(action, d); });
+    Obsel o;
+    o.kind = "robot";
+    o.action = action;
+    return record(o, diagnostics);
 }
 
 bool Interaction::answer(const std::string& feedback, Diagnostics& diagnostics) {
-    return guarded(diagnostics,
-                   [&](rapport::Diagnostics& d) { return state_->answer(feedback, d); });
+    Obsel o;
+    o.kind = "user";
+    o.feedback = feedback;
+    return record(o, diagnostics);
 }
 
 bool Interaction::observe(const Values& context, Diagnostics& diagnostics) {
-    return guarded(diagnostics,
-                   [&](rapport::Diagnostics& d) { return state_->observe(context, d); });
+    if (context.empty()) return true;
+    Obsel o;
+    o.kind = "env";
+    o.attrs = context;
+    return record(o, diagnostics);
 }
 
 std::optional<Ended> Interaction::end(Diagnostics& diagnostics) {
     return guarded(diagnostics, [&](rapport::Diagnostics& d) {
-        const Robot::Impl::NotesTo to(*state_->robot, d);
+        const Robot::Impl::NotesTo to(d);
         return state_->end(d);
     });
 }
 
 const std::string& Interaction::user() const {
     return state_->trace.user;
+}
+
+const std::string& Interaction::id() const {
+    return state_->trace.id;
+}
+
+std::size_t Interaction::obsels() const {
+    return state_->trace.obsels.size();
+}
+
+std::pair<std::size_t, std::size_t> Interaction::answers() const {
+    return {state_->answers, state_->negative_answers};
 }
 
 Values Interaction::context() const {

@@ -4,8 +4,8 @@
 //
 // The only header Rapport installs: standard C++ types only. Nothing here throws for a wrong
 // input or a failed file or database; every call that can fail returns an empty optional (or
-// false) and appends what went wrong to a `Diagnostics`. Not thread-safe: one thread at a time
-// per Robot and its interactions.
+// false) and appends what went wrong to a `Diagnostics`. A Robot may be used from several
+// threads at once (decisions go on while it learns); each Interaction from one thread at a time.
 //
 //     rapport::robot::Diagnostics problems;
 //     rapport::robot::Setup setup;
@@ -27,6 +27,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace rapport::robot {
@@ -70,6 +71,18 @@ struct Setup {
     Learning learning = Learning::after_each_interaction;
     // The activity, when neither the domain (one activity) nor a rule file says.
     std::string activity;
+    // Durable (needs knowledge_base): every recorded obsel is committed to the knowledge base
+    // before the call returns, so that after a crash Robot::resume() gives the interactions
+    // back; an interaction gets its trace id when it starts.
+    bool durable = false;
+    // How decisions are made: "greedy" (the best action), "epsilon:E" (with probability E a
+    // uniformly drawn open action) or "thompson" (rewards drawn from the robust learner's
+    // posterior); `seed` seeds the draws.
+    std::string explore = "greedy";
+    unsigned long long seed = 1;
+    // With a silence value in the domain: an action left unanswered this many seconds (by the
+    // obsels' times) gets it. 0: never.
+    double answer_window_seconds = 0;
 };
 
 // One action the robot may take now.
@@ -83,6 +96,7 @@ struct Option {
 
 struct Decision {
     std::string phase;
+    double probability = 1;           // that the robot's policy chooses `action` (Setup::explore)
     std::string action;               // the best action; empty when every one is forbidden or
                                       // refused
     std::vector<std::string> ties;    // every action as good as it, itself included
@@ -107,9 +121,29 @@ struct Ended {
     std::optional<Learned> learned;   // when the robot learns after each interaction
 };
 
+// One observed element in the shape of the JSON Lines trace format (docs/formats.md#traces).
+struct Obsel {
+    std::string kind;     // "env", "robot" or "user"
+    std::string at;       // ISO 8601; empty: now
+    std::string subject;  // optional
+    std::string action;   // robot
+    std::string feedback; // user
+    Values attrs;         // env: the context attributes that change
+    // user: the index of the robot obsel answered; absent: the last one not yet answered.
+    std::optional<std::size_t> answers;
+};
+
+// What to decide among (Interaction::decide).
+struct Ask {
+    std::string phase; // empty: next_phase()
+    // Actions not to choose; absent: the ones the user refused in this interaction.
+    std::optional<std::vector<std::string>> exclude;
+};
+
 // Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
 struct Start {
     std::string user;
+    std::string trace; // the id to store the trace under; empty: the user and the start time
     Values profile; // every profile attribute of the domain
     Values context; // every context attribute of the activity
 };
@@ -128,6 +162,13 @@ public:
     // The best action of `phase` in the current context, among the allowed actions the user
     // has not refused (answered with a negative feedback) in this interaction.
     std::optional<Decision> decide(const std::string& phase, Diagnostics& diagnostics);
+    std::optional<Decision> decide(const Ask& ask, Diagnostics& diagnostics);
+    // The phase to decide next: the first one, then after an action of phase P the phase after
+    // P, unless the action was refused (then P again). Empty after the last phase.
+    std::string next_phase() const;
+    // Records one obsel as given (checked against the domain); a robot obsel of the latest
+    // decision's action carries that decision's probability.
+    bool record(const Obsel& obsel, Diagnostics& diagnostics);
     // The robot did the decided action (accept) or another one (act).
     bool accept(const Decision& decision, Diagnostics& diagnostics);
     bool act(const std::string& action, Diagnostics& diagnostics);
@@ -142,7 +183,11 @@ public:
     std::optional<Ended> end(Diagnostics& diagnostics);
 
     const std::string& user() const;
-    Values context() const; // the current context
+    const std::string& id() const; // the trace id; empty until end() unless durable
+    std::size_t obsels() const;    // how many obsels are recorded
+    // The user obsels recorded, and how many of them had a negative feedback value.
+    std::pair<std::size_t, std::size_t> answers() const;
+    Values context() const;        // the current context
 
 private:
     friend class Robot;
@@ -166,9 +211,19 @@ public:
     // Learns from what the knowledge base holds and the learned rule file has not consumed yet,
     // rewrites the file, reloads it and replans.
     std::optional<Learned> learn(Diagnostics& diagnostics);
+    // Re-reads the hand-written and learned rule files (an expert edited them) and replans.
+    bool reload(Diagnostics& diagnostics);
+    // Durable robots: the interactions that were open in the knowledge base (a crash, or a
+    // stop before they ended), to be continued or ended.
+    std::optional<std::vector<Interaction>> resume(Diagnostics& diagnostics);
+    // Open contradictions in the knowledge base, for an expert (`rapport review`).
+    std::size_t open_contradictions(Diagnostics& diagnostics);
 
     const std::string& activity() const;
     std::vector<std::string> phases() const; // the activity's phases, in order
+    // The domain's feedback names and their values, in declaration order.
+    std::vector<std::pair<std::string, double>> feedback() const;
+    bool learns() const; // it has a learned rule file (Setup::learned_rules)
 
 private:
     friend class Interaction;
