@@ -213,6 +213,24 @@ struct Robot::Impl {
         return false;
     }
 
+    // Records a new interaction's trace as open in the knowledge base, under the id given,
+    // else the user and the start time (another suffix if taken).
+    bool open_durably(Trace& trace, rapport::Diagnostics& d) {
+        const bool given = !trace.id.empty();
+        const std::string base =
+            given ? trace.id
+                  : (trace.user.size() <= 200 ? trace.user + "@" : "") + trace.obsels.front().at;
+        const std::lock_guard lock(kb_mutex);
+        for (int n = 1;; ++n) {
+            trace.id = n == 1 ? base : base + "#" + std::to_string(n);
+            if (kb->open_trace(trace) == kb::OpenOutcome::opened) return true;
+            if (given) {
+                add(d, "", "trace id '" + base + "' is taken in the knowledge base");
+                return false;
+            }
+        }
+    }
+
     std::optional<Learned> learn(rapport::Diagnostics& d) {
         if (!kb || setup.learned_rules.empty()) {
             add(d, "",
@@ -450,6 +468,13 @@ struct Interaction::State {
             }
         trace.obsels.pop_back();
         if (!ok) return false;
+        if (robot->setup.durable) { // acknowledged only once committed
+            const std::lock_guard lock(robot->kb_mutex);
+            if (!robot->kb->append_open_obsel(trace.id, *o)) {
+                add(d, "", "the trace '" + trace.id + "' is no longer open in the knowledge base");
+                return false;
+            }
+        }
         apply(*o);
         trace.obsels.push_back(std::move(*o));
         return true;
@@ -520,7 +545,17 @@ struct Interaction::State {
         if (!open(d)) return std::nullopt;
         const Domain& domain = *robot->domain;
         Ended ended_as;
-        if (robot->kb) {
+        if (robot->setup.durable) {
+            const auto rewards = extract_feedback_rewards(trace, domain);
+            const std::lock_guard lock(robot->kb_mutex);
+            if (robot->kb->close_open_trace(trace, rewards, domain) == kb::AddOutcome::conflict) {
+                add(d, "", "a different trace with id '" + trace.id +
+                               "' is already in the knowledge base");
+                return std::nullopt;
+            }
+            ended_as.feedback_rewards = rewards.size();
+            ended_as.trace = trace.id;
+        } else if (robot->kb) {
             // The id: the one given, else the user and when the interaction started (another
             // suffix if taken).
             const bool given = !trace.id.empty();
@@ -585,6 +620,10 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
         impl->setup = setup;
         if (setup.domain.empty()) {
             add(d, "", "no domain file given (Setup::domain)");
+            return std::nullopt;
+        }
+        if (setup.durable && setup.knowledge_base.empty()) {
+            add(d, "", "a durable robot needs a knowledge base to commit to (Setup::knowledge_base)");
             return std::nullopt;
         }
         if (!setup.learned_rules.empty() && setup.knowledge_base.empty()) {
@@ -707,8 +746,50 @@ bool Robot::learns() const {
 }
 
 std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) {
-    return guarded(diagnostics, [&](rapport::Diagnostics&) -> std::optional<std::vector<Interaction>> {
-        return std::vector<Interaction>{}; // durable interactions: see Setup::durable
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) -> std::optional<std::vector<Interaction>> {
+        std::vector<Interaction> out;
+        if (!impl_->setup.durable) return out;
+        std::vector<Trace> open;
+        {
+            const std::lock_guard lock(impl_->kb_mutex);
+            open = impl_->kb->open_traces();
+        }
+        const Schema& schema = *impl_->schema;
+        for (auto& trace : open) {
+            if (trace.activity != schema.activity().name) continue; // another robot's
+            auto state = std::make_unique<Interaction::State>();
+            state->robot = impl_.get();
+            state->situation.assign(schema.size(), 0);
+            state->refused.assign(schema.activity().actions.size(), false);
+            bool known = true;
+            for (const auto& [name, value] : trace.profile) {
+                const auto x = schema.find(name);
+                const auto v = x ? schema.attribute(*x).value_index(value) : std::nullopt;
+                if (!v) {
+                    known = false;
+                    break;
+                }
+                state->situation[*x] = static_cast<std::uint8_t>(*v);
+            }
+            // Replayed through the same checks as when recorded: a domain edited since then
+            // may refuse it.
+            if (known && validate_trace(trace, schema.domain()).empty()) {
+                for (auto& o : trace.obsels) {
+                    state->apply(o);
+                    state->trace.obsels.push_back(o);
+                }
+                state->trace.id = trace.id;
+                state->trace.user = trace.user;
+                state->trace.activity = trace.activity;
+                state->trace.profile = trace.profile;
+                out.push_back(Interaction(std::move(state)));
+            } else {
+                d.add_file(rapport::Severity::warning, "",
+                           "open trace '" + trace.id +
+                               "' no longer fits the domain; left open in the knowledge base");
+            }
+        }
+        return out;
     });
 }
 
@@ -808,6 +889,7 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
             env.attrs.emplace_back(schema.attribute(x).name,
                                    schema.attribute(x).values[state->situation[x]]);
         trace.obsels.push_back(std::move(env));
+        if (impl_->setup.durable && !impl_->open_durably(trace, d)) return std::nullopt;
         return Interaction(std::move(state));
     });
 }
