@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <bit>
+#include <cmath>
 #include <cstdlib>
 #include <ctime>
 
@@ -187,6 +188,29 @@ std::int64_t find_profile(Database& db, std::int64_t user_id, const Pairs& profi
     return found;
 }
 
+// One obsel's row and its attributes' rows, by statements of the same parameters for the
+// finished tables (obsels, obsel_attributes) and the open ones: (owner, seq, kind, at, subject,
+// action, feedback, probability, answers) and (owner, obsel seq, attribute, value, seq).
+void insert_obsel(Database& db, Statement& obsel, Statement& attributes, std::int64_t owner,
+                  std::int64_t seq, const Obsel& o) {
+    // SQLite stores a NaN bound as a REAL as NULL: it would read back as no probability.
+    if (o.probability && std::isnan(*o.probability))
+        throw DatabaseError(0, db.path() + ": obsel " + std::to_string(seq) +
+                                   " has a probability that is not a number");
+    const std::optional<std::int64_t> answers =
+        o.answers ? std::optional<std::int64_t>(static_cast<std::int64_t>(*o.answers))
+                  : std::nullopt;
+    obsel.bind_all(owner, seq, obsel_kind_name(o.kind), optional_text(o.at),
+                   optional_text(o.subject), optional_text(o.action), optional_text(o.feedback),
+                   o.probability, answers);
+    obsel.run();
+    if (o.kind == ObselKind::env) insert_pairs(attributes, o.attrs, owner, seq);
+}
+
+// A macro, so that each query is one string literal (kb::Sql).
+#define RAPPORT_OBSEL_VALUES "(?, ?, ?, ?, ?, ?, ?, ?, ?)"
+#define RAPPORT_OBSEL_COLUMNS "seq, kind, at, subject, action, feedback, probability, answers"
+
 } // namespace
 
 AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
@@ -209,20 +233,13 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
         .bind_all(trace.id, user_id, profile_id, trace.activity)
         .run();
     const std::int64_t trace_id = db_.last_insert_id();
-    auto& obsel =
-        db_.cached("INSERT INTO obsels (trace_id, seq, kind, at, subject, action, feedback) "
-                   "VALUES (?, ?, ?, ?, ?, ?, ?)");
+    auto& obsel = db_.cached("INSERT INTO obsels (trace_id, " RAPPORT_OBSEL_COLUMNS ")"
+                             " VALUES " RAPPORT_OBSEL_VALUES);
     auto& attribute = db_.cached("INSERT INTO obsel_attributes (trace_id, obsel_seq, attribute, "
                                  "value, seq) VALUES (?, ?, ?, ?, ?)");
-    for (std::size_t k = 0; k < trace.obsels.size(); ++k) {
-        const Obsel& o = trace.obsels[k];
-        const auto seq = static_cast<std::int64_t>(k);
-        obsel.bind_all(trace_id, seq, obsel_kind_name(o.kind), optional_text(o.at),
-                       optional_text(o.subject), optional_text(o.action),
-                       optional_text(o.feedback));
-        obsel.run();
-        if (o.kind == ObselKind::env) insert_pairs(attribute, o.attrs, trace_id, seq);
-    }
+    for (std::size_t k = 0; k < trace.obsels.size(); ++k)
+        insert_obsel(db_, obsel, attribute, trace_id, static_cast<std::int64_t>(k),
+                     trace.obsels[k]);
     auto& reward = db_.cached(
         "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value) "
         "VALUES (?, ?, ?, ?, ?, ?)");
@@ -249,6 +266,33 @@ Pairs profile_of(Database& db, std::int64_t profile_id) {
     return out;
 }
 
+// The obsels of one trace, finished or open, into `t`: `obsels` selects (kind, at, subject,
+// action, feedback, probability, answers) by owner in seq order, `attrs` (obsel seq,
+// attribute, value) by owner in obsel and attribute order.
+void read_obsels(Statement& obsels, Statement& attrs, std::int64_t owner, Trace& t) {
+    obsels.bind(1, owner);
+    while (obsels.step()) {
+        Obsel o;
+        // The CHECK constraint admits the kinds only.
+        o.kind = obsel_kind_named(obsels.text(0)).value_or(ObselKind::user);
+        o.at = obsels.text(1);
+        o.subject = obsels.text(2);
+        o.action = obsels.text(3);
+        o.feedback = obsels.text(4);
+        if (!obsels.is_null(5)) o.probability = obsels.real(5);
+        if (!obsels.is_null(6)) o.answers = static_cast<std::size_t>(obsels.integer(6));
+        t.obsels.push_back(std::move(o));
+    }
+    obsels.reset();
+    // The attributes of every obsel of the trace, in one query; seq numbers the obsels 0, 1...
+    attrs.bind(1, owner);
+    while (attrs.step()) {
+        const auto k = static_cast<std::size_t>(attrs.integer(0));
+        if (k < t.obsels.size()) t.obsels[k].attrs.emplace_back(attrs.text(1), attrs.text(2));
+    }
+    attrs.reset();
+}
+
 Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
                       const std::string& user, const std::string& activity,
                       std::int64_t profile_id) {
@@ -258,29 +302,11 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
     t.activity = activity;
     t.profile = profile_of(db, profile_id);
     // Cached: ingest rebuilds every trace it meets again, to compare it with the new one.
-    auto& obsels = db.cached("SELECT kind, at, subject, action, feedback FROM obsels WHERE "
-                             "trace_id = ? ORDER BY seq");
-    obsels.bind(1, id);
-    while (obsels.step()) {
-        Obsel o;
-        // The CHECK constraint admits the kinds only.
-        o.kind = obsel_kind_named(obsels.text(0)).value_or(ObselKind::user);
-        o.at = obsels.text(1);
-        o.subject = obsels.text(2);
-        o.action = obsels.text(3);
-        o.feedback = obsels.text(4);
-        t.obsels.push_back(std::move(o));
-    }
-    obsels.reset();
-    // The attributes of every obsel of the trace, in one query; seq numbers the obsels 0, 1...
-    auto& attrs = db.cached("SELECT obsel_seq, attribute, value FROM obsel_attributes WHERE "
-                            "trace_id = ? ORDER BY obsel_seq, seq");
-    attrs.bind(1, id);
-    while (attrs.step()) {
-        const auto k = static_cast<std::size_t>(attrs.integer(0));
-        if (k < t.obsels.size()) t.obsels[k].attrs.emplace_back(attrs.text(1), attrs.text(2));
-    }
-    attrs.reset();
+    read_obsels(db.cached("SELECT kind, at, subject, action, feedback, probability, answers FROM "
+                          "obsels WHERE trace_id = ? ORDER BY seq"),
+                db.cached("SELECT obsel_seq, attribute, value FROM obsel_attributes WHERE "
+                          "trace_id = ? ORDER BY obsel_seq, seq"),
+                id, t);
     return t;
 }
 
@@ -289,6 +315,111 @@ Trace trace_from_rows(Database& db, std::int64_t id, const std::string& name,
     "SELECT t.id, t.name, u.name, t.activity, t.profile_id FROM "                                  \
     "traces t JOIN users u ON u.id = t.user_id "
 } // namespace
+
+OpenOutcome KnowledgeBase::open_trace(const Trace& trace) {
+    Transaction transaction(db_);
+    auto& finished = db_.cached("SELECT 1 FROM traces WHERE name = ?");
+    finished.bind(1, trace.id);
+    const bool taken = finished.step();
+    finished.reset();
+    if (taken) return OpenOutcome::conflict;
+    auto& insert = db_.cached("INSERT INTO open_traces (name, user, activity) VALUES (?, ?, ?) "
+                              "ON CONFLICT (name) DO NOTHING RETURNING id");
+    insert.bind_all(trace.id, trace.user, trace.activity);
+    const bool opened = insert.step();
+    const std::int64_t id = opened ? insert.integer(0) : 0;
+    insert.reset();
+    if (!opened) return OpenOutcome::conflict;
+    insert_pairs(db_.cached("INSERT INTO open_profile_attributes (open_trace_id, attribute, "
+                            "value, seq) VALUES (?, ?, ?, ?)"),
+                 trace.profile, id);
+    auto& obsel = db_.cached("INSERT INTO open_obsels (open_trace_id, " RAPPORT_OBSEL_COLUMNS ")"
+                             " VALUES " RAPPORT_OBSEL_VALUES);
+    auto& attribute = db_.cached("INSERT INTO open_obsel_attributes (open_trace_id, obsel_seq, "
+                                 "attribute, value, seq) VALUES (?, ?, ?, ?, ?)");
+    for (std::size_t k = 0; k < trace.obsels.size(); ++k)
+        insert_obsel(db_, obsel, attribute, id, static_cast<std::int64_t>(k), trace.obsels[k]);
+    transaction.commit();
+    return OpenOutcome::opened;
+}
+
+std::optional<std::size_t> KnowledgeBase::append_open_obsel(const std::string& id, const Obsel& o) {
+    Transaction transaction(db_);
+    // The open trace and its next seq, in one lookup (the primary key's last entry).
+    auto& find = db_.cached("SELECT t.id, coalesce((SELECT max(seq) + 1 FROM open_obsels WHERE "
+                            "open_trace_id = t.id), 0) FROM open_traces t WHERE t.name = ?");
+    find.bind(1, id);
+    const bool open = find.step();
+    const std::int64_t owner = open ? find.integer(0) : 0, seq = open ? find.integer(1) : 0;
+    find.reset();
+    if (!open) return std::nullopt;
+    insert_obsel(db_,
+                 db_.cached("INSERT INTO open_obsels (open_trace_id, " RAPPORT_OBSEL_COLUMNS ")"
+                            " VALUES " RAPPORT_OBSEL_VALUES),
+                 db_.cached("INSERT INTO open_obsel_attributes (open_trace_id, obsel_seq, "
+                            "attribute, value, seq) VALUES (?, ?, ?, ?, ?)"),
+                 owner, seq, o);
+    transaction.commit();
+    return static_cast<std::size_t>(seq);
+}
+
+std::vector<Trace> KnowledgeBase::open_traces() {
+    auto traces = db_.prepare("SELECT id, name, user, activity FROM open_traces ORDER BY id");
+    auto profile = db_.prepare("SELECT attribute, value FROM open_profile_attributes WHERE "
+                               "open_trace_id = ? ORDER BY seq");
+    auto obsels = db_.prepare("SELECT kind, at, subject, action, feedback, probability, answers "
+                              "FROM open_obsels WHERE open_trace_id = ? ORDER BY seq");
+    auto attrs = db_.prepare("SELECT obsel_seq, attribute, value FROM open_obsel_attributes "
+                             "WHERE open_trace_id = ? ORDER BY obsel_seq, seq");
+    std::vector<Trace> out;
+    while (traces.step()) {
+        Trace t;
+        const std::int64_t id = traces.integer(0);
+        t.id = traces.text(1);
+        t.user = traces.text(2);
+        t.activity = traces.text(3);
+        profile.bind(1, id);
+        while (profile.step())
+            t.profile.emplace_back(profile.text(0), profile.text(1));
+        profile.reset();
+        read_obsels(obsels, attrs, id, t);
+        out.push_back(std::move(t));
+    }
+    return out;
+}
+
+bool KnowledgeBase::remove_open_trace(const std::string& id) {
+    auto& find = db_.cached("SELECT id FROM open_traces WHERE name = ?");
+    find.bind(1, id);
+    const bool open = find.step();
+    const std::int64_t owner = open ? find.integer(0) : 0;
+    find.reset();
+    if (!open) return false;
+    // Children first: the foreign keys are checked at each statement.
+    db_.cached("DELETE FROM open_obsel_attributes WHERE open_trace_id = ?").bind(1, owner).run();
+    db_.cached("DELETE FROM open_obsels WHERE open_trace_id = ?").bind(1, owner).run();
+    db_.cached("DELETE FROM open_profile_attributes WHERE open_trace_id = ?").bind(1, owner).run();
+    db_.cached("DELETE FROM open_traces WHERE id = ?").bind(1, owner).run();
+    return true;
+}
+
+AddOutcome KnowledgeBase::close_open_trace(const Trace& finished,
+                                           const std::vector<FeedbackReward>& rewards,
+                                           const Domain& domain) {
+    Transaction transaction(db_);
+    const AddOutcome outcome = add_trace(finished, rewards, domain);
+    if (outcome == AddOutcome::conflict) return outcome; // rolled back: the open trace stays
+    remove_open_trace(finished.id);
+    transaction.commit();
+    return outcome;
+}
+
+bool KnowledgeBase::discard_open_trace(const std::string& id) {
+    Transaction transaction(db_);
+    const bool removed = remove_open_trace(id);
+    transaction.commit();
+    return removed;
+}
 
 void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visit) {
     auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "ORDER BY t.id");
@@ -550,6 +681,7 @@ Stats KnowledgeBase::stats() {
     };
     st.users = count("SELECT count(*) FROM users");
     st.traces = count("SELECT count(*) FROM traces");
+    st.open_traces = count("SELECT count(*) FROM open_traces");
     st.obsels = count("SELECT count(*) FROM obsels");
     st.feedback_rewards = count("SELECT count(*) FROM feedback_rewards");
     st.positive = count("SELECT count(*) FROM feedback_rewards WHERE value >= 0");

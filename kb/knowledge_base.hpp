@@ -17,6 +17,8 @@
 namespace rapport::kb {
 
 enum class AddOutcome { added, already_present, conflict };
+// Opening a trace to record: `conflict` when its id is already a finished or an open trace's.
+enum class OpenOutcome { opened, conflict };
 
 struct ActionCounts {
     std::string activity;
@@ -28,6 +30,7 @@ struct ActionCounts {
 struct Stats {
     std::int64_t users = 0;
     std::int64_t traces = 0;
+    std::int64_t open_traces = 0; // being recorded (open_trace), not yet closed or discarded
     std::int64_t obsels = 0;
     std::int64_t feedback_rewards = 0;
     std::int64_t positive = 0;
@@ -146,6 +149,29 @@ public:
     AddOutcome add_trace(const Trace& trace, const std::vector<FeedbackReward>& rewards,
                          const Domain& domain);
 
+    // Traces being recorded, for a service that acknowledges each obsel only once it is
+    // committed: every call below is its own transaction, committed when it returns (so call
+    // none of them inside a Transaction). The caller validates, as for add_trace. An open trace
+    // is invisible to everything else here (export, learners, stats' trace counts) until it is
+    // closed.
+    //
+    // Records the trace's id, user, activity, profile and obsels so far (possibly none).
+    OpenOutcome open_trace(const Trace& trace);
+    // Adds an obsel to an open trace; returns its index in the trace's obsels, or nullopt when
+    // no open trace has that id.
+    std::optional<std::size_t> append_open_obsel(const std::string& id, const Obsel& obsel);
+    // Every open trace, in the order they were opened, with its obsels in order: what a
+    // service restarted after a crash continues or closes.
+    std::vector<Trace> open_traces();
+    // In one transaction: stores `finished` exactly as add_trace does (so that `kb export` is
+    // the same as after ingesting it) and removes the open trace of its id, if any. On a
+    // conflict nothing changes (the open trace stays); already_present also removes it (a
+    // close repeated after a crash that came before its answer).
+    AddOutcome close_open_trace(const Trace& finished, const std::vector<FeedbackReward>& rewards,
+                                const Domain& domain);
+    // Removes an open trace; false when there was none of that id.
+    bool discard_open_trace(const std::string& id);
+
     // Every trace, in the order they were added.
     void for_each_trace(const std::function<void(const Trace&)>& visit);
     std::optional<Trace> trace(const std::string& id);
@@ -204,6 +230,7 @@ public:
 
 private:
     ContradictionRecord record_of(Statement& row);
+    bool remove_open_trace(const std::string& id);
     Database db_;
     std::filesystem::path folder_; // of the file, absolute; empty for a database in memory
 };

@@ -22,7 +22,7 @@ struct Step {
     Sql finish = "";
 };
 
-constexpr std::array<Step, 6> migrations = {
+constexpr std::array<Step, 7> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -205,6 +205,53 @@ constexpr std::array<Step, 6> migrations = {
     ALTER TABLE contradictions_6 RENAME TO contradictions;
     CREATE INDEX contradictions_by_status ON contradictions (status, id);
     PRAGMA user_version = 6;
+    )sql"},
+
+    // 7: what a service needs (issue 20). A robot obsel keeps the probability that the deciding
+    // policy chose its action (for off-policy evaluation), a user obsel the index of the robot
+    // obsel it answers; both NULL when the trace did not say. Traces still being recorded live
+    // in open_* tables, one small transaction per obsel, until they are closed into the tables
+    // above (as ingest would store them) or discarded: a finished trace's tables never hold
+    // half a trace, and `kb export` does not see open ones. An open trace keeps its user's
+    // name (no users row until it is closed) and its profile as rows of its own.
+    Step{R"sql(
+    ALTER TABLE obsels ADD COLUMN probability REAL CHECK (probability IS NULL OR
+        (typeof(probability) = 'real' AND probability >= 0 AND probability <= 1));
+    ALTER TABLE obsels ADD COLUMN answers INTEGER CHECK (answers IS NULL OR
+        (typeof(answers) = 'integer' AND answers >= 0));
+    CREATE TABLE open_traces (
+        id INTEGER PRIMARY KEY,
+        name TEXT NOT NULL UNIQUE,
+        user TEXT NOT NULL,
+        activity TEXT NOT NULL);
+    CREATE TABLE open_profile_attributes (
+        open_trace_id INTEGER NOT NULL REFERENCES open_traces(id),
+        attribute TEXT NOT NULL,
+        value TEXT NOT NULL,
+        seq INTEGER NOT NULL,
+        PRIMARY KEY (open_trace_id, attribute)) WITHOUT ROWID;
+    CREATE TABLE open_obsels (
+        open_trace_id INTEGER NOT NULL REFERENCES open_traces(id),
+        seq INTEGER NOT NULL,
+        kind TEXT NOT NULL CHECK (kind = 'env' OR kind = 'robot' OR kind = 'user'),
+        at TEXT,
+        subject TEXT,
+        action TEXT,
+        feedback TEXT,
+        probability REAL CHECK (probability IS NULL OR
+            (typeof(probability) = 'real' AND probability >= 0 AND probability <= 1)),
+        answers INTEGER CHECK (answers IS NULL OR (typeof(answers) = 'integer' AND answers >= 0)),
+        PRIMARY KEY (open_trace_id, seq)) WITHOUT ROWID;
+    CREATE TABLE open_obsel_attributes (
+        open_trace_id INTEGER NOT NULL,
+        obsel_seq INTEGER NOT NULL,
+        attribute TEXT NOT NULL,
+        value TEXT NOT NULL,
+        seq INTEGER NOT NULL,
+        PRIMARY KEY (open_trace_id, obsel_seq, attribute),
+        FOREIGN KEY (open_trace_id, obsel_seq) REFERENCES open_obsels(open_trace_id, seq))
+        WITHOUT ROWID;
+    PRAGMA user_version = 7;
     )sql"},
 };
 

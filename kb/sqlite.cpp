@@ -179,6 +179,13 @@ Statement& Statement::bind(int index, const std::optional<std::string>& value) {
     return value ? bind(index, std::string_view(*value)) : bind(index, std::nullopt);
 }
 
+Statement& Statement::bind(int index, const std::optional<double>& value) {
+    return value ? bind(index, *value) : bind(index, std::nullopt);
+}
+Statement& Statement::bind(int index, const std::optional<std::int64_t>& value) {
+    return value ? bind(index, *value) : bind(index, std::nullopt);
+}
+
 bool Statement::step() {
     const int rc = sqlite3_step(stmt_);
     if (rc == SQLITE_ROW) return true;
@@ -330,13 +337,13 @@ std::int64_t Database::last_insert_id() const {
 
 Transaction::Transaction(Database& db)
     : db_(db) {
-    db_.exec("BEGIN IMMEDIATE");
+    db_.cached("BEGIN IMMEDIATE").run();
 }
 
 Transaction::~Transaction() {
     if (!done_) {
         try {
-            db_.exec("ROLLBACK");
+            db_.cached("ROLLBACK").run();
         } catch (...) {
             // Nothing to do: SQLite rolls back an unfinished transaction when the file closes.
         }
@@ -344,7 +351,7 @@ Transaction::~Transaction() {
 }
 
 void Transaction::commit() {
-    db_.exec("COMMIT");
+    db_.cached("COMMIT").run();
     done_ = true;
 }
 

@@ -64,6 +64,8 @@ public:
     Statement& bind(int index, std::string_view value);
     Statement& bind(int index, std::nullopt_t);
     Statement& bind(int index, const std::optional<std::string>& value);
+    Statement& bind(int index, const std::optional<double>& value);
+    Statement& bind(int index, const std::optional<std::int64_t>& value);
     Statement& bind(int index, const char* value) { return bind(index, std::string_view(value)); }
     Statement& bind(int index, const std::string& value) {
         return bind(index, std::string_view(value));
@@ -140,7 +142,8 @@ private:
 };
 
 // BEGIN IMMEDIATE on construction (so a second writer waits at the start, not mid-way),
-// ROLLBACK on destruction unless committed.
+// ROLLBACK on destruction unless committed. The three statements are prepared once per
+// database (Database::cached): a service commits one small transaction per obsel.
 class Transaction {
 public:
     explicit Transaction(Database& db);
