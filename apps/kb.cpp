@@ -19,6 +19,7 @@ int run_stats(const std::string& path) {
     const kb::Stats s = kb.stats();
     std::printf("users             %lld\n", static_cast<long long>(s.users));
     std::printf("traces            %lld\n", static_cast<long long>(s.traces));
+    std::printf("open traces       %lld\n", static_cast<long long>(s.open_traces));
     std::printf("obsels            %lld\n", static_cast<long long>(s.obsels));
     std::printf("feedback rewards  %lld (%lld positive, %lld negative)\n",
                 static_cast<long long>(s.feedback_rewards), static_cast<long long>(s.positive),
@@ -87,7 +88,8 @@ void add_kb(CLI::App& app, int& exit_code) {
     kb->require_subcommand(1);
     auto path = std::make_shared<std::string>();
     auto* stats = kb->add_subcommand(
-        "stats", "Counts of users, traces, obsels, feedback rewards and contradictions");
+        "stats",
+        "Counts of users, traces (and open ones), obsels, feedback rewards and contradictions");
     stats->add_option("--kb", *path, "The knowledge base")->required();
     stats->callback(
         [=, &exit_code] { exit_code = with_printable_errors([&] { return run_stats(*path); }); });
