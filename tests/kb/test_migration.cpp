@@ -79,8 +79,8 @@ TEST_CASE("a real schema-5 knowledge base is upgraded in place and keeps every r
         kb::KnowledgeBase kb(
             path, kb::OpenMode::read_write,
             kb::Notices{[&](int from, int to) { told.emplace_back(from, to); }, {}});
-        CHECK(told == std::vector<std::pair<int, int>>{{5, 6}});
-        CHECK(kb::schema_version(kb.database()) == 6);
+        CHECK(told == std::vector<std::pair<int, int>>{{5, kb::current_schema_version()}});
+        CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
         auto check = kb.database().prepare("PRAGMA integrity_check");
         REQUIRE(check.step());
         CHECK(check.text(0) == "ok");
@@ -410,4 +410,67 @@ TEST_CASE("migration 6 reads every printed test form of a rule, and refuses one 
         kb::Database db(broken, kb::OpenMode::read_only);
         CHECK(kb::schema_version(db) == 5); // nothing changed
     }
+}
+
+TEST_CASE("a real schema-6 knowledge base is upgraded to 7 once, its traces read back as "
+          "ingested") {
+    const fs::path data6 = fs::path(RAPPORT_SOURCE_DIR) / "tests/kb/data/schema6";
+    const Domain domain = video();
+    Scratch scratch;
+    const std::string path = (scratch.dir / "robot.kb").string();
+    fs::copy(data6 / "robot.kb", path);
+    {
+        kb::Database db(path, kb::OpenMode::read_write);
+        REQUIRE(kb::schema_version(db) == 6);
+        CHECK_THROWS_AS(db.prepare("SELECT probability, answers FROM obsels"), kb::DatabaseError);
+    }
+    // A reader asks for the upgrade and changes nothing.
+    CHECK_THROWS_WITH_AS(kb::KnowledgeBase(path, kb::OpenMode::read_only),
+                         doctest::Contains("has schema version 6 and must be upgraded"),
+                         kb::DatabaseError);
+    std::vector<std::pair<int, int>> told;
+    const kb::Notices notices{[&](int from, int to) { told.emplace_back(from, to); }, {}};
+    std::vector<Trace> ingested;
+    std::ifstream in(data6 / "traces.jsonl");
+    for (std::string line; std::getline(in, line);) {
+        Trace t = std::get<Trace>(kb::parse_trace_line(line));
+        kb::canonicalize(t, domain);
+        ingested.push_back(t);
+    }
+    REQUIRE(ingested.size() == 12);
+    {
+        kb::KnowledgeBase kb(path, kb::OpenMode::read_write, notices);
+        CHECK(told == std::vector<std::pair<int, int>>{{6, 7}});
+        CHECK(kb::schema_version(kb.database()) == 7);
+        auto check = kb.database().prepare("PRAGMA integrity_check");
+        REQUIRE(check.step());
+        CHECK(check.text(0) == "ok");
+        CHECK_FALSE(kb.database().prepare("PRAGMA foreign_key_check").step());
+        // The old rows gain NULLs: no probability, no answered obsel named.
+        auto nulls = kb.database().prepare(
+            "SELECT count(*), count(probability), count(answers) FROM obsels");
+        REQUIRE(nulls.step());
+        CHECK(nulls.integer(0) == 300);
+        CHECK(nulls.integer(1) == 0);
+        CHECK(nulls.integer(2) == 0);
+        std::vector<Trace> stored;
+        kb.for_each_trace([&](const Trace& t) { stored.push_back(t); });
+        CHECK(stored == ingested);
+        CHECK(kb.open_traces().empty());
+        CHECK(kb.stats().open_traces == 0);
+        // The same traces again are already there (their identity includes the new columns).
+        kb::Transaction tx(kb.database());
+        for (const auto& t : ingested)
+            CHECK(kb.add_trace(t, extract_feedback_rewards(t, domain), domain) ==
+                  kb::AddOutcome::already_present);
+    }
+    // Upgraded once: the next open has nothing to do.
+    kb::KnowledgeBase again(path, kb::OpenMode::read_write, notices);
+    CHECK(told.size() == 1);
+    // `kb stats` as schema 6 printed it, and a row for the open traces.
+    std::string expected = read(data6 / "stats.txt");
+    const auto traces_line = expected.find("obsels");
+    expected.insert(traces_line, "open traces       0\n");
+    CHECK(run_capturing({RAPPORT_BINARY, "kb", "stats", "--kb", path}, scratch.dir / "stats") ==
+          expected);
 }
