@@ -141,6 +141,14 @@ KnowledgeBase::KnowledgeBase(const std::string& path, OpenMode mode, const Notic
     migrate(db_, -1, notices.upgrade);
 }
 
+void KnowledgeBase::set_durability(Durability durability) {
+    if (db_.read_only() || folder_.empty()) return;
+    if (durability == Durability::full)
+        db_.exec("PRAGMA synchronous = FULL");
+    else
+        db_.exec("PRAGMA synchronous = NORMAL");
+}
+
 std::string KnowledgeBase::rule_file_key(const std::string& path) const {
     return kb::rule_file_key(folder_, path);
 }

@@ -130,6 +130,12 @@ struct Verdict {
 std::string rule_file_key(const std::filesystem::path& kb_folder,
                           const std::filesystem::path& rule_file);
 
+// What a commit survives once it returns. `full` (the default, PRAGMA synchronous = FULL): a
+// power cut or system crash too. `process_crash` (synchronous = NORMAL, WAL mode): the death of
+// the process (kill -9), not of the system; a commit then costs tens of microseconds instead of
+// an fsync's milliseconds (docs/formats.md, Knowledge base, Connection).
+enum class Durability { full, process_crash };
+
 // What a program that writes a knowledge base may want to tell its user.
 struct Notices {
     UpgradeNotice upgrade; // before an existing file is upgraded in place (it takes a while)
@@ -143,6 +149,8 @@ public:
     KnowledgeBase(const std::string& path, OpenMode mode, const Notices& notices = {});
 
     Database& database() { return db_; }
+    // For this connection's commits from now on; a read-only or in-memory one has none to make.
+    void set_durability(Durability durability);
 
     // Adds a validated trace and its feedback rewards; the same trace again is a no-op, a
     // different one under the same id a conflict. Call inside a Transaction.

@@ -350,3 +350,20 @@ TEST_CASE("two connections of one process on one file, from two threads: nothing
     REQUIRE(integrity.step());
     CHECK(integrity.text(0) == "ok");
 }
+
+TEST_CASE("durability: FULL by default, NORMAL (process crashes only) when asked, per "
+          "connection") {
+    Scratch scratch;
+    kb::KnowledgeBase server(scratch.file("kb.db"), kb::OpenMode::create);
+    kb::KnowledgeBase other(scratch.file("kb.db"), kb::OpenMode::read_write);
+    auto synchronous = [](kb::KnowledgeBase& kb) { return count(kb, "PRAGMA synchronous"); };
+    CHECK(synchronous(server) == 2); // FULL
+    server.set_durability(kb::Durability::process_crash);
+    CHECK(synchronous(server) == 1); // NORMAL
+    CHECK(synchronous(other) == 2);
+    auto journal = server.database().prepare("PRAGMA journal_mode");
+    REQUIRE(journal.step());
+    CHECK(journal.text(0) == "wal"); // NORMAL is safe against kill -9 in WAL mode only
+    server.set_durability(kb::Durability::full);
+    CHECK(synchronous(server) == 2);
+}
