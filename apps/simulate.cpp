@@ -44,6 +44,7 @@ constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
     std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out;
+    std::string explore = "greedy";
     engine::SimulationOptions sim;
     std::size_t seeds = 1;
     bool block_given = false; // --block on the command line, not its default
@@ -611,10 +612,14 @@ int run_simulate(const Options& o) {
     const auto started = std::chrono::steady_clock::now();
     Progress progress("simulate", "traces", o.sim.traces * algorithms.size() * o.seeds);
     std::printf(
-        "simulate: %s, %zu traces, blocks of %zu, re-plan every %zu, noise %g, seed %llu%s\n\n",
+        "simulate: %s, %zu traces, blocks of %zu, re-plan every %zu, noise %g, seed %llu%s%s\n\n",
         schema.activity().name.c_str(), o.sim.traces, o.sim.block, o.sim.replan_every, o.sim.noise,
         static_cast<unsigned long long>(o.sim.seed),
-        o.seeds > 1 ? (" to " + std::to_string(o.sim.seed + o.seeds - 1)).c_str() : "");
+        o.seeds > 1 ? (" to " + std::to_string(o.sim.seed + o.seeds - 1)).c_str() : "",
+        // Greedy, the paper's robot, is not named: its output stays as it always was.
+        o.sim.explore.kind == engine::Exploration::Kind::greedy
+            ? ""
+            : (", explore " + engine::exploration_name(o.sim.explore)).c_str());
 
     if (o.seeds > 1) {
         std::printf("medians over %zu seeds  %-18s %-18s %-18s %s\n", o.seeds, "negative, block 1",
@@ -797,6 +802,20 @@ void add_simulate(CLI::App& app, int& exit_code) {
         "The robot plans with dynamics it learns from its own traces instead of the declared ones");
     cmd->add_flag("--ignore-dynamics", o->sim.ignore_dynamics,
                   "The robot plans as if the context stayed as it is (the world still moves it)");
+    cmd->add_option("--explore", o->explore,
+                    "How the robot chooses: greedy, epsilon:E (uniformly with chance E) or "
+                    "thompson (from the robust learner's posterior)")
+        ->capture_default_str()
+        ->check(CLI::Validator(
+            [](const std::string& spec) -> std::string {
+                try {
+                    engine::parse_exploration(spec);
+                    return {};
+                } catch (const std::invalid_argument& e) {
+                    return e.what();
+                }
+            },
+            "greedy|epsilon:E|thompson"));
     cmd->add_option("--seeds", o->seeds,
                     "Run N seeds from --seed on and print the medians (--plot draws them, --csv "
                     "writes every seed)")
@@ -804,12 +823,12 @@ void add_simulate(CLI::App& app, int& exit_code) {
         ->check(whole_number(1, max_seeds));
     cmd->footer(
         "Per trace: a user profile and a context drawn at random; in each phase the robot proposes "
-        "the "
-        "valid action of best value (ties at random), then after a no the best untried one; the "
-        "learner "
-        "consumes the trace's feedback rewards. Every algorithm sees the same users and contexts.");
+        "the valid action of best value (ties at random; --explore chooses otherwise), then after "
+        "a no the best untried one; the learner consumes the trace's feedback rewards. Every "
+        "algorithm sees the same users and contexts.");
     cmd->callback([o, cmd, &exit_code] {
         o->block_given = cmd->count("--block") > 0;
+        o->sim.explore = engine::parse_exploration(o->explore); // checked above
         exit_code = run_simulate(*o);
     });
 }

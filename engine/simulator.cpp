@@ -70,23 +70,16 @@ public:
         solve_backward(mdp_, order_, discount, solution_);
     }
 
-    // The untried valid actions of a state with the best Q, ties included.
-    std::vector<std::size_t> best_untried(std::uint64_t state,
-                                          const std::vector<bool>& tried) const {
-        std::vector<std::size_t> best;
-        double top = 0;
+    // The untried valid actions of a state, in choice order, with their Q and immediate reward.
+    std::vector<OpenAction> untried(std::uint64_t state, const std::vector<bool>& tried) const {
+        std::vector<OpenAction> open;
         for (std::int64_t c = mdp_.first_choice[state]; c < mdp_.first_choice[state + 1]; ++c) {
             const std::size_t a = mdp_.choice_action[static_cast<std::size_t>(c)];
-            if (tried[a]) continue;
-            const double q = solution_.q[c];
-            if (best.empty() || q > top + 1e-9 * (1 + std::abs(top))) {
-                best.assign(1, a);
-                top = q;
-            } else if (q >= top - 1e-9 * (1 + std::abs(top))) {
-                best.push_back(a);
-            }
+            if (!tried[a])
+                open.push_back(
+                    {a, solution_.q[c], mdp_.choice_reward[static_cast<std::size_t>(c)], {}});
         }
-        return best;
+        return open;
     }
 
 private:
@@ -119,9 +112,17 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
 
     // Separate streams: the users and contexts are the same for every algorithm.
     std::mt19937_64 situations(options.seed);
-    std::mt19937_64 ties(options.seed ^ 0x9E3779B97F4A7C15ULL);
+    // The robot's decisions (ties, exploration) draw from their own stream.
+    std::mt19937_64 decisions(options.seed ^ 0x9E3779B97F4A7C15ULL);
     std::mt19937_64 noise(options.seed ^ 0xD1B54A32D192ED03ULL);
     std::bernoulli_distribution flip(options.noise);
+
+    // Thompson's posterior: the method's own learner when it is the robust one, else a robust
+    // learner fed the same traces.
+    const bool thompson = options.explore.kind == Exploration::Kind::thompson;
+    std::unique_ptr<learn::Learner> shadow;
+    if (thompson && method != learn::Method::robust)
+        shadow = learn::make_robust_learner(schema, RuleBase{});
 
     SimulationResult result;
     result.method = method;
@@ -172,12 +173,18 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         for (std::size_t p = 0; p < activity.phases.size(); ++p) {
             const std::uint64_t sit = space.index(s);
             std::fill(tried.begin(), tried.end(), false);
+            // The context stays during a phase, and the learner learns between traces.
+            std::vector<learn::ChancePosterior> posteriors;
+            if (thompson)
+                posteriors = *learn::robust_posteriors(shadow ? *shadow : session.learner(), s);
             bool accepted = false;
             while (!accepted) {
-                const auto best = plan.best_untried(space.state(sit, p), tried);
-                if (best.empty()) break;
-                const std::size_t a =
-                    best[std::uniform_int_distribution<std::size_t>(0, best.size() - 1)(ties)];
+                auto open = plan.untried(space.state(sit, p), tried);
+                if (open.empty()) break;
+                for (auto& o : open)
+                    if (thompson) o.posterior = posteriors[o.action];
+                const auto choice = choose(options.explore, open, decisions, Ties::uniform);
+                const std::size_t a = open[choice.index].action;
                 tried[a] = true;
                 bool answer = answers.likes(a, s);
                 if (options.noise > 0 && flip(noise)) answer = !answer;
@@ -185,6 +192,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                 Obsel robot;
                 robot.kind = ObselKind::robot;
                 robot.action = activity.actions[a].name;
+                robot.probability = choice.probability;
                 Obsel reply;
                 reply.kind = ObselKind::user;
                 reply.feedback = domain.feedback[answer ? yes : no].name;
@@ -227,6 +235,9 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         block.positive_traces += positive_trace;
         ++block.traces;
         session.consume(trace);
+        if (shadow)
+            for (const auto& fr : extract_feedback_rewards(trace, domain))
+                shadow->consume(fr);
         if (on_trace) on_trace(trace);
         if (options.learn_dynamics) observed.add(trace);
         if (t % options.replan_every == 0) {

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "engine/compiler.hpp"
+#include "engine/explore.hpp"
 #include "learn/baselines.hpp"
 #include "rules/limits.hpp"
 
@@ -26,6 +27,12 @@ struct SimulationOptions {
     // Or with dynamics it learns from its own traces (rapport learn-dynamics), re-estimated at
     // every re-plan.
     bool learn_dynamics = false;
+    // How the robot chooses among a phase's untried valid actions (engine/explore.hpp); greedy
+    // breaks ties at random. Each method explores with its own decisions: its plan gives the Q
+    // values and, for thompson, a robust learner fed the feedback of that method's own traces
+    // (the method's own learner when it is the robust one) gives the posterior. Every robot
+    // obsel carries its decision's probability.
+    Exploration explore;
 };
 
 struct BlockFigures {

@@ -133,6 +133,42 @@ public:
         return out;
     }
 
+    // learn::robust_posteriors: per action, the mixture over the candidate sets.
+    std::vector<ChancePosterior> posteriors(const Situation& situation) const {
+        const auto weights = set_weights();
+        std::vector<ChancePosterior> out(models_.size());
+        for (std::size_t a = 0; a < models_.size(); ++a) {
+            const Model& m = models_[a];
+            if (m.answers == 0) {
+                out[a].push_back({1, 1, 1});
+                continue;
+            }
+            std::vector<double> w = weights[a];
+            normalise_log(w);
+            double kept = 0;
+            for (std::size_t i = 0; i < m.candidates.size(); ++i) {
+                const double weight = std::exp(w[i]);
+                if (weight < 1e-9) continue;
+                const Candidate& c = m.candidates[i];
+                const auto it = c.cells.find(key_of(c.attributes, situation));
+                if (it != c.cells.end()) {
+                    out[a].push_back({weight, prior_weight / 2 + it->second.yes,
+                                      prior_weight / 2 + it->second.no});
+                } else {
+                    double liked = 0;
+                    for (const auto& [key, n] : c.cells)
+                        liked += chance(n);
+                    const auto seen = static_cast<double>(c.cells.size());
+                    out[a].push_back({weight, 1 + liked, 1 + seen - liked});
+                }
+                kept += weight;
+            }
+            for (auto& component : out[a])
+                component.weight /= kept;
+        }
+        return out;
+    }
+
 private:
     struct Counts {
         std::uint32_t yes = 0, no = 0;
@@ -385,6 +421,13 @@ double robust_table_bytes(std::size_t attributes, std::size_t actions) {
     constexpr double per_set = 96;
     return robust_candidate_sets(attributes) *
            (per_set + static_cast<double>(actions) * robust_bytes_per_set);
+}
+
+std::optional<std::vector<ChancePosterior>> robust_posteriors(const Learner& learner,
+                                                              const Situation& situation) {
+    const auto* robust = dynamic_cast<const RobustLearner*>(&learner);
+    if (!robust) return std::nullopt;
+    return robust->posteriors(situation);
 }
 
 std::unique_ptr<Learner> make_robust_learner(const Schema& schema, const RuleBase& initial,

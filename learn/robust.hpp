@@ -5,6 +5,8 @@
 
 #include <cstddef>
 #include <memory>
+#include <optional>
+#include <vector>
 
 namespace rapport::learn {
 
@@ -28,5 +30,27 @@ double robust_table_bytes(std::size_t attributes, std::size_t actions);
 // The robust learner with another bound than robust_memory_limit (for tests).
 std::unique_ptr<Learner> make_robust_learner(const Schema& schema, const RuleBase& initial,
                                              std::size_t memory_limit = robust_memory_limit);
+
+// The robust learner's posterior over an action's chance of a yes in one situation, for
+// Thompson sampling (engine/explore.hpp): a mixture, over its candidate sets of attributes, of
+// one Beta distribution each, weighted by the set's posterior weight (the weights sum to 1).
+// A set's component is its cell's Beta(w/2 + yes, w/2 + no) where the situation's combination
+// was answered, else Beta(1 + l, 1 + c - l) over its c answered combinations of total chance
+// l: the mean the learner gives an unseen combination, with the weight of c + 2 answers. An
+// action without feedback yet is Beta(1, 1). Sets under 1e-9 of the weight are left out.
+struct BetaComponent {
+    double weight = 1, alpha = 1, beta = 1;
+    bool operator==(const BetaComponent&) const = default;
+};
+using ChancePosterior = std::vector<BetaComponent>;
+
+// Per action of the learner's activity, in declaration order, the posterior in `situation`
+// (profile values, then the context, Schema order); nullopt when `learner` is not the robust
+// learner (make_learner(Algorithm::robust, ...), make_robust_learner). A robust learner fed the
+// knowledge base's feedback rewards (KnowledgeBase::for_each_feedback_reward), or the one of a
+// learn::Session with Algorithm::robust, has exactly the posterior its rule file was written
+// from.
+std::optional<std::vector<ChancePosterior>> robust_posteriors(const Learner& learner,
+                                                              const Situation& situation);
 
 } // namespace rapport::learn
