@@ -44,9 +44,9 @@ Exploration parse_exploration(std::string_view text) {
     const auto [end, ec] = std::from_chars(number.data(), number.data() + number.size(), e);
     if (number.empty() || ec != std::errc() || end != number.data() + number.size() ||
         !std::isfinite(e) || e < 0 || e > 1)
-        throw std::invalid_argument("epsilon:E: E must be a number in [0, 1] (as epsilon:0.1), "
-                                    "found '" +
-                                    std::string(number) + "'");
+        throw std::invalid_argument("expected epsilon:E with E a number in [0, 1] (as "
+                                    "epsilon:0.1), found '" +
+                                    std::string(text) + "'");
     return {Exploration::Kind::epsilon, e};
 }
 
