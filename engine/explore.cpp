@@ -64,6 +64,18 @@ std::string exploration_name(const Exploration& exploration) {
     return text;
 }
 
+std::vector<OpenAction> open_actions(const PhasePlan& plan, const std::vector<bool>& refused,
+                                     const std::vector<learn::ChancePosterior>* posteriors) {
+    std::vector<OpenAction> open;
+    for (std::size_t k = 0; k < plan.actions.size(); ++k) {
+        const auto& a = plan.actions[k];
+        if (!a.valid || (a.action < refused.size() && refused[a.action])) continue;
+        open.push_back({a.action, plan.q[k], a.reward,
+                        posteriors ? (*posteriors)[a.action] : learn::ChancePosterior{}});
+    }
+    return open;
+}
+
 std::vector<std::size_t> greedy_ties(const std::vector<OpenAction>& open) {
     double best = -INFINITY;
     for (const auto& a : open)

@@ -9,6 +9,7 @@
 //              sampled value wins; its probability is a Monte Carlo estimate
 #pragma once
 
+#include "engine/planner.hpp"
 #include "learn/robust.hpp"
 
 #include <cstddef>
@@ -69,6 +70,15 @@ struct Choice {
 // its own generator for the Monte Carlo draws. The same state of `random` gives the same choice.
 Choice choose(const Exploration& exploration, const std::vector<OpenAction>& open,
               std::mt19937_64& random, Ties ties = Ties::first, std::size_t draws = thompson_draws);
+
+// The open actions of a planned phase (engine::plan_phase): valid and not refused (`refused`
+// per action of the activity, may be empty), in declaration order; with `posteriors` (per
+// action of the activity, learn::robust_posteriors) for thompson. For the robot's decide:
+//   auto open = open_actions(plan, refused, &posteriors);   // or nullptr unless thompson
+//   if (!open.empty()) { auto c = choose(exploration, open, rng); ... open[c.index].action }
+std::vector<OpenAction>
+open_actions(const PhasePlan& plan, const std::vector<bool>& refused,
+             const std::vector<learn::ChancePosterior>* posteriors = nullptr);
 
 // The greedy tie set: the indices into `open` whose Q is within the planner's tolerance of the
 // best, in order.

@@ -280,7 +280,7 @@ TEST_CASE("the simulator: greedy is the run it always was, exploration logs its 
         below_half += p < 0.5;
         certain += p == 1; // the last untried action of a phase
     }
-    CHECK(below_half > 0); // some uniform choices of a non-greedy action
+    CHECK(below_half > 0);                 // some uniform choices of a non-greedy action
     CHECK(certain < epsilon_p.size() / 2); // 18% for this seed
     // Exploring costs negative answers in the first block.
     CHECK(epsilon.blocks.front().negative_actions > greedy.blocks.front().negative_actions);
@@ -298,4 +298,26 @@ TEST_CASE("the simulator: greedy is the run it always was, exploration logs its 
     const auto [g, g_who, g_p, g_actions] = run("thompson", learn::Method::generalised);
     CHECK(g_who == greedy_who);
     CHECK(g_actions != greedy_actions);
+}
+
+TEST_CASE("a planned phase's open actions: valid, not refused, in order, with their values") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    RuleBase rules;
+    rules.activity = 0;
+    const Situation s(schema.size(), 0);
+    const auto plan = plan_phase(schema, rules, s, 0, Combine::most_specific, 0.9);
+    const auto& phase = schema.activity().phases[0];
+    REQUIRE(phase.actions.size() >= 2);
+    std::vector<bool> refused(schema.activity().actions.size(), false);
+    refused[phase.actions[0]] = true;
+    std::vector<learn::ChancePosterior> posteriors(refused.size());
+    posteriors[phase.actions[1]] = {{1, 7, 2}};
+    const auto open = open_actions(plan, refused, &posteriors);
+    REQUIRE(open.size() == phase.actions.size() - 1);
+    CHECK(open[0].action == phase.actions[1]);
+    CHECK(open[0].q == plan.q[1]);
+    CHECK(open[0].reward == plan.actions[1].reward);
+    CHECK(open[0].posterior == learn::ChancePosterior{{1, 7, 2}});
+    CHECK(open_actions(plan, {}).size() == phase.actions.size());
 }
