@@ -772,7 +772,7 @@ void add_simulate(CLI::App& app, int& exit_code) {
     cmd->add_option("--block", o->sim.block, "Traces per block of figures (at most --traces)")
         ->capture_default_str()
         ->check(whole_number(1, max_traces));
-    cmd->add_option("--seed", o->sim.seed, "Seed of the users, contexts, ties and noise")
+    cmd->add_option("--seed", o->sim.seed, "Seed of the users, contexts, ties, exploration and noise")
         ->capture_default_str()
         ->check(whole_number(0, std::numeric_limits<std::uint64_t>::max()));
     cmd->add_option("--replan-every", o->sim.replan_every,
