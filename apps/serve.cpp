@@ -18,6 +18,7 @@ struct Options {
     std::vector<std::string> rules;
     std::string explore = "greedy";
     std::uint64_t seed = 1;
+    bool sync = false;
     double answer_window = 0;
     std::size_t learn_every = 1;
     std::size_t max_open_traces = 1024;
@@ -98,6 +99,7 @@ int run_serve(const Options& o) {
     setup.learning = robot::Learning::on_demand; // the service's learner thread calls learn()
     setup.activity = o.activity;
     setup.durable = true;
+    setup.sync_every_commit = o.sync;
     setup.explore = o.explore;
     setup.seed = o.seed;
     setup.answer_window_seconds = o.answer_window;
@@ -170,6 +172,9 @@ void add_serve(CLI::App& app, int& exit_code) {
     cmd->add_option("--answer-window", o->answer_window,
                     "Seconds after which an unanswered action gets the domain's silence value")
         ->check(real_number(0, 1e9, true));
+    cmd->add_flag("--sync", o->sync,
+                  "Sync every commit to the disk: survives a power cut, not only the process "
+                  "being killed (an fsync per obsel, milliseconds)");
     cmd->add_option("--activity", o->activity, "The activity (when the domain has several)");
     cmd->add_option("--max-open-traces", o->max_open_traces,
                     "Open traces at most; more are refused with 503")

@@ -1,10 +1,12 @@
 #include "rapport/robot.hpp"
 
+#include "engine/explore.hpp"
 #include "engine/planner.hpp"
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "learn/learner.hpp"
+#include "learn/robust.hpp"
 #include "learn/session.hpp"
 #include "rules/error.hpp"
 #include "rules/limits.hpp"
@@ -19,6 +21,7 @@
 #include <filesystem>
 #include <limits>
 #include <mutex>
+#include <random>
 #include <new>
 #include <string_view>
 #include <utility>
@@ -136,6 +139,41 @@ struct Robot::Impl {
     std::mutex learn_mutex; // one learning step or reload at a time; guards hand and learn_kb
     RuleBase hand;          // the hand-written rule files, merged
     std::unique_ptr<kb::KnowledgeBase> learn_kb;
+
+    // How decisions are drawn (Setup::explore), from one generator for the whole robot.
+    engine::Exploration exploration;
+    std::mutex random_mutex; // guards random and the posterior learner
+    std::mt19937_64 random;
+    // Thompson: a robust learner fed every feedback reward of the knowledge base so far (its
+    // posterior is the one a robust rule file would be written from).
+    std::unique_ptr<learn::Learner> posterior;
+    std::int64_t posterior_through = 0;
+
+    // The choice among a decision's open actions; with Thompson, the posterior brought up to
+    // date with the knowledge base first.
+    engine::Choice choose(const engine::PhasePlan& plan, const std::vector<bool>& excluded,
+                          const Situation& situation, std::vector<engine::OpenAction>& open) {
+        const std::lock_guard lock(random_mutex);
+        std::optional<std::vector<learn::ChancePosterior>> posteriors;
+        if (exploration.kind == engine::Exploration::Kind::thompson) {
+            if (!posterior) posterior = learn::make_robust_learner(*schema, RuleBase{});
+            if (kb) {
+                const std::lock_guard kb_lock(kb_mutex);
+                const auto through = kb->last_feedback_reward_id();
+                if (through > posterior_through)
+                    kb->for_each_feedback_reward(*domain, schema->activity_index(),
+                                                 posterior_through, through,
+                                                 [&](const FeedbackReward& f) {
+                                                     posterior->consume(f);
+                                                 });
+                posterior_through = through;
+            }
+            posteriors = learn::robust_posteriors(*posterior, situation);
+        }
+        open = engine::open_actions(plan, excluded, posteriors ? &*posteriors : nullptr);
+        if (open.empty()) return {};
+        return engine::choose(exploration, open, random);
+    }
 
     // Where the notices of the call running on this thread go.
     static thread_local rapport::Diagnostics* notes;
@@ -341,34 +379,34 @@ struct Interaction::State {
         const auto rules = robot->current_rules(); // kept alive: the plan points into it
         const auto plan = engine::plan_phase(schema(), *rules, situation, *phase,
                                              engine::Combine::most_specific, default_discount);
-        std::vector<std::size_t> open_actions; // allowed and not excluded, by index in plan
-        double best = -std::numeric_limits<double>::infinity();
-        for (std::size_t k = 0; k < plan.actions.size(); ++k)
-            if (plan.actions[k].valid && !excluded[plan.actions[k].action]) {
-                open_actions.push_back(k);
-                best = std::max(best, plan.q[k]);
-            }
         Decision decision;
         decision.phase = activity().phases[*phase].name;
         decided_phase = phase;
         decided.assign(activity().actions.size(), 0.0);
-        if (open_actions.empty()) {
+        std::vector<engine::OpenAction> open;
+        const auto choice = robot->choose(plan, excluded, situation, open);
+        if (open.empty()) {
             decision.probability = 0;
             return decision;
         }
-        // The planner's tolerance for ties; the first tie in declaration order is chosen.
-        for (const std::size_t k : open_actions)
-            if (plan.q[k] >= best - 1e-9 * (1 + std::abs(best)))
-                decision.ties.push_back(activity().actions[plan.actions[k].action].name);
-        for (const std::size_t k : open_actions) {
-            const auto& a = plan.actions[k];
-            Option option{activity().actions[a.action].name, a.reward, plan.q[k], rule_of(a)};
-            if (option.action != decision.ties.front()) {
+        for (const std::size_t k : engine::greedy_ties(open))
+            decision.ties.push_back(activity().actions[open[k].action].name);
+        // Each open action's entry in the plan, by action index.
+        std::vector<const engine::ActionReward*> reward_of(activity().actions.size(), nullptr);
+        for (const auto& a : plan.actions)
+            reward_of[a.action] = &a;
+        for (std::size_t k = 0; k < open.size(); ++k) {
+            const std::size_t action = open[k].action;
+            decided[action] = choice.distribution.empty() ? (k == choice.index ? choice.probability : 0)
+                                                          : choice.distribution[k];
+            Option option{activity().actions[action].name, open[k].reward, open[k].q,
+                          rule_of(*reward_of[action])};
+            if (k != choice.index) {
                 decision.alternatives.push_back(std::move(option));
                 continue;
             }
-            decided[a.action] = 1.0;
             decision.action = option.action;
+            decision.probability = choice.probability;
             decision.reward = option.reward;
             decision.value = option.value;
             decision.rule = option.rule;
@@ -648,6 +686,13 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
                 return std::nullopt;
             }
 
+        try {
+            impl->exploration = engine::parse_exploration(setup.explore);
+        } catch (const std::invalid_argument& e) {
+            add(d, "", std::string("Setup::explore: ") + e.what());
+            return std::nullopt;
+        }
+        impl->random.seed(setup.seed);
         const auto source = grammar::load_source(setup.domain, d);
         auto domain = source ? grammar::read_domain(*source, d) : std::nullopt;
         if (!domain) return std::nullopt;
@@ -718,6 +763,10 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
             const Impl::NotesTo to(d);
             impl->kb = std::make_unique<kb::KnowledgeBase>(
                 setup.knowledge_base, kb::OpenMode::create, impl->kb_notices());
+            // A commit in WAL mode survives the process being killed without an fsync;
+            // surviving a power cut too costs an fsync a commit (milliseconds).
+            if (setup.durable && !setup.sync_every_commit)
+                impl->kb->set_durability(kb::Durability::process_crash);
         }
         return Robot(std::move(impl));
     });

@@ -75,6 +75,9 @@ struct Setup {
     // before the call returns, so that after a crash Robot::resume() gives the interactions
     // back; an interaction gets its trace id when it starts.
     bool durable = false;
+    // Durable: each commit is also synced to the disk (survives a power cut, costs an fsync,
+    // milliseconds); without it a commit survives the process being killed, not a power cut.
+    bool sync_every_commit = false;
     // How decisions are made: "greedy" (the best action), "epsilon:E" (with probability E a
     // uniformly drawn open action) or "thompson" (rewards drawn from the robust learner's
     // posterior); `seed` seeds the draws.
