@@ -7,6 +7,8 @@
 #include "rules/error.hpp"
 
 #include <cerrno>
+#include <charconv>
+#include <cmath>
 #include <cstdio>
 #include <cstring>
 #include <memory>
@@ -77,7 +79,7 @@ struct IngestCounts {
 };
 
 int run_ingest(const std::string& kb_path, const std::string& domain_path,
-               std::vector<std::string> files, bool keep_going) {
+               std::vector<std::string> files, bool keep_going, const FeedbackOptions& options) {
     Diagnostics diagnostics;
     const auto domain = load_domain(domain_path, diagnostics);
     if (!domain) {
@@ -143,9 +145,14 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
             }
             if (failed && !keep_going) continue; // keep validating, to report every error
             kb::canonicalize(trace, *domain);
-            switch (kb.add_trace(trace, extract_feedback_rewards(trace, *domain), *domain)) {
+            switch (
+                kb.add_trace(trace, extract_feedback_rewards(trace, *domain, options), *domain)) {
             case kb::AddOutcome::added:
                 ++counts.added;
+                // An answer that gives no feedback reward is kept in the trace, but said.
+                for (const auto& e : unrewarded_answers(trace, *domain, options))
+                    diagnostics.add_line(Severity::warning, name, number,
+                                         e.field + ": " + e.message);
                 break;
             case kb::AddOutcome::already_present:
                 ++counts.present;
@@ -186,18 +193,39 @@ void add_ingest(CLI::App& app, int& exit_code) {
     auto domain = std::make_shared<std::string>();
     auto files = std::make_shared<std::vector<std::string>>();
     auto keep_going = std::make_shared<bool>(false);
+    auto window = std::make_shared<double>(0);
     cmd->add_option("--kb", *kb, "The knowledge base (an SQLite file; created if missing)")
         ->required();
     cmd->add_option("--domain", *domain, "The domain that traces are validated against")
         ->required();
     cmd->add_flag("--keep-going", *keep_going,
                   "Skip bad lines, land the rest, list what was skipped (exit 1)");
+    auto* window_option =
+        cmd->add_option("--answer-window", *window,
+                        "Seconds after which an unanswered robot action gets the domain's "
+                        "silence value as its feedback reward")
+            ->check(CLI::Validator(
+                [](const std::string& input) -> std::string {
+                    const char* first = input.data();
+                    const char* end = input.data() + input.size();
+                    double value = 0;
+                    const auto [ptr, ec] = std::from_chars(first, end, value);
+                    if (first == end || ptr != end || ec != std::errc() || !std::isfinite(value) ||
+                        value <= 0)
+                        return "expected a positive number of seconds, found '" + input + "'";
+                    return {};
+                },
+                "a positive number"));
     cmd->add_option("files", *files,
                     "JSON Lines files, one trace per line; - (the default) reads standard input");
     cmd->footer("One invocation is one transaction: every trace lands or none does. A trace "
                 "already present "
                 "is skipped; a different trace under an existing id is an error.");
-    cmd->callback([=, &exit_code] { exit_code = run_ingest(*kb, *domain, *files, *keep_going); });
+    cmd->callback([=, &exit_code] {
+        FeedbackOptions options;
+        if (window_option->count() > 0) options.answer_window_seconds = *window;
+        exit_code = run_ingest(*kb, *domain, *files, *keep_going, options);
+    });
 }
 
 } // namespace rapport::cli

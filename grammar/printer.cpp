@@ -251,6 +251,7 @@ std::string print_domain(const Domain& domain) {
         std::size_t width = 0;
         for (const auto& f : domain.feedback)
             width = std::max(width, f.name.size());
+        if (domain.silence) width = std::max(width, std::size_t{7}); // "silence"
         for (const auto& f : domain.feedback) {
             put_before(out, f.comments.before, 4);
             const std::size_t begin = out.size();
@@ -258,6 +259,15 @@ std::string print_domain(const Domain& domain) {
             out.append(width - f.name.size(), ' ');
             out += " = " + format_number(f.value);
             end_line(out, begin, f.comments);
+        }
+        // The silence value last, aligned with the feedback values.
+        if (domain.silence) {
+            put_before(out, domain.silence_comments.before, 4);
+            const std::size_t begin = out.size();
+            out += "    silence";
+            out.append(width - std::min(width, std::size_t{7}), ' ');
+            out += " = " + format_number(*domain.silence);
+            end_line(out, begin, domain.silence_comments);
         }
         close_block(out, domain.feedback_comments, 0);
     }

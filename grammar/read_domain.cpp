@@ -17,6 +17,9 @@ namespace rapport::grammar {
 
 namespace {
 
+// The feedback block's entry that is the silence value, not a feedback value.
+constexpr std::string_view silence_name = "silence";
+
 struct DomainSyntax {
     std::vector<ast::AttributeBlock> profiles;
     std::vector<ast::FeedbackBlock> feedbacks;
@@ -105,8 +108,15 @@ public:
             for (const auto& e : syntax.feedbacks[0].entries) {
                 check_name(e.name);
                 if (!seen.emplace(e.name.name, &e).second) {
-                    error(e.name, "feedback '" + e.name.name + "' declared twice (line " +
-                                      line_of(*seen[e.name.name]) + ")");
+                    error(e.name, (e.name.name == silence_name ? std::string("the silence value")
+                                                               : "feedback '" + e.name.name + "'") +
+                                      " declared twice (line " + line_of(*seen[e.name.name]) + ")");
+                    continue;
+                }
+                // `silence` is a reserved name there: the value of no answer, not a feedback
+                // value (docs/formats.md#domain-files).
+                if (e.name.name == silence_name) {
+                    domain.silence = unit_value(e.value, "silence value").value_or(0);
                     continue;
                 }
                 const auto value = unit_value(e.value, "feedback value");
@@ -116,7 +126,9 @@ public:
         if (domain.feedback.empty())
             file_error(syntax.feedbacks.empty()
                            ? "the domain declares no feedback block; learning needs feedback values"
-                           : "the feedback block declares no value");
+                       : domain.silence ? "the feedback block declares no feedback value "
+                                          "besides silence; answers need at least one"
+                                        : "the feedback block declares no value");
         std::map<std::string, const ast::Activity*> activities;
         for (const auto& a : syntax.activities) {
             check_name(a.name);
@@ -213,9 +225,13 @@ public:
         if (!syntax.feedbacks.empty()) {
             CommentNode block{span(syntax.feedbacks[0]), nullptr, &domain.feedback_comments, {}};
             const auto& entries = syntax.feedbacks[0].entries;
-            for (std::size_t i = 0; i < entries.size(); ++i)
-                block.children.push_back(
-                    {span(entries[i]), &domain.feedback[i].comments, nullptr, {}});
+            for (std::size_t i = 0, f = 0; i < entries.size(); ++i)
+                block.children.push_back({span(entries[i]),
+                                          entries[i].name.name == silence_name
+                                              ? &domain.silence_comments
+                                              : &domain.feedback[f++].comments,
+                                          nullptr,
+                                          {}});
             top.push_back(std::move(block));
         }
         for (std::size_t i = 0; i < syntax.activities.size(); ++i) {

@@ -55,6 +55,32 @@ std::string string_of(const json& value, const std::string& field) {
     return value.get<std::string>();
 }
 
+// What a JSON value is, for a message: the number as written, or its type.
+std::string found(const json& value) {
+    return value.is_number() ? value.dump() : std::string(value.type_name());
+}
+
+// A probability: a finite number in [0, 1].
+double probability_of(const json& value, const std::string& field) {
+    const char* const expected = "expected a number from 0 to 1, found ";
+    if (!value.is_number()) bad(field, expected + found(value));
+    const double p = value.get<double>();
+    if (!(p >= 0 && p <= 1)) bad(field, expected + found(value));
+    return p;
+}
+
+// An index into the trace's obsels: a non-negative integer (1.0 is one too).
+std::size_t index_of(const json& value, const std::string& field) {
+    const char* const expected = "expected the index of an obsel (an integer from 0), found ";
+    if (value.is_number_unsigned()) return value.get<std::size_t>();
+    if (value.is_number_float()) {
+        const double d = value.get<double>();
+        if (d >= 0 && d < 9.0e15 && d == static_cast<double>(static_cast<std::size_t>(d)))
+            return static_cast<std::size_t>(d);
+    }
+    bad(field, expected + found(value));
+}
+
 void only_keys(const json& object, std::initializer_list<const char*> keys,
                const std::string& field) {
     for (const auto& item : object.items()) {
@@ -91,12 +117,15 @@ Obsel obsel_of(const json& o, const std::string& field) {
         out.attrs = pairs_of(member(o, "attrs", field), field + ".attrs");
         break;
     case ObselKind::robot:
-        only_keys(o, {"kind", "at", "subject", "action"}, field);
+        only_keys(o, {"kind", "at", "subject", "action", "probability"}, field);
         out.action = string_of(member(o, "action", field), field + ".action");
+        if (o.contains("probability"))
+            out.probability = probability_of(o["probability"], field + ".probability");
         break;
     case ObselKind::user:
-        only_keys(o, {"kind", "at", "subject", "feedback"}, field);
+        only_keys(o, {"kind", "at", "subject", "feedback", "answers"}, field);
         out.feedback = string_of(member(o, "feedback", field), field + ".feedback");
+        if (o.contains("answers")) out.answers = index_of(o["answers"], field + ".answers");
         break;
     }
     return out;
@@ -251,8 +280,11 @@ std::string to_json_line(const Trace& t) {
                 x["attrs"][k] = v;
         } else if (o.kind == ObselKind::robot) {
             x["action"] = o.action;
+            // nlohmann writes a double in its shortest form that reads back the same.
+            if (o.probability) x["probability"] = *o.probability;
         } else {
             x["feedback"] = o.feedback;
+            if (o.answers) x["answers"] = *o.answers;
         }
         j["obsels"].push_back(std::move(x));
     }

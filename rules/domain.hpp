@@ -65,6 +65,10 @@ struct Domain {
     std::vector<Attribute> profile;
     bool has_profile_block = false;
     std::vector<FeedbackValue> feedback;
+    // `silence = V` in the feedback block: the feedback reward of an action left unanswered for
+    // the answer window (docs/formats.md#feedback-rewards); not a feedback an answer can give.
+    std::optional<double> silence;
+    Comments silence_comments;
     std::vector<Activity> activities;
     BlockComments profile_comments;
     BlockComments feedback_comments;

@@ -55,7 +55,8 @@ struct TraceError {
 
 // Checks a trace against the domain: known activity, profile attributes and values (all of
 // them), context attributes and values, actions, feedbacks; a feedback must come after some
-// robot action, and the context must be known when a feedback reward is taken.
+// robot action, `answers` must name an earlier robot obsel, and the context must be known at
+// the robot action an answer counts for (docs/formats.md#feedback-rewards).
 std::vector<TraceError> validate_trace(const Trace& trace, const Domain& domain);
 
 // A user's reaction to one robot action in one situation.
@@ -63,20 +64,52 @@ struct FeedbackReward {
     std::size_t activity = 0;
     Situation situation; // profile values, then the context at that moment (Schema order)
     std::size_t action = 0;
-    std::size_t feedback = 0; // index into Domain::feedback
-    double value = 0;         // V(feedback)
+    // Index into Domain::feedback, or FeedbackReward::silence: the action was left unanswered
+    // for the answer window, and `value` is the domain's silence value.
+    std::size_t feedback = 0;
+    double value = 0; // V(feedback)
     std::string trace;
     std::int64_t id = 0; // its row in a knowledge base, 0 when it has none
     // The index in the trace's obsels of the user obsel it came from, as extract_feedback_rewards
     // found it: a knowledge base stores each reward with that obsel without deciding again
-    // which obsels are feedback rewards. Last, so that a brace list of the fields above leaves
-    // it 0.
+    // which obsels are feedback rewards. A silence reward has no user obsel: it has its robot
+    // obsel's index.
     std::size_t obsel = 0;
+    // The number of obsels between the robot obsel it counts for and its answer: 0 when the
+    // answer directly follows its action (and for a silence reward). `situation` is the context
+    // at that action (action_obsel()). Last with `obsel`, so that a brace list of the fields
+    // above leaves them 0.
+    std::size_t obsels_between = 0;
+
+    // The index in the trace's obsels of the robot obsel it counts for.
+    std::size_t action_obsel() const { return is_silence() ? obsel : obsel - 1 - obsels_between; }
+    static constexpr std::size_t silence = static_cast<std::size_t>(-1);
+    bool is_silence() const { return feedback == silence; }
     bool operator==(const FeedbackReward&) const = default;
 };
 
-// The feedback rewards of a valid trace: one for each user obsel that directly follows a
-// robot obsel (so a second feedback after one action does not count).
-std::vector<FeedbackReward> extract_feedback_rewards(const Trace& trace, const Domain& domain);
+// How feedback rewards are taken from a trace, beyond the domain.
+struct FeedbackOptions {
+    // With a domain silence value: a robot action left unanswered this long (judged on obsel
+    // times) gets a feedback reward with the silence value. Absent: no silence rewards.
+    std::optional<double> answer_window_seconds;
+};
+
+// The feedback rewards of a valid trace (docs/formats.md#feedback-rewards): a user obsel counts
+// for the robot obsel it `answers`, else for the last robot action before it if that one is not
+// yet answered; the situation is the context at that robot action; an action gets at most one
+// feedback reward. In obsel order of the obsel each came from (FeedbackReward::obsel).
+std::vector<FeedbackReward> extract_feedback_rewards(const Trace& trace, const Domain& domain,
+                                                     const FeedbackOptions& options = {});
+
+// The user obsels of a valid trace that give no feedback reward under the same rule, each with
+// why (`obsels[3]`: "an answer with no unanswered robot action before it; ..."), in obsel order.
+// extract_feedback_rewards and this one decide together: every user obsel is in exactly one.
+std::vector<TraceError> unrewarded_answers(const Trace& trace, const Domain& domain,
+                                           const FeedbackOptions& options = {});
+
+// The name a knowledge base stores for a reward's feedback: the feedback value's name, or
+// `silence` for a silence reward (no feedback value can be named so).
+std::string_view feedback_name(const FeedbackReward& reward, const Domain& domain);
 
 } // namespace rapport

@@ -87,8 +87,9 @@ TEST_CASE("feedback rewards: context changes, double feedback, trailing action, 
     REQUIRE(validate_trace(t, domain).empty());
     const auto rewards = extract_feedback_rewards(t, domain);
     // kitchen: only the first feedback counts; lounge: after the noise changed; comedy's
-    // feedback does not directly follow it; drama ends the trace unanswered.
-    REQUIRE(rewards.size() == 2);
+    // feedback comes after an env obsel, in the context at comedy (light still dim); drama ends
+    // the trace unanswered.
+    REQUIRE(rewards.size() == 3);
     CHECK(rewards[0].action == 0);
     CHECK(rewards[0].value == -1);
     CHECK(rewards[0].situation == Situation{0, 0, 0});
@@ -97,6 +98,9 @@ TEST_CASE("feedback rewards: context changes, double feedback, trailing action, 
     CHECK(rewards[1].value == 0.25);
     CHECK(rewards[1].situation == Situation{0, 1, 0});
     CHECK(rewards[1].trace == "t1");
+    CHECK(rewards[2].action == 2);
+    CHECK(rewards[2].obsel == 9);
+    CHECK(rewards[2].situation == Situation{0, 1, 0});
 }
 
 TEST_CASE("trace validation names the field") {
@@ -118,9 +122,10 @@ TEST_CASE("trace validation names the field") {
           "obsels[0].attrs.noise: unknown value 'loud' for attribute 'noise'");
     CHECK(first_error(
               head + R"([{"kind":"robot","action":"kitchen"},{"kind":"user","feedback":"yes"}]})",
-              domain) == "obsels[1]: feedback on 'kitchen' while context attributes 'noise', "
-                         "'light' are unknown: no env obsel set "
-                         "them before");
+              domain) ==
+          "obsels[1]: feedback on 'kitchen' (obsel 0) while context attributes 'noise', "
+          "'light' are unknown: no env obsel set "
+          "them before");
     CHECK(first_error(head + R"([{"kind":"sensor"}]})", domain) ==
           "obsels[0].kind: unknown kind 'sensor'; expected env, robot or user");
     CHECK(first_error(head + R"([{"kind":"robot","action":"kitchen","at":"yesterday"}]})",
@@ -150,6 +155,72 @@ TEST_CASE("trace validation names the field") {
     CHECK(first_error(R"({"trace": "t", )", domain).starts_with(": malformed JSON at byte"));
     CHECK(first_error(std::string(100000, '[') + std::string(100000, ']'), domain) ==
           ": JSON nested deeper than 16 levels");
+}
+
+TEST_CASE("probability and answers: read, checked, written back the same") {
+    const Domain domain = the_domain();
+    const std::string head =
+        R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"child"},"obsels":[)"
+        R"({"kind":"env","attrs":{"light":"dim","noise":"low"}},)";
+    // Canonical: after the action / feedback; a probability in its shortest round-trip form.
+    const std::string line =
+        head +
+        R"({"kind":"robot","action":"kitchen","probability":0.1},)"
+        R"({"kind":"robot","at":"2026-01-02T10:00:00Z","action":"lounge","probability":1.0},)"
+        R"({"kind":"user","feedback":"yes","answers":1}]})";
+    const Trace t = parse(line);
+    CHECK(t.obsels[1].probability == 0.1);
+    CHECK(t.obsels[2].probability == 1.0);
+    CHECK(t.obsels[3].answers == std::size_t{1});
+    CHECK_FALSE(t.obsels[0].probability);
+    CHECK_FALSE(t.obsels[1].answers);
+    CHECK(validate_trace(t, domain).empty());
+    CHECK(kb::to_json_line(t) == line);
+    // Any double reads back the same.
+    Trace u = t;
+    for (const double p : {1.0 / 3, 0.1 + 0.2, 5e-324, 0.0, 1 - 1e-16, 0.123456789012345678}) {
+        u.obsels[1].probability = p;
+        CHECK(parse(kb::to_json_line(u)) == u);
+    }
+    CHECK(kb::to_json_line(parse(head + R"({"kind":"robot","action":"kitchen","probability":)"
+                                        R"(2.50e-1}]})"))
+              .find(R"("probability":0.25})") != std::string::npos);
+    // An integer-valued number is an index too.
+    CHECK(parse(head + R"({"kind":"robot","action":"kitchen"},{"kind":"user","feedback":"yes",)"
+                       R"("answers":1.0}]})")
+              .obsels[2]
+              .answers == std::size_t{1});
+    auto robot_with = [&](const std::string& p) {
+        return first_error(
+            head + R"({"kind":"robot","action":"kitchen","probability":)" + p + "}]}", domain);
+    };
+    const std::string expected = "obsels[1].probability: expected a number from 0 to 1, found ";
+    CHECK(robot_with("1.5") == expected + "1.5");
+    CHECK(robot_with("-0.1") == expected + "-0.1");
+    CHECK(robot_with("2") == expected + "2");
+    CHECK(robot_with(R"("0.5")") == expected + "string");
+    CHECK(robot_with("null") == expected + "null");
+    auto user_with = [&](const std::string& a) {
+        return first_error(head +
+                               R"({"kind":"robot","action":"kitchen"},)"
+                               R"({"kind":"user","feedback":"yes","answers":)" +
+                               a + "}]}",
+                           domain);
+    };
+    const std::string index =
+        "obsels[2].answers: expected the index of an obsel (an integer from 0), found ";
+    CHECK(user_with("-1") == index + "-1");
+    CHECK(user_with("1.5") == index + "1.5");
+    CHECK(user_with(R"("1")") == index + "string");
+    CHECK(user_with("0") == "obsels[2].answers: obsel 0 is not a robot action");
+    CHECK(user_with("2") == "obsels[2].answers: names obsel 2, which does not come before it");
+    // Each key on its kind only.
+    CHECK(first_error(head + R"({"kind":"user","feedback":"yes","probability":0.5}]})", domain) ==
+          "obsels[1].probability: unknown field");
+    CHECK(first_error(head + R"({"kind":"robot","action":"kitchen","answers":0}]})", domain) ==
+          "obsels[1].answers: unknown field");
+    CHECK(first_error(head + R"({"kind":"env","attrs":{},"answers":0}]})", domain) ==
+          "obsels[1].answers: unknown field");
 }
 
 TEST_CASE("a key given twice is refused, at any level, by its path") {
