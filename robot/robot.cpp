@@ -186,6 +186,12 @@ struct Robot::Impl {
         if (notes) notes->add_file(rapport::Severity::note, "", text);
     }
 
+    FeedbackOptions feedback_options() const {
+        FeedbackOptions o;
+        if (setup.answer_window_seconds > 0) o.answer_window_seconds = setup.answer_window_seconds;
+        return o;
+    }
+
     kb::Notices kb_notices() const {
         return {[path = setup.knowledge_base](int from, int to) {
                     notice("upgrading the knowledge base " + path + " from schema " +
@@ -584,7 +590,7 @@ struct Interaction::State {
         const Domain& domain = *robot->domain;
         Ended ended_as;
         if (robot->setup.durable) {
-            const auto rewards = extract_feedback_rewards(trace, domain);
+            const auto rewards = extract_feedback_rewards(trace, domain, robot->feedback_options());
             const std::lock_guard lock(robot->kb_mutex);
             if (robot->kb->close_open_trace(trace, rewards, domain) == kb::AddOutcome::conflict) {
                 add(d, "", "a different trace with id '" + trace.id +
@@ -615,7 +621,7 @@ struct Interaction::State {
                         add(d, "", "the interaction's trace: " + e.field + ": " + e.message);
                     return std::nullopt;
                 }
-                const auto rewards = extract_feedback_rewards(trace, domain);
+                const auto rewards = extract_feedback_rewards(trace, domain, robot->feedback_options());
                 if (robot->kb->add_trace(trace, rewards, domain) != kb::AddOutcome::conflict) {
                     ended_as.feedback_rewards = rewards.size();
                     break;
@@ -624,7 +630,7 @@ struct Interaction::State {
             t.commit();
             ended_as.trace = trace.id;
         } else {
-            ended_as.feedback_rewards = extract_feedback_rewards(trace, domain).size();
+            ended_as.feedback_rewards = extract_feedback_rewards(trace, domain, robot->feedback_options()).size();
         }
         ended = true;
         // Stored: a failure to learn now no longer concerns the interaction (its diagnostics
