@@ -6,7 +6,6 @@
 #include "kb/trace_json.hpp"
 #include "rules/error.hpp"
 
-#include <algorithm>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -147,16 +146,6 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
             if (failed && !keep_going) continue; // keep validating, to report every error
             kb::canonicalize(trace, *domain);
             const auto rewards = extract_feedback_rewards(trace, *domain, options);
-            // TODO(kb): the knowledge base cannot store a silence reward yet (it stores a
-            // feedback value's name); refuse it clearly until it can.
-            if (std::any_of(rewards.begin(), rewards.end(),
-                            [](const FeedbackReward& r) { return r.is_silence(); })) {
-                report({"trace", "gives a silence feedback reward, which this knowledge base "
-                                 "cannot store yet; ingest it without --answer-window"});
-                failed = true;
-                ++counts.skipped;
-                continue;
-            }
             switch (kb.add_trace(trace, rewards, *domain)) {
             case kb::AddOutcome::added:
                 ++counts.added;

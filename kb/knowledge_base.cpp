@@ -249,14 +249,17 @@ AddOutcome KnowledgeBase::add_trace(const Trace& trace, const std::vector<Feedba
         insert_obsel(db_, obsel, attribute, trace_id, static_cast<std::int64_t>(k),
                      trace.obsels[k]);
     auto& reward = db_.cached(
-        "INSERT INTO feedback_rewards (trace_id, obsel_seq, activity, action, feedback, value) "
-        "VALUES (?, ?, ?, ?, ?, ?)");
-    // Each feedback reward with the obsel it came from (extract_feedback_rewards says which);
-    // its situation is read back from the trace's rows.
+        "INSERT INTO feedback_rewards (trace_id, obsel_seq, action_seq, activity, action, "
+        "feedback, value) VALUES (?, ?, ?, ?, ?, ?, ?)");
+    // Each feedback reward with the obsel it came from and the robot obsel it counts for
+    // (extract_feedback_rewards says which; a silence reward is named `silence`); its situation
+    // is read back from the trace's rows, at that robot obsel.
     for (const auto& r : rewards) {
         const Activity& activity = domain.activities[r.activity];
-        reward.bind_all(trace_id, static_cast<std::int64_t>(r.obsel), activity.name,
-                        activity.actions[r.action].name, domain.feedback[r.feedback].name, r.value);
+        reward.bind_all(trace_id, static_cast<std::int64_t>(r.obsel),
+                        static_cast<std::int64_t>(r.action_obsel()), activity.name,
+                        activity.actions[r.action].name, std::string(feedback_name(r, domain)),
+                        r.value);
         reward.run();
     }
     return AddOutcome::added;
@@ -466,9 +469,9 @@ std::vector<EnvRow> env_rows(Database& db, std::int64_t trace_id) {
     return out;
 }
 
-// The context a feedback reward at obsel `obsel_seq` was taken in, as extract_feedback_rewards
-// takes it: each attribute's last value set by an env obsel before it, in the order they were
-// first set; the profile's attributes are not context.
+// The context of a feedback reward whose action is obsel `obsel_seq`, as
+// extract_feedback_rewards takes it: each attribute's last value set by an env obsel before
+// it, in the order they were first set; the profile's attributes are not context.
 Pairs context_at(const std::vector<EnvRow>& env, std::int64_t obsel_seq, const Pairs& profile) {
     Pairs context;
     for (const auto& e : env) {
@@ -494,8 +497,8 @@ void KnowledgeBase::for_each_feedback_reward(
     const Activity& act = schema.activity();
     auto s =
         db_.prepare("SELECT r.id, t.name, r.action, r.feedback, r.value, r.trace_id, r.obsel_seq, "
-                    "t.profile_id FROM feedback_rewards r JOIN traces t ON t.id = r.trace_id WHERE "
-                    "r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY r.id");
+                    "t.profile_id, r.action_seq FROM feedback_rewards r JOIN traces t ON t.id = "
+                    "r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY r.id");
     s.bind_all(act.name, after, through);
     auto unknown = [&](const std::string& what, std::int64_t id) {
         throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(id) + " names " +
@@ -504,8 +507,9 @@ void KnowledgeBase::for_each_feedback_reward(
     };
     FeedbackReward r;
     r.activity = activity;
-    // A trace's rewards come one after the other, in obsel order: its rows are read once, and
-    // the situation is carried from one reward to the next.
+    // A trace's rewards come one after the other, mostly in the order of their actions: its
+    // rows are read once, and the situation is carried from one reward to the next (read again
+    // from the start when a reward's action comes before the last one's).
     std::int64_t trace_id = 0, applied_through = 0;
     std::vector<EnvRow> env;
     std::size_t next_env = 0;
@@ -521,8 +525,17 @@ void KnowledgeBase::for_each_feedback_reward(
     };
     while (s.step()) {
         r.id = s.integer(0);
-        const std::int64_t this_trace = s.integer(5), obsel_seq = s.integer(6);
-        if (this_trace != trace_id || obsel_seq < applied_through) {
+        const std::int64_t this_trace = s.integer(5), obsel_seq = s.integer(6),
+                           action_seq = s.integer(8);
+        const std::string feedback = s.text(3);
+        const bool silence = feedback == "silence"; // reserved: no feedback value is so named
+        // Its situation is the context at its action: the robot obsel before its answer, or for
+        // a silence reward its own.
+        if (silence ? action_seq != obsel_seq : action_seq < 0 || action_seq >= obsel_seq)
+            throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(r.id) +
+                                       " counts for obsel " + std::to_string(action_seq) +
+                                       ", which cannot be its action (a damaged file)");
+        if (this_trace != trace_id || action_seq < applied_through) {
             trace_id = this_trace;
             r.trace = s.text(1);
             r.situation.assign(schema.size(), 0);
@@ -532,18 +545,25 @@ void KnowledgeBase::for_each_feedback_reward(
             env = env_rows(db_, trace_id);
             next_env = 0;
         }
-        for (; next_env < env.size() && env[next_env].obsel_seq < obsel_seq; ++next_env)
+        for (; next_env < env.size() && env[next_env].obsel_seq < action_seq; ++next_env)
             set(env[next_env].attribute, env[next_env].value, false);
-        applied_through = obsel_seq;
+        applied_through = action_seq;
         r.obsel = static_cast<std::size_t>(obsel_seq);
+        r.obsels_between = silence ? 0 : static_cast<std::size_t>(obsel_seq - 1 - action_seq);
         const std::string action = s.text(2);
         const auto a = act.action_index(action);
         if (!a) unknown("action '" + action + "'", r.id);
         r.action = *a;
-        const std::string feedback = s.text(3);
-        const auto f = domain.feedback_index(feedback);
-        if (!f) unknown("feedback '" + feedback + "'", r.id);
-        r.feedback = *f;
+        if (silence) {
+            // Learning from it needs the domain to still give silence a value.
+            if (!domain.silence) unknown("feedback 'silence' (a silence value)", r.id);
+            r.feedback = FeedbackReward::silence;
+        } else {
+            const auto f = domain.feedback_index(feedback);
+            if (!f) unknown("feedback '" + feedback + "'", r.id);
+            r.feedback = *f;
+        }
+        // The value it was stored with, as for any feedback value.
         r.value = s.real(4);
         for (std::size_t i = 0; i < schema.size(); ++i)
             if (!seen[i])
@@ -715,7 +735,7 @@ namespace {
     "SELECT c.id, f.path, f.activity, c.action, c.rule_value, c.support, c.found_at, c.status, "   \
     "coalesce(c.resolution, ''), coalesce(c.argument, ''), coalesce(c.reviewer, ''), "             \
     "coalesce(c.resolved_at, ''), coalesce(c.note, ''), r.id, t.name, r.feedback, r.value, "       \
-    "t.profile_id, r.trace_id, r.obsel_seq FROM contradictions c JOIN rule_files f ON "            \
+    "t.profile_id, r.trace_id, r.action_seq FROM contradictions c JOIN rule_files f ON "           \
     "f.id = c.rule_file_id "                                                                       \
     "JOIN feedback_rewards r ON r.id = c.feedback_reward_id JOIN traces t ON t.id = r.trace_id "
 } // namespace
@@ -759,7 +779,8 @@ ContradictionRecord KnowledgeBase::record_of(Statement& s) {
         (tests.integer(2) ? test.allowed : test.excluded).push_back(tests.text(1));
     }
     tests.reset();
-    // The situation: the trace's profile, and the context its env obsels set before it.
+    // The situation: the trace's profile, and the context its env obsels set before the
+    // reward's action.
     c.profile = profile_of(db_, s.integer(17));
     c.context = context_at(env_rows(db_, s.integer(18)), s.integer(19), c.profile);
     return c;

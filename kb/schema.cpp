@@ -213,8 +213,14 @@ constexpr std::array<Step, 7> migrations = {
     // in open_* tables, one small transaction per obsel, until they are closed into the tables
     // above (as ingest would store them) or discarded: a finished trace's tables never hold
     // half a trace, and `kb export` does not see open ones. An open trace keeps its user's
-    // name (no users row until it is closed) and its profile as rows of its own.
+    // name (no users row until it is closed) and its profile as rows of its own. A feedback
+    // reward keeps the index of the robot obsel it counts for (action_seq), whose context is its
+    // situation: an answer may come after other obsels (`answers`), and a silence reward (feedback
+    // `silence`) counts for its own robot obsel (action_seq = obsel_seq). Rewards stored before
+    // came from answers directly after their action.
     Step{R"sql(
+    ALTER TABLE feedback_rewards ADD COLUMN action_seq INTEGER NOT NULL DEFAULT 0;
+    UPDATE feedback_rewards SET action_seq = obsel_seq - 1;
     ALTER TABLE obsels ADD COLUMN probability REAL CHECK (probability IS NULL OR
         (typeof(probability) = 'real' AND probability >= 0 AND probability <= 1));
     ALTER TABLE obsels ADD COLUMN answers INTEGER CHECK (answers IS NULL OR
