@@ -21,3 +21,17 @@ add_subdirectory(fuzz)
 add_test(NAME install_and_consume
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
                  "${CMAKE_CXX_FLAGS}")
+
+# The HTTP service, driven through the Python client (clients/python/) against a real server.
+find_package(Python3 COMPONENTS Interpreter)
+if(Python3_Interpreter_FOUND)
+    foreach(script api:test_service.py kill9:kill9.py)
+        string(REPLACE ":" ";" parts ${script})
+        list(GET parts 0 test_name)
+        list(GET parts 1 test_file)
+        add_test(NAME service/${test_name}
+                 COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/service/${test_file}
+                         --rapport $<TARGET_FILE:rapport> --examples ${PROJECT_SOURCE_DIR}/examples)
+    endforeach()
+    set_tests_properties(service/api service/kill9 PROPERTIES TIMEOUT 300)
+endif()
