@@ -68,6 +68,8 @@ class Server:
     def stop(self, sig=signal.SIGTERM, timeout=20):
         """Send sig; return the exit code (kill -9 when it does not exit in time)."""
         if self.proc is None or self.proc.poll() is not None:
+            if self.proc is not None:
+                self.err.close()
             return None if self.proc is None else self.proc.returncode
         self.proc.send_signal(sig)
         try:

@@ -87,6 +87,7 @@ def one_run(args, run_no, rng, failures):
             for t in sorted(ended - stored):
                 fail(f"ended trace {t} (acknowledged) is not in kb export")
             c = s.client(timeout=10)
+            resumed = 0
             for t, count in sorted(acked.items()):
                 if t in ended or t in stored:
                     continue
@@ -96,12 +97,13 @@ def one_run(args, run_no, rng, failures):
                         fail(f"{t}: {shown['obsels']} obsels after restart, {count} acknowledged")
                     c.record(t, {"kind": "robot", "action": "start_projecting"})
                     c.end(t)
+                    resumed += 1
                 except RapportError as e:
                     fail(f"{t} ({count} obsels acknowledged) after restart: {e}")
             c.close()
         finally:
             s.stop(signal.SIGKILL)
-        return len(acked), len(ended)
+        return len(acked), len(ended), resumed
     finally:
         rmtree(d)
 
@@ -118,8 +120,8 @@ def main():
     failures = []
     for run_no in range(args.runs):
         before = len(failures)
-        traces, ends = one_run(args, run_no, rng, failures)
-        print(f"run {run_no}: {traces} traces acknowledged, {ends} ended, "
+        traces, ends, resumed = one_run(args, run_no, rng, failures)
+        print(f"run {run_no}: {traces} traces acknowledged, {ends} ended, {resumed} resumed, "
               f"{len(failures) - before} failures", flush=True)
     for f in failures[:50]:
         print("FAIL", f)

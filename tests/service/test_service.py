@@ -195,6 +195,20 @@ class Endpoints(Base):
         self.c.end(t)
 
 
+class NoBody(Base):
+    @unittest.expectedFailure  # KNOWN BUG: a POST without Content-Length (curl -X POST with no
+    # -d) gets 400 "the request was refused"; the spec has no body for /v1/reload (remove once fixed)
+    def test_reload_without_content_length(self):
+        conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=10)
+        try:
+            conn.putrequest("POST", "/v1/reload")
+            conn.endheaders()
+            resp = conn.getresponse()
+            self.assertEqual((resp.status, json.loads(resp.read())), (200, {"reloaded": True}))
+        finally:
+            conn.close()
+
+
 class Limits(unittest.TestCase):
     def test_503_401(self):
         d = tempdir()
