@@ -53,6 +53,9 @@ std::string learned_file(const Options& o, const robot::Diagnostics&) {
 }
 
 int run_serve(const Options& o) {
+    // Before any thread starts (the service's learner), so that SIGTERM and SIGHUP reach only
+    // the server's signal thread instead of ending the process.
+    service::block_signals();
     service::Listen listen;
     if (!service::parse_listen(o.listen, listen.host, listen.port))
         throw UsageError("--listen: expected HOST:PORT ([V6]:PORT for IPv6), found '" + o.listen +

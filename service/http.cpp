@@ -43,18 +43,35 @@ void send(httplib::Response& res, const Reply& reply) {
 }
 
 // The request's body as JSON (an empty body is null); false with the 400 sent.
-bool body_of(const httplib::Request& req, httplib::Response& res, json& out) {
-    if (req.body.find_first_not_of(" \t\r\n") == std::string::npos) {
+// A POST's body as JSON (null when empty). cpp-httplib 0.11 reads a request that has neither
+// Content-Length nor chunked encoding until the connection closes, the rule of a response;
+// a request's body is then empty (RFC 9112, 6.3), so such a request is not read at all.
+bool body_of(const httplib::Request& req, const httplib::ContentReader& reader,
+             httplib::Response& res, json& out) {
+    std::string text;
+    if (req.has_header("Content-Length") || req.has_header("Transfer-Encoding")) {
+        const bool read = reader([&](const char* data, std::size_t n) {
+            text.append(data, n);
+            return true;
+        });
+        if (!read) {
+            send(res, res.status == 413
+                          ? error_reply(413, "the body is larger than the server takes")
+                          : error_reply(400, "the body could not be read (cut short?)"));
+            return false;
+        }
+    }
+    if (text.find_first_not_of(" \t\r\n") == std::string::npos) {
         out = nullptr;
         return true;
     }
-    if (too_deep(req.body)) {
+    if (too_deep(text)) {
         send(res, error_reply(400, "the body nests more than " + std::to_string(max_body_depth) +
                                        " arrays and objects"));
         return false;
     }
     try {
-        out = json::parse(req.body);
+        out = json::parse(text);
         return true;
     } catch (const json::parse_error& e) {
         std::string what = e.what();
@@ -96,17 +113,28 @@ bool parse_listen(const std::string& text, std::string& host, int& port) {
            port >= 0 && port <= 65535;
 }
 
-bool serve(Service& service, const Listen& listen, const std::function<void(int)>& ready,
-           std::string& error) {
-    // Signals are taken by a thread of their own (sigwait), so that stopping and reloading
-    // run as ordinary code, not in a handler. Blocked before any thread starts, so that every
-    // thread inherits the mask.
+namespace {
+sigset_t service_signals() {
     sigset_t signals;
     sigemptyset(&signals);
     sigaddset(&signals, SIGTERM);
     sigaddset(&signals, SIGINT);
     sigaddset(&signals, SIGHUP);
+    return signals;
+}
+} // namespace
+
+void block_signals() {
+    const sigset_t signals = service_signals();
     pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+}
+
+bool serve(Service& service, const Listen& listen, const std::function<void(int)>& ready,
+           std::string& error) {
+    // Signals are taken by a thread of their own (sigwait), so that stopping and reloading
+    // run as ordinary code, not in a handler.
+    block_signals();
+    const sigset_t signals = service_signals();
 
     httplib::Server server;
     const std::size_t threads = listen.threads;
@@ -154,23 +182,30 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
     server.Get("/metrics", [&service](const httplib::Request&, httplib::Response& res) {
         res.set_content(service.metrics(), "text/plain; version=0.0.4");
     });
-    server.Post("/v1/reload", [&service](const httplib::Request&, httplib::Response& res) {
-        send(res, service.reload());
-    });
-    server.Post("/v1/traces", [&service](const httplib::Request& req, httplib::Response& res) {
-        json body;
-        if (body_of(req, res, body)) send(res, service.start(body));
-    });
+    // POST handlers read their bodies themselves (see body_of).
+    using httplib::ContentReader, httplib::Request, httplib::Response;
+    server.Post("/v1/reload",
+                [&service](const Request& req, Response& res, const ContentReader& reader) {
+                    json body; // none is asked for: read only to be refused if malformed
+                    if (body_of(req, reader, res, body)) send(res, service.reload());
+                });
+    server.Post("/v1/traces",
+                [&service](const Request& req, Response& res, const ContentReader& reader) {
+                    json body;
+                    if (body_of(req, reader, res, body)) send(res, service.start(body));
+                });
     const std::string id = "/v1/traces/([^/]+)";
     server.Get(id, [&service](const httplib::Request& req, httplib::Response& res) {
         send(res, service.show(req.matches[1]));
     });
     using Operation = Reply (Service::*)(const std::string&, const json&);
     auto route = [&](const std::string& path, Operation op) {
-        server.Post(id + path, [&service, op](const httplib::Request& req, httplib::Response& res) {
-            json body;
-            if (body_of(req, res, body)) send(res, (service.*op)(req.matches[1], body));
-        });
+        server.Post(id + path,
+                    [&service, op](const Request& req, Response& res, const ContentReader& reader) {
+                        json body;
+                        if (body_of(req, reader, res, body))
+                            send(res, (service.*op)(req.matches[1], body));
+                    });
     };
     route("/decision", &Service::decide);
     route("/obsels", &Service::record);

@@ -24,6 +24,11 @@ bool is_loopback(const std::string& host);
 // "HOST:PORT", "[V6]:PORT" or ":PORT" into host and port; false when it is neither.
 bool parse_listen(const std::string& text, std::string& host, int& port);
 
+// Blocks SIGTERM, SIGINT and SIGHUP in the calling thread, so that every thread started after
+// it inherits the mask and only serve()'s signal thread takes them. Call it before anything
+// starts a thread (the Service's learner does); serve() calls it too.
+void block_signals();
+
 // Serves until SIGTERM or SIGINT; `ready` is called with the port once it listens. Returns
 // false (with `error` set) when it could not listen.
 bool serve(Service& service, const Listen& listen, const std::function<void(int)>& ready,

@@ -171,7 +171,7 @@ TEST_CASE("wrong names are errors returned, with what was meant") {
     CHECK(mentions(d, "unknown phase 'films' of activity 'watch'; did you mean 'film'?"));
     d.clear();
     CHECK_FALSE(talk->answer("yes", d));
-    CHECK(mentions(d, "an answer must follow an action"));
+    CHECK(mentions(d, "feedback with no robot action before it"));
     d.clear();
     CHECK_FALSE(talk->act("comdy", d));
     CHECK(mentions(d, "did you mean 'comedy'?"));

@@ -84,8 +84,6 @@ class Validator(unittest.TestCase):
         self.assertNotEqual(validate(7, one_of, SPEC), [])
         self.assertNotEqual(validate({"x": 1}, {"$ref": "#/components/nothing"}, SPEC), [])
 
-    @unittest.expectedFailure  # KNOWN BUG: the {id} parameters $ref #/components/schemas/TraceId,
-    # which is defined under #/components/parameters (remove this line once fixed)
     def test_spec_refs_resolve(self):
         """Every $ref of docs/openapi.json names something that exists."""
         bad = []
@@ -196,8 +194,6 @@ class Endpoints(Base):
 
 
 class NoBody(Base):
-    @unittest.expectedFailure  # KNOWN BUG: a POST without Content-Length (curl -X POST with no
-    # -d) gets 400 "the request was refused"; the spec has no body for /v1/reload (remove once fixed)
     def test_reload_without_content_length(self):
         conn = http.client.HTTPConnection("127.0.0.1", self.server.port, timeout=10)
         try:
@@ -335,7 +331,6 @@ class Reload(Base):
 
 
 class Sighup(Reload):
-    @unittest.expectedFailure  # KNOWN BUG: SIGHUP kills the server (remove once fixed)
     def test_sighup(self):
         self.write_house(HOUSE + "reward move_children_bedroom => 1\n")
         self.server.proc.send_signal(signal.SIGHUP)
@@ -346,7 +341,6 @@ class Sighup(Reload):
 
 
 class Shutdown(unittest.TestCase):
-    @unittest.expectedFailure  # KNOWN BUG: SIGTERM kills the server (-15), remove once fixed
     def test_sigterm_in_flight(self):
         d = tempdir()
         s = Server(ARGS.rapport, ARGS.examples, d).start()

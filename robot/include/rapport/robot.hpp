@@ -146,9 +146,9 @@ struct Ask {
 // Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
 struct Start {
     std::string user;
-    std::string trace; // the id to store the trace under; empty: the user and the start time
     Values profile; // every profile attribute of the domain
     Values context; // every context attribute of the activity
+    std::string trace; // the id to store the trace under; empty: the user and the start time
 };
 
 class Robot;
