@@ -63,13 +63,15 @@ int run_serve(const Options& o) {
     if (!o.token_file.empty()) {
         std::ifstream in(o.token_file, std::ios::binary);
         if (!in) {
-            std::fprintf(stderr, "%s: cannot read the token file\n", printable(o.token_file).c_str());
+            std::fprintf(stderr, "%s: cannot read the token file\n",
+                         printable(o.token_file).c_str());
             return io_error;
         }
         std::stringstream text;
         text << in.rdbuf();
         listen.token = text.str();
-        while (!listen.token.empty() && std::isspace(static_cast<unsigned char>(listen.token.back())))
+        while (!listen.token.empty() &&
+               std::isspace(static_cast<unsigned char>(listen.token.back())))
             listen.token.pop_back();
         if (listen.token.size() < 16 ||
             listen.token.find_first_of(" \t\r\n") != std::string::npos) {
@@ -170,7 +172,8 @@ void add_serve(CLI::App& app, int& exit_code) {
     cmd->add_option("--explore", o->explore,
                     "greedy, epsilon:E (explore uniformly with probability E) or thompson")
         ->capture_default_str();
-    cmd->add_option("--seed", o->seed, "Seeds exploration")->check(whole_number(0, UINT64_MAX))
+    cmd->add_option("--seed", o->seed, "Seeds exploration")
+        ->check(whole_number(0, UINT64_MAX))
         ->capture_default_str();
     cmd->add_option("--answer-window", o->answer_window,
                     "Seconds after which an unanswered action gets the domain's silence value")

@@ -23,9 +23,12 @@ bool too_deep(const std::string& body) {
     bool in_string = false, escaped = false;
     for (const char c : body) {
         if (in_string) {
-            if (escaped) escaped = false;
-            else if (c == '\\') escaped = true;
-            else if (c == '"') in_string = false;
+            if (escaped)
+                escaped = false;
+            else if (c == '\\')
+                escaped = true;
+            else if (c == '"')
+                in_string = false;
         } else if (c == '"') {
             in_string = true;
         } else if (c == '[' || c == '{') {
@@ -145,7 +148,8 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
 
     const std::string token = listen.token;
     server.set_pre_routing_handler([token](const httplib::Request& req, httplib::Response& res) {
-        if (token.empty() || req.path == "/healthz") return httplib::Server::HandlerResponse::Unhandled;
+        if (token.empty() || req.path == "/healthz")
+            return httplib::Server::HandlerResponse::Unhandled;
         const std::string given = req.get_header_value("Authorization");
         if (given.rfind("Bearer ", 0) == 0 && same_secret(given.substr(7), token))
             return httplib::Server::HandlerResponse::Unhandled;
@@ -171,8 +175,7 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
                 std::rethrow_exception(ep);
             } catch (const std::exception& e) {
                 what = e.what();
-            } catch (...) {
-            }
+            } catch (...) {}
             send(res, error_reply(500, "internal error: " + what));
         });
 

@@ -11,7 +11,7 @@ namespace rapport::service {
 
 struct Listen {
     std::string host = "127.0.0.1";
-    int port = 8080; // 0: any free port
+    int port = 8080;   // 0: any free port
     std::string token; // empty: none asked for
     std::size_t max_body_bytes = 1u << 20;
     std::size_t threads = 64; // connections served at once (each keep-alive client holds one)

@@ -36,8 +36,7 @@ void only_keys(const json& object, std::initializer_list<const char*> keys,
             throw BadRequest{"unknown field", path_of(path, key)};
 }
 
-std::string string_at(const json& object, const char* key, const std::string& path,
-                      bool required) {
+std::string string_at(const json& object, const char* key, const std::string& path, bool required) {
     const auto it = object.find(key);
     if (it == object.end()) {
         if (required) throw BadRequest{"missing", path_of(path, key)};
@@ -106,8 +105,7 @@ std::string message_of(const robot::Diagnostics& diagnostics) {
     return out.empty() ? "failed, for no reason given" : out;
 }
 
-json option_json(const std::string& action, double reward, double value,
-                 const std::string& rule) {
+json option_json(const std::string& action, double reward, double value, const std::string& rule) {
     return {{"action", action}, {"reward", reward}, {"value", value}, {"rule", rule}};
 }
 
@@ -121,11 +119,9 @@ json learned_json(const robot::Learned& l) {
 
 // An id no client can guess or collide with: 16 random hex digits.
 std::string minted_id() {
-    static thread_local std::mt19937_64 random{std::random_device{}() ^
-                                               static_cast<std::uint64_t>(
-                                                   std::chrono::steady_clock::now()
-                                                       .time_since_epoch()
-                                                       .count())};
+    static thread_local std::mt19937_64 random{
+        std::random_device{}() ^
+        static_cast<std::uint64_t>(std::chrono::steady_clock::now().time_since_epoch().count())};
     static constexpr char hex[] = "0123456789abcdef";
     std::uint64_t bits = random();
     std::string out = "t";
@@ -144,21 +140,22 @@ Reply error_reply(int status, const std::string& message, const std::string& pat
 
 // Prometheus counters: atomics, so that decisions do not wait for one another to count.
 struct Service::Metrics {
-    static constexpr std::array<double, 12> bounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025,
-                                                      0.005,  0.01,    0.025,  0.05,  0.1,
-                                                      0.25,   1.0};
+    static constexpr std::array<double, 12> bounds = {0.0001, 0.00025, 0.0005, 0.001, 0.0025, 0.005,
+                                                      0.01,   0.025,   0.05,   0.1,   0.25,   1.0};
     std::array<std::atomic<std::uint64_t>, bounds.size() + 1> buckets{}; // the last: +Inf
     std::atomic<std::uint64_t> decisions{0}, latency_ns{0};
     std::atomic<std::uint64_t> learn_steps{0}, learn_failures{0};
+    std::atomic<bool> learning{false}; // a learning step is running
 
-    std::mutex mutex; // guards what follows
+    std::mutex mutex;                             // guards what follows
     std::map<std::string, std::uint64_t> answers; // by feedback name
     // Answers and negative answers of the last 100 ended interactions, oldest first.
     std::deque<std::pair<std::uint64_t, std::uint64_t>> recent;
 
     void decided(std::chrono::nanoseconds took) {
         const double seconds = std::chrono::duration<double>(took).count();
-        const auto bucket = std::lower_bound(bounds.begin(), bounds.end(), seconds) - bounds.begin();
+        const auto bucket =
+            std::lower_bound(bounds.begin(), bounds.end(), seconds) - bounds.begin();
         ++buckets[static_cast<std::size_t>(bucket)];
         ++decisions;
         latency_ns += static_cast<std::uint64_t>(took.count());
@@ -200,12 +197,15 @@ void Service::stop() {
 void Service::learner_loop() {
     std::unique_lock lock(learn_mutex_);
     for (;;) {
-        learn_wakeup_.wait(lock, [&] { return stopping_ || scheduled_through_ > learned_through_; });
+        learn_wakeup_.wait(lock,
+                           [&] { return stopping_ || scheduled_through_ > learned_through_; });
         if (stopping_) return;
         const std::uint64_t through = scheduled_through_;
         lock.unlock();
         robot::Diagnostics d;
+        metrics_->learning = true;
         auto learned = robot_.learn(d); // decisions go on meanwhile, with the rules in use
+        metrics_->learning = false;
         lock.lock();
         learned_through_ = through;
         ++metrics_->learn_steps;
@@ -335,8 +335,7 @@ Reply Service::decide(const std::string& trace, const json& request) {
         json alternatives = json::array();
         for (const auto& o : decision->alternatives)
             alternatives.push_back(option_json(o.action, o.reward, o.value, o.rule));
-        json out = option_json(decision->action, decision->reward, decision->value,
-                               decision->rule);
+        json out = option_json(decision->action, decision->reward, decision->value, decision->rule);
         if (decision->action.empty()) out["action"] = nullptr;
         out["trace"] = trace;
         out["phase"] = decision->phase;
@@ -384,8 +383,8 @@ Reply Service::record(const std::string& trace, const json& request) {
                 ++metrics_->answers[obsels[k].feedback];
             }
         }
-        return Reply{200,
-                     {{"trace", trace}, {"recorded", obsels.size()}, {"obsels", interaction.obsels()}}};
+        return Reply{
+            200, {{"trace", trace}, {"recorded", obsels.size()}, {"obsels", interaction.obsels()}}};
     });
 }
 
@@ -474,7 +473,8 @@ std::string Service::metrics() {
             b < Metrics::bounds.size() ? nlohmann::json(Metrics::bounds[b]).dump() : "+Inf";
         line("rapport_decision_seconds_bucket{le=\"" + le + "\"} " + std::to_string(cumulative));
     }
-    line("rapport_decision_seconds_sum " + json(static_cast<double>(m.latency_ns.load()) * 1e-9).dump());
+    line("rapport_decision_seconds_sum " +
+         json(static_cast<double>(m.latency_ns.load()) * 1e-9).dump());
     line("rapport_decision_seconds_count " + std::to_string(cumulative));
     std::uint64_t answers = 0, negative = 0;
     {
@@ -505,7 +505,12 @@ std::string Service::metrics() {
     line("# HELP rapport_learning_steps_total Learning steps run (and failed).");
     line("# TYPE rapport_learning_steps_total counter");
     line("rapport_learning_steps_total " + std::to_string(m.learn_steps.load()));
+    line("# HELP rapport_learning_failures_total Learning steps that failed.");
+    line("# TYPE rapport_learning_failures_total counter");
     line("rapport_learning_failures_total " + std::to_string(m.learn_failures.load()));
+    line("# HELP rapport_learning Whether a learning step is running now.");
+    line("# TYPE rapport_learning gauge");
+    line(std::string("rapport_learning ") + (m.learning.load() ? "1" : "0"));
     robot::Diagnostics d;
     const std::size_t contradictions = robot_.open_contradictions(d);
     if (!robot::has_errors(d)) {

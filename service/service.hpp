@@ -25,8 +25,8 @@ namespace rapport::service {
 using nlohmann::json;
 
 struct Options {
-    std::size_t learn_every = 1;             // ended interactions per learning step
-    std::size_t max_open_traces = 1024;      // more: 503
+    std::size_t learn_every = 1;              // ended interactions per learning step
+    std::size_t max_open_traces = 1024;       // more: 503
     std::size_t max_obsels_per_trace = 10000; // more: 422
 };
 
@@ -47,13 +47,13 @@ public:
     Service(const Service&) = delete;
     Service& operator=(const Service&) = delete;
 
-    Reply start(const json& body);                           // POST /v1/traces
-    Reply show(const std::string& trace);                    // GET /v1/traces/{id}
+    Reply start(const json& body);                            // POST /v1/traces
+    Reply show(const std::string& trace);                     // GET /v1/traces/{id}
     Reply decide(const std::string& trace, const json& body); // POST .../decision
     Reply record(const std::string& trace, const json& body); // POST .../obsels
     Reply end(const std::string& trace, const json& body);    // POST .../end
-    Reply reload();                                          // POST /v1/reload, SIGHUP
-    std::string metrics();                                   // GET /metrics (Prometheus text)
+    Reply reload();                                           // POST /v1/reload, SIGHUP
+    std::string metrics();                                    // GET /metrics (Prometheus text)
 
     // Finishes the learning step under way and stops the learner thread. Idempotent.
     void stop();

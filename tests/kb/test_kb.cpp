@@ -356,6 +356,66 @@ TEST_CASE("a trace keeps the profile it was made with; the stored feedback rewar
           std::vector<std::pair<std::string, std::string>>{{"age", "adult"}});
 }
 
+TEST_CASE("late answers, named answers and silence rewards read back as they were extracted, "
+          "in the situation of their action") {
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"s.domain", R"(
+profile { age: child | adult }
+feedback { yes = +1  no = -1  silence = -0.2 }
+activity watch {
+    context { noise: low | high  light: dim | bright }
+    phase room: kitchen | lounge
+    phase film: comedy | drama
+}
+)"},
+                                             d);
+    REQUIRE(domain);
+    Trace t = parse(R"({"trace":"late","user":"u","activity":"watch","profile":{"age":"adult"},
+        "obsels":[
+        {"kind":"env","at":"2026-01-02T10:00:00Z","attrs":{"noise":"low","light":"dim"}},
+        {"kind":"robot","at":"2026-01-02T10:00:01Z","action":"kitchen"},
+        {"kind":"env","at":"2026-01-02T10:00:02Z","attrs":{"noise":"high"}},
+        {"kind":"user","at":"2026-01-02T10:00:03Z","feedback":"yes"},
+        {"kind":"robot","at":"2026-01-02T10:00:04Z","action":"comedy"},
+        {"kind":"robot","at":"2026-01-02T10:00:05Z","action":"drama"},
+        {"kind":"env","at":"2026-01-02T10:00:06Z","attrs":{"light":"bright"}},
+        {"kind":"user","at":"2026-01-02T10:00:07Z","feedback":"no","answers":4},
+        {"kind":"robot","at":"2026-01-02T10:00:08Z","action":"lounge"},
+        {"kind":"user","at":"2026-01-02T10:00:40Z","feedback":"no"}]})");
+    REQUIRE(validate_trace(t, *domain).empty());
+    kb::canonicalize(t, *domain);
+    const auto extracted = extract_feedback_rewards(t, *domain, FeedbackOptions{10.0});
+    // kitchen answered late (after a change of noise); comedy by name after drama and a change
+    // of light; drama and lounge left unanswered for the window: silence.
+    REQUIRE(extracted.size() == 4);
+    kb::KnowledgeBase kb(":memory:", kb::OpenMode::memory);
+    REQUIRE(kb.add_trace(t, extracted, *domain) == kb::AddOutcome::added);
+    std::vector<FeedbackReward> read;
+    kb.for_each_feedback_reward(*domain, 0, 0, kb.last_feedback_reward_id(),
+                                [&](const FeedbackReward& r) { read.push_back(r); });
+    REQUIRE(read.size() == extracted.size());
+    std::size_t silences = 0;
+    for (std::size_t i = 0; i < read.size(); ++i) {
+        CAPTURE(i);
+        FeedbackReward expected = extracted[i];
+        expected.id = read[i].id;
+        CHECK(read[i] == expected);
+        silences += read[i].is_silence();
+    }
+    CHECK(silences == 2);
+    // Each in the context at its action: kitchen at noise low, light dim (not the answer's high).
+    const auto kitchen = std::find_if(
+        read.begin(), read.end(), [](const FeedbackReward& r) { return r.action_obsel() == 1; });
+    REQUIRE(kitchen != read.end());
+    CHECK(kitchen->situation == Situation{1, 0, 0});
+    // A domain that no longer gives silence a value cannot learn from a stored silence reward.
+    const auto plain = grammar::read_domain({"p.domain", world}, d);
+    REQUIRE(plain);
+    CHECK_THROWS_AS(kb.for_each_feedback_reward(*plain, 0, 0, kb.last_feedback_reward_id(),
+                                                [](const FeedbackReward&) {}),
+                    kb::DatabaseError);
+}
+
 TEST_CASE("export then ingest into a new knowledge base gives the same content, 3000 traces") {
     const Domain domain = the_domain();
     Scratch scratch;

@@ -294,13 +294,15 @@ class Storage(Base):
             rmtree(d)
 
     def test_learned_file_rewritten(self):
-        before = open(self.server.learned).read()
+        with open(self.server.learned) as f:
+            before = f.read()
         t = self.c.start("eve", PROFILE, CONTEXT)["trace"]
         self.c.record(t, [{"kind": "robot", "action": "propose_film"},
                           {"kind": "user", "feedback": "no"}])
         e = self.c.end(t, wait=True)
         self.assertEqual(e["learning"]["state"], "done", e)
-        after = open(self.server.learned).read()
+        with open(self.server.learned) as f:
+            after = f.read()
         self.assertNotEqual(before, after)
         self.assertIn("propose_film", after)
         r = run([ARGS.rapport, "check", "--domain", self.server.domain, self.server.learned])
@@ -389,6 +391,48 @@ class ExampleRobot(Base):
         self.assertEqual(r.returncode, 0, r.stderr)
         self.assertIn("start: start_projecting -> yes", r.stdout)
         self.assertIn("learning done", r.stdout)
+
+
+def gauge(metrics, name):
+    """The value of an unlabelled metric in a Prometheus text page."""
+    for line in metrics.splitlines():
+        if line.startswith(name + " "):
+            return float(line.split()[1])
+    raise AssertionError(f"no metric {name} in:\n{metrics}")
+
+
+class LearningInBackground(unittest.TestCase):
+    def test_decisions_flow_while_learning(self):
+        """A long learning step (a backlog of simulated traces) does not hold decisions up."""
+        d = tempdir()
+        server = Server(ARGS.rapport, ARGS.examples, d)
+        try:
+            video = os.path.join(ARGS.examples, "video_projection")
+            r = run([ARGS.rapport, "simulate", "--domain", server.domain, "--users",
+                     os.path.join(video, "users.rules"), "--algorithm", "generalised",
+                     "--traces", "3000", "--kb", server.kb])
+            self.assertEqual(r.returncode, 0, r.stderr)
+            server.start()
+            with server.client() as c:
+                deciding = c.start("ann", PROFILE, CONTEXT)["trace"]
+                ending = c.start("bob", PROFILE, CONTEXT)["trace"]
+                self.assertEqual(c.end(ending)["learning"]["state"], "scheduled")
+                # Decide until the step (the whole backlog) is done; some decisions must have
+                # been answered while it ran, seen by the gauge read after each of them.
+                during, deadline = 0, time.time() + 60
+                while time.time() < deadline:
+                    self.assertIsNotNone(c.decide(deciding)["action"])
+                    m = c.metrics()
+                    if gauge(m, "rapport_learning") == 1:
+                        during += 1
+                    elif gauge(m, "rapport_learning_steps_total") >= 1:
+                        break
+                self.assertGreaterEqual(gauge(m, "rapport_learning_steps_total"), 1)
+                self.assertEqual(gauge(m, "rapport_learning_failures_total"), 0)
+                self.assertGreater(during, 0, "no decision was answered during the learning step")
+        finally:
+            server.stop(signal.SIGKILL)
+            rmtree(d)
 
 
 class Integrity(Base):

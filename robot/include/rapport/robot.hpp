@@ -146,8 +146,8 @@ struct Ask {
 // Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
 struct Start {
     std::string user;
-    Values profile; // every profile attribute of the domain
-    Values context; // every context attribute of the activity
+    Values profile;    // every profile attribute of the domain
+    Values context;    // every context attribute of the activity
     std::string trace; // the id to store the trace under; empty: the user and the start time
 };
 
@@ -190,7 +190,7 @@ public:
     std::size_t obsels() const;    // how many obsels are recorded
     // The user obsels recorded, and how many of them had a negative feedback value.
     std::pair<std::size_t, std::size_t> answers() const;
-    Values context() const;        // the current context
+    Values context() const; // the current context
 
 private:
     friend class Robot;
