@@ -5,6 +5,7 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
 
@@ -62,14 +63,7 @@ Trace watched_t1(const Domain& domain) {
 }
 
 // A scratch folder removed at the end of the test.
-struct Scratch {
-    fs::path dir = fs::temp_directory_path() /
-                   ("rapport-kb-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
-    Scratch() { fs::create_directories(dir); }
-    ~Scratch() { fs::remove_all(dir); }
-    std::string file(const std::string& name) const { return (dir / name).string(); }
-    static inline int counter = 0;
-};
+using testing::Scratch;
 
 } // namespace
 

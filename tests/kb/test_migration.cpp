@@ -8,6 +8,7 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/process.hpp"
+#include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
 #include <nlohmann/json.hpp>
@@ -40,13 +41,7 @@ Domain video() {
     return *domain;
 }
 
-struct Scratch {
-    fs::path dir = fs::temp_directory_path() / ("rapport-migration-" + std::to_string(::getpid()) +
-                                                "-" + std::to_string(counter++));
-    Scratch() { fs::create_directories(dir); }
-    ~Scratch() { fs::remove_all(dir); }
-    static inline int counter = 0;
-};
+using testing::Scratch;
 
 // The fixture copied to `dir`, with its rule files' paths moved there too (still schema 5):
 // as if make.sh had been run in `dir`.

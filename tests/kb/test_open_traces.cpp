@@ -7,6 +7,7 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
 
@@ -31,14 +32,7 @@ Domain video() {
     return *domain;
 }
 
-struct Scratch {
-    fs::path dir = fs::temp_directory_path() /
-                   ("rapport-open-" + std::to_string(::getpid()) + "-" + std::to_string(counter++));
-    Scratch() { fs::create_directories(dir); }
-    ~Scratch() { fs::remove_all(dir); }
-    std::string file(const std::string& name) const { return (dir / name).string(); }
-    static inline int counter = 0;
-};
+using testing::Scratch;
 
 // A valid canonical trace whose robot obsels carry probabilities and whose user obsels name
 // the robot obsel they answer.
