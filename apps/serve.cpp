@@ -2,6 +2,7 @@
 // (robot/include/rapport/robot.hpp) behind HTTP/1.1 with JSON bodies, learning while it runs.
 #include "apps/cli.hpp"
 
+#include "engine/explore.hpp"
 #include "rules/printable.hpp"
 #include "service/http.hpp"
 
@@ -17,6 +18,7 @@ struct Options {
     std::string kb, domain, learned, listen = "127.0.0.1:8080", algorithm, token_file, activity;
     std::vector<std::string> rules;
     std::string explore = "greedy";
+    std::string ties = "first";
     std::uint64_t seed = 1;
     bool sync = false;
     double answer_window = 0;
@@ -103,7 +105,13 @@ int run_serve(const Options& o) {
     setup.activity = o.activity;
     setup.durable = true;
     setup.sync_every_commit = o.sync;
-    setup.explore = o.explore;
+    // In its canonical spelling, the one GET /v1/settings gives and `simulate --via` compares.
+    try {
+        setup.explore = engine::exploration_name(engine::parse_exploration(o.explore));
+    } catch (const std::invalid_argument& e) {
+        throw UsageError(std::string("--explore: ") + e.what());
+    }
+    setup.ties = o.ties == "random" ? robot::Ties::random : robot::Ties::first;
     setup.seed = o.seed;
     setup.answer_window_seconds = o.answer_window;
     auto robot = robot::Robot::load(setup, diagnostics);
@@ -170,7 +178,15 @@ void add_serve(CLI::App& app, int& exit_code) {
     cmd->add_option("--explore", o->explore,
                     "greedy, epsilon:E (explore uniformly with probability E) or thompson")
         ->capture_default_str();
-    cmd->add_option("--seed", o->seed, "Seeds exploration")->check(whole_number(0, UINT64_MAX))
+    cmd->add_option("--ties", o->ties,
+                    "How a greedy decision breaks ties: first (in declaration order) or random "
+                    "(from the seed's draws, as rapport simulate does)")
+        ->check(CLI::IsMember({"first", "random"}))
+        ->capture_default_str();
+    cmd->add_option("--seed", o->seed,
+                    "Seeds exploration and random ties (the same draws as rapport simulate "
+                    "--seed)")
+        ->check(whole_number(0, UINT64_MAX))
         ->capture_default_str();
     cmd->add_option("--answer-window", o->answer_window,
                     "Seconds after which an unanswered action gets the domain's silence value")

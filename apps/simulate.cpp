@@ -10,6 +10,7 @@
 #include "kb/trace_json.hpp"
 #include "rules/error.hpp"
 #include "rules/printable.hpp"
+#include "service/client.hpp"
 
 #include <algorithm>
 #include <cerrno>
@@ -43,7 +44,7 @@ constexpr std::uint64_t max_traces = 1'000'000;
 constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
-    std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out;
+    std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out, via;
     std::string explore = "greedy";
     engine::SimulationOptions sim;
     std::size_t seeds = 1;
@@ -545,6 +546,108 @@ int write_outputs(const Options& o, const std::vector<Curve>& curves, const std:
     return success;
 }
 
+// What --via cannot do: the server learns with one algorithm of its own, plans with the
+// domain's dynamics, and keeps the traces and the rules itself.
+void refuse_for_via(const Options& o, const std::vector<learn::Method>& algorithms) {
+    if (algorithms.size() != 1)
+        throw UsageError("--via drives one server, which learns with one algorithm, and "
+                         "--algorithm " +
+                         o.algorithm + (o.algorithm == "all" ? " (the default)" : "") + " runs " +
+                         std::to_string(algorithms.size()) +
+                         ": name the server's (direct, generalised or robust)");
+    if (!learn::algorithm_of(algorithms.front()))
+        throw UsageError(std::string("--via: a server learns with direct, generalised or robust, "
+                                     "not ") +
+                         learn::method_name(algorithms.front()) +
+                         " (a baseline of the simulator only): run it in process, without --via");
+    const auto refused = [](const char* option, const char* why) {
+        throw UsageError(std::string(option) + " cannot go with --via: " + why);
+    };
+    if (o.seeds > 1) refused("--seeds", "one server holds one run; give --seed for the run");
+    if (!o.kb.empty())
+        refused("--kb", "the server stores the traces in its own knowledge base (its --kb; "
+                        "`rapport kb export` shows them)");
+    if (!o.rules_out.empty())
+        refused("--rules-out", "the server writes what it learns into its own rule file");
+    if (o.sim.learn_dynamics)
+        refused("--learn-dynamics", "the server plans with the domain's dynamics");
+    if (o.sim.ignore_dynamics)
+        refused("--ignore-dynamics", "the server plans with the domain's dynamics");
+}
+
+// The server's settings against this simulation's: any difference would make its CSV differ
+// from the in-process one, so each is refused, naming both values.
+void check_server_settings(const nlohmann::json& s, const Options& o, learn::Method method,
+                           const Schema& schema) {
+    const std::string where = o.via + "/v1/settings";
+    auto field = [&](const char* key) -> const nlohmann::json& {
+        const auto it = s.find(key);
+        if (it == s.end())
+            throw service::ClientError("GET " + where + ": no '" + key +
+                                       "' (is it a `rapport serve` of this version?)");
+        return *it;
+    };
+    auto text = [&](const char* key) {
+        const auto& v = field(key);
+        if (!v.is_string())
+            throw service::ClientError("GET " + where + ": '" + key + "' is not a string");
+        return v.get<std::string>();
+    };
+    auto whole = [&](const char* key) {
+        const auto& v = field(key);
+        if (!v.is_number_unsigned())
+            throw service::ClientError("GET " + where + ": '" + key + "' is not a whole number");
+        return v.get<std::uint64_t>();
+    };
+    std::vector<std::string> differences;
+    auto differ = [&](const std::string& what) { differences.push_back(what); };
+    if (const auto a = text("activity"); a != schema.activity().name)
+        differ("the server decides for activity '" + a + "', the simulation's is '" +
+               schema.activity().name + "' (serve the same domain)");
+    std::vector<std::string> phases;
+    for (const auto& p : schema.activity().phases)
+        phases.push_back(p.name);
+    if (field("phases") != nlohmann::json(phases))
+        differ("the server's phases are " + field("phases").dump() + ", the domain's " +
+               nlohmann::json(phases).dump() + " (serve the same domain)");
+    const std::string algorithm = learn::method_name(method);
+    if (const auto a = text("algorithm"); a != algorithm)
+        differ("the server learns with " + a + ", --algorithm is " + algorithm);
+    if (!field("learning").is_boolean() || !field("learning").get<bool>())
+        differ("the server does not learn (serve it with a learned rule file and --learn-every "
+               "K), and the simulation learns");
+    else if (const auto k = whole("learn_every"); k != o.sim.replan_every)
+        differ("the server learns every " + std::to_string(k) +
+               " traces (--learn-every), the simulation re-plans every " +
+               std::to_string(o.sim.replan_every) + " (--replan-every)");
+    if (const auto e = text("explore"); e != engine::exploration_name(o.sim.explore))
+        differ("the server explores with " + e + ", --explore is " +
+               engine::exploration_name(o.sim.explore));
+    if (const auto seed = whole("seed"); seed != o.sim.seed)
+        differ("the server's --seed is " + std::to_string(seed) + ", simulate's --seed is " +
+               std::to_string(o.sim.seed));
+    if (const auto t = text("ties"); t != "random")
+        differ("the server breaks ties with '" + t +
+               "', the simulation at random (serve with --ties random)");
+    if (!field("answer_window").is_number() || field("answer_window").get<double>() != 0)
+        differ("the server gives silence after " + field("answer_window").dump() +
+               " s (--answer-window), the simulated users always answer: serve without it");
+    if (const auto n = whole("statements"); n != 0)
+        differ("the server decides with " + std::to_string(n) +
+               " rule statements, the simulation starts from none (serve a new or empty learned "
+               "rule file and no hand-written rules)");
+    if (const auto n = whole("traces"); n != 0)
+        differ("the server's knowledge base holds " + std::to_string(n) +
+               " traces, the simulation starts from none (serve a new knowledge base)");
+    if (differences.empty()) return;
+    std::string message = "--via " + o.via +
+                          ": the server's settings differ from this simulation's, so their "
+                          "results would too:";
+    for (const auto& d : differences)
+        message += "\n  " + d;
+    throw UsageError(message);
+}
+
 int run_simulate(const Options& o) {
     // The robot re-plans after every trace, building and freeing a rule base and its tables
     // each time; by default glibc gives the freed top of the heap back to the kernel at once and
@@ -578,6 +681,7 @@ int run_simulate(const Options& o) {
         throw UsageError("--rules-out writes the rules one run learned, and --seeds " +
                          std::to_string(o.seeds) + " makes " + std::to_string(o.seeds) +
                          " runs: drop --seeds, or give --seed for the run to keep");
+    if (!o.via.empty()) refuse_for_via(o, algorithms);
     const Schema schema(*domain, users->activity);
     const bool has_likes =
         std::any_of(users->statements.begin(), users->statements.end(),
@@ -609,6 +713,16 @@ int run_simulate(const Options& o) {
     if (!o.csv.empty()) check_output_file("--csv", o.csv);
     if (!o.rules_out.empty()) check_output_folder("--rules-out", o.rules_out);
 
+    // The server, reached and its settings checked before anything runs.
+    std::unique_ptr<service::HttpRobot> remote;
+    if (!o.via.empty()) {
+        try {
+            remote = std::make_unique<service::HttpRobot>(o.via, schema);
+        } catch (const std::invalid_argument& e) {
+            throw UsageError(std::string("--via: ") + e.what());
+        }
+        check_server_settings(remote->settings(), o, algorithms.front(), schema);
+    }
     const auto started = std::chrono::steady_clock::now();
     Progress progress("simulate", "traces", o.sim.traces * algorithms.size() * o.seeds);
     std::printf(
@@ -713,7 +827,8 @@ int run_simulate(const Options& o) {
             [&](std::size_t t) {
                 progress.tick(t - done);
                 done = t;
-            }));
+            },
+            remote.get()));
         offset += o.sim.traces;
     }
     progress.done();
@@ -727,12 +842,17 @@ int run_simulate(const Options& o) {
             return r.method == learn::Method::generalised;
         });
     const auto& shown = reported != results.end() ? *reported : results.front();
-    std::printf("\n%s: %s", learn::method_name(shown.method),
-                important_report(shown.method, shown.learned,
-                                 learn::true_important_attributes(*users, schema), schema)
-                    .c_str());
-    std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s\n", algorithms.size(),
-                 algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds);
+    if (remote)
+        std::printf("\n%s: learned by the server at %s, into its rule file\n",
+                    learn::method_name(shown.method), o.via.c_str());
+    else
+        std::printf("\n%s: %s", learn::method_name(shown.method),
+                    important_report(shown.method, shown.learned,
+                                     learn::true_important_attributes(*users, schema), schema)
+                        .c_str());
+    std::fprintf(stderr, "simulate: %zu algorithm%s x %zu traces in %.2f s%s\n", algorithms.size(),
+                 algorithms.size() == 1 ? "" : "s", o.sim.traces, seconds,
+                 remote ? (" via " + o.via).c_str() : "");
     std::vector<Curve> curves;
     for (const auto& r : results)
         curves.push_back(curve_of(r));
@@ -816,6 +936,10 @@ void add_simulate(CLI::App& app, int& exit_code) {
                 }
             },
             "greedy|epsilon:E|thompson"));
+    cmd->add_option("--via", o->via,
+                    "Drive a running `rapport serve` at http://HOST:PORT as the robot, over HTTP: "
+                    "the same figures as in process, byte for byte, when the server's settings "
+                    "match (GET /v1/settings; a mismatch is refused)");
     cmd->add_option("--seeds", o->seeds,
                     "Run N seeds from --seed on and print the medians (--plot draws them, --csv "
                     "writes every seed)")

@@ -76,6 +76,10 @@ std::vector<OpenAction> open_actions(const PhasePlan& plan, const std::vector<bo
     return open;
 }
 
+std::mt19937_64 decision_stream(std::uint64_t seed) {
+    return std::mt19937_64(seed ^ 0x9E3779B97F4A7C15ULL);
+}
+
 std::vector<std::size_t> greedy_ties(const std::vector<OpenAction>& open) {
     double best = -INFINITY;
     for (const auto& a : open)

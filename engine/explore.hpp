@@ -49,6 +49,11 @@ struct OpenAction {
 // order (the robot, `rapport policy`), or uniformly at random (the simulator, the paper's).
 enum class Ties { first, uniform };
 
+// The generator a robot's decisions (ties, exploration) draw from, for a run's seed: the
+// simulator's and the robot API's (robot::Setup::seed) are the same stream, so that a server
+// started with `--seed S` decides as `rapport simulate --seed S` does.
+std::mt19937_64 decision_stream(std::uint64_t seed);
+
 // Thompson's probability estimate: this many extra draws, plus the decision's own draw; its
 // standard error is sqrt(p (1 - p) / (draws + 1)), at most 0.0158 for 1000.
 constexpr std::size_t thompson_draws = 1000;

@@ -91,17 +91,120 @@ private:
     Solution solution_;
 };
 
+// The robot as the simulator always ran it: a plan of the whole phase MDP, re-solved every
+// replan_every traces from a learner fed each trace.
+class InProcessRobot final : public SimulatedRobot {
+public:
+    InProcessRobot(const Schema& schema, const RuleBase& users, learn::Method method,
+                   const SimulationOptions& options)
+        : schema_(schema)
+        , options_(options)
+        , space_(schema)
+        // Simulated contradictions go to no expert: the session keeps none.
+        , session_(schema, learn::make_contender(method, schema, users), {}, false)
+        , decisions_(decision_stream(options.seed))
+        , thompson_(options.explore.kind == Exploration::Kind::thompson)
+        // In a simulation the domain's `after` statements are the world's truth, and the robot
+        // plans with them.
+        , world_(schema, RuleBase{})
+        , fixed_domain_(without_dynamics(schema.domain()))
+        , fixed_schema_(fixed_domain_, schema.activity_index())
+        , none_(fixed_schema_, RuleBase{})
+        , plan_(space_, options.ignore_dynamics || options.learn_dynamics ? none_ : world_)
+        , observed_(fixed_schema_) {
+        // Thompson's posterior: the method's own learner when it is the robust one, else a
+        // robust learner fed the same traces.
+        if (thompson_ && method != learn::Method::robust)
+            shadow_ = learn::make_robust_learner(schema, RuleBase{});
+        plan_.replan(session_.learner().rule_base(learn::Learner::Order::any), options.discount);
+    }
+
+    void begin(const Trace&) override { posteriors_phase_ = npos; }
+
+    std::optional<Decided> decide(std::size_t phase, const Situation& s,
+                                  const std::vector<bool>& tried) override {
+        // The context stays during a phase, and the learner learns between traces: one
+        // posterior per phase.
+        if (thompson_ && posteriors_phase_ != phase) {
+            posteriors_ = *learn::robust_posteriors(shadow_ ? *shadow_ : session_.learner(), s);
+            posteriors_phase_ = phase;
+        }
+        auto open = plan_.untried(space_.state(space_.index(s), phase), tried);
+        if (open.empty()) return std::nullopt;
+        for (auto& o : open)
+            if (thompson_) o.posterior = posteriors_[o.action];
+        const auto choice = choose(options_.explore, open, decisions_, Ties::uniform);
+        return Decided{open[choice.index].action, choice.probability};
+    }
+
+    void observe(const Obsel&) override {}
+
+    void end(const Trace& trace) override {
+        session_.consume(trace);
+        if (shadow_)
+            for (const auto& fr : extract_feedback_rewards(trace, schema_.domain()))
+                shadow_->consume(fr);
+        if (options_.learn_dynamics) observed_.add(trace);
+        if (++traces_ % options_.replan_every != 0) return;
+        if (options_.learn_dynamics) {
+            RuleBase now = observed_.statements({});
+            if (!learned_ || !(now.statements == learned_dynamics_.statements)) {
+                learned_dynamics_ = std::move(now);
+                learned_ = std::make_unique<Dynamics>(fixed_schema_, learned_dynamics_);
+                plan_.use(*learned_);
+            }
+        }
+        plan_.replan(session_.learner().rule_base(learn::Learner::Order::any), options_.discount);
+    }
+
+    RuleBase learned() const override { return session_.learner().rule_base(); }
+
+private:
+    static constexpr std::size_t npos = static_cast<std::size_t>(-1);
+    static Domain without_dynamics(Domain d) {
+        for (auto& a : d.activities)
+            a.dynamics.clear();
+        return d;
+    }
+
+    const Schema& schema_;
+    SimulationOptions options_;
+    StateSpace space_;
+    learn::Session session_;
+    std::mt19937_64 decisions_;
+    bool thompson_;
+    std::unique_ptr<learn::Learner> shadow_;
+    std::vector<learn::ChancePosterior> posteriors_;
+    std::size_t posteriors_phase_ = npos;
+    const Dynamics world_;
+    const Domain fixed_domain_; // the schema points into it
+    const Schema fixed_schema_;
+    const Dynamics none_;
+    Plan plan_;
+    DynamicsCounts observed_;
+    RuleBase learned_dynamics_;
+    std::unique_ptr<Dynamics> learned_;
+    std::size_t traces_ = 0;
+};
+
 } // namespace
+
+std::unique_ptr<SimulatedRobot> in_process_robot(const Schema& schema, const RuleBase& users,
+                                                 learn::Method method,
+                                                 const SimulationOptions& options) {
+    return std::make_unique<InProcessRobot>(schema, users, method, options);
+}
 
 SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Method method,
                           const SimulationOptions& options,
                           const std::function<void(const Trace&)>& on_trace,
-                          const std::function<void(std::size_t)>& on_progress) {
+                          const std::function<void(std::size_t)>& on_progress,
+                          SimulatedRobot* given_robot) {
     const Activity& activity = schema.activity();
-    const StateSpace space(schema);
     const SimulatedUsers answers(schema, users);
-    // Simulated contradictions go to no expert: the session keeps none.
-    learn::Session session(schema, learn::make_contender(method, schema, users), {}, false);
+    std::unique_ptr<SimulatedRobot> own;
+    if (!given_robot) own = in_process_robot(schema, users, method, options);
+    SimulatedRobot& robot = given_robot ? *given_robot : *own;
     const Domain& domain = schema.domain();
     // Feedback values: the domain's most and least favourable, for yes and no.
     std::size_t yes = 0, no = 0;
@@ -110,39 +213,17 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         if (domain.feedback[f].value < domain.feedback[no].value) no = f;
     }
 
-    // Separate streams: the users and contexts are the same for every algorithm.
+    // Separate streams: the users and contexts are the same for every algorithm. The robot's
+    // decisions (ties, exploration) draw from their own (decision_stream).
     std::mt19937_64 situations(options.seed);
-    // The robot's decisions (ties, exploration) draw from their own stream.
-    std::mt19937_64 decisions(options.seed ^ 0x9E3779B97F4A7C15ULL);
     std::mt19937_64 noise(options.seed ^ 0xD1B54A32D192ED03ULL);
     std::bernoulli_distribution flip(options.noise);
 
-    // Thompson's posterior: the method's own learner when it is the robust one, else a robust
-    // learner fed the same traces.
-    const bool thompson = options.explore.kind == Exploration::Kind::thompson;
-    std::unique_ptr<learn::Learner> shadow;
-    if (thompson && method != learn::Method::robust)
-        shadow = learn::make_robust_learner(schema, RuleBase{});
-
     SimulationResult result;
     result.method = method;
-    // In a simulation the domain's `after` statements are the world's truth, and the robot
-    // plans with them.
+    // The domain's `after` statements move the world's context.
     const Dynamics world(schema, RuleBase{});
     std::mt19937_64 moves(options.seed ^ 0x2545F4914F6CDD1DULL);
-    const Domain without_dynamics = [&] {
-        Domain d = schema.domain();
-        for (auto& a : d.activities)
-            a.dynamics.clear();
-        return d;
-    }();
-    const Schema fixed_schema(without_dynamics, schema.activity_index());
-    const Dynamics none(fixed_schema, RuleBase{});
-    Plan plan(space, options.ignore_dynamics || options.learn_dynamics ? none : world);
-    DynamicsCounts observed(fixed_schema);
-    RuleBase learned_dynamics;
-    std::unique_ptr<Dynamics> learned;
-    plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
     std::uint64_t clock = 0; // seconds since simulated_epoch
@@ -168,38 +249,35 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
             env.attrs.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
         stamp(env);
         trace.obsels.push_back(env);
+        robot.begin(trace);
+        auto add = [&](Obsel obsel) {
+            robot.observe(obsel);
+            trace.obsels.push_back(std::move(obsel));
+        };
 
         bool positive_trace = true;
         for (std::size_t p = 0; p < activity.phases.size(); ++p) {
-            const std::uint64_t sit = space.index(s);
             std::fill(tried.begin(), tried.end(), false);
-            // The context stays during a phase, and the learner learns between traces.
-            std::vector<learn::ChancePosterior> posteriors;
-            if (thompson)
-                posteriors = *learn::robust_posteriors(shadow ? *shadow : session.learner(), s);
             bool accepted = false;
             while (!accepted) {
-                auto open = plan.untried(space.state(sit, p), tried);
-                if (open.empty()) break;
-                for (auto& o : open)
-                    if (thompson) o.posterior = posteriors[o.action];
-                const auto choice = choose(options.explore, open, decisions, Ties::uniform);
-                const std::size_t a = open[choice.index].action;
+                const auto choice = robot.decide(p, s, tried);
+                if (!choice) break;
+                const std::size_t a = choice->action;
                 tried[a] = true;
                 bool answer = answers.likes(a, s);
                 if (options.noise > 0 && flip(noise)) answer = !answer;
                 ++block.actions;
-                Obsel robot;
-                robot.kind = ObselKind::robot;
-                robot.action = activity.actions[a].name;
-                robot.probability = choice.probability;
+                Obsel act;
+                act.kind = ObselKind::robot;
+                act.action = activity.actions[a].name;
+                act.probability = choice->probability;
                 Obsel reply;
                 reply.kind = ObselKind::user;
                 reply.feedback = domain.feedback[answer ? yes : no].name;
-                stamp(robot);
+                stamp(act);
                 stamp(reply);
-                trace.obsels.push_back(std::move(robot));
-                trace.obsels.push_back(std::move(reply));
+                add(std::move(act));
+                add(std::move(reply));
                 if (answer) {
                     accepted = true;
                     // The accepted action moves the context; the robot observes the change.
@@ -221,7 +299,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                                                           schema.attribute(i).values[moved[i]]);
                         if (!change.attrs.empty()) {
                             stamp(change);
-                            trace.obsels.push_back(std::move(change));
+                            add(std::move(change));
                         }
                         s = std::move(moved);
                     }
@@ -234,23 +312,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         }
         block.positive_traces += positive_trace;
         ++block.traces;
-        session.consume(trace);
-        if (shadow)
-            for (const auto& fr : extract_feedback_rewards(trace, domain))
-                shadow->consume(fr);
+        robot.end(trace);
         if (on_trace) on_trace(trace);
-        if (options.learn_dynamics) observed.add(trace);
-        if (t % options.replan_every == 0) {
-            if (options.learn_dynamics) {
-                RuleBase now = observed.statements({});
-                if (!learned || !(now.statements == learned_dynamics.statements)) {
-                    learned_dynamics = std::move(now);
-                    learned = std::make_unique<Dynamics>(fixed_schema, learned_dynamics);
-                    plan.use(*learned);
-                }
-            }
-            plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
-        }
         if (block.traces == options.block || t == options.traces) {
             block.block_end = t;
             result.blocks.push_back(block);
@@ -258,7 +321,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         }
         if (on_progress) on_progress(t);
     }
-    result.learned = session.learner().rule_base();
+    result.learned = robot.learned();
     // The end of the last block with a negative action; none if that is the final block.
     std::size_t last_bad = 0;
     for (const auto& b : result.blocks)

@@ -8,6 +8,7 @@
 #include "rules/limits.hpp"
 
 #include <functional>
+#include <memory>
 #include <optional>
 #include <random>
 #include <vector>
@@ -63,10 +64,44 @@ private:
     std::vector<std::vector<Condition>> likes_; // per action
 };
 
-// Runs one method. `on_trace` (optional) sees every simulated trace, in order.
+// The robot's side of the simulation: it decides, sees what happens and learns from each
+// trace. In process by default (in_process_robot); service/client.hpp drives a running
+// `rapport serve` instead, over HTTP, with the same calls in the same order.
+class SimulatedRobot {
+public:
+    virtual ~SimulatedRobot() = default;
+    struct Decided {
+        std::size_t action = 0; // in the activity
+        double probability = 1; // that the robot's policy chose it
+    };
+    // A trace begins: its id, user, profile and first obsel (the context) are set.
+    virtual void begin(const Trace& trace) = 0;
+    // The choice among the valid actions of `phase` not `tried` (per action of the activity) in
+    // situation `s`; nullopt when none is left.
+    virtual std::optional<Decided> decide(std::size_t phase, const Situation& s,
+                                          const std::vector<bool>& tried) = 0;
+    // An obsel after the first, as the trace gets it: the robot's action, the user's answer,
+    // a change of context.
+    virtual void observe(const Obsel& obsel) = 0;
+    // The trace, complete, is over; the robot learns from it (re-planning every
+    // SimulationOptions::replan_every traces).
+    virtual void end(const Trace& trace) = 0;
+    // The rules learned so far, when this side holds them (empty otherwise).
+    virtual RuleBase learned() const = 0;
+};
+
+// Today's robot: plans on the whole phase MDP (solve_backward), breaks greedy ties uniformly
+// from decision_stream(options.seed), and learns with `method` in process.
+std::unique_ptr<SimulatedRobot> in_process_robot(const Schema& schema, const RuleBase& users,
+                                                 learn::Method method,
+                                                 const SimulationOptions& options);
+
+// Runs one method. `on_trace` (optional) sees every simulated trace, in order. `robot`
+// (optional) decides and learns instead of in_process_robot(schema, users, method, options).
 SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Method method,
                           const SimulationOptions& options,
                           const std::function<void(const Trace&)>& on_trace = {},
-                          const std::function<void(std::size_t)>& on_progress = {});
+                          const std::function<void(std::size_t)>& on_progress = {},
+                          SimulatedRobot* robot = nullptr);
 
 } // namespace rapport::engine

@@ -127,6 +127,7 @@ struct Robot::Impl {
     // they change, so that a decision keeps the rules it started with while learning goes on.
     mutable std::mutex rules_mutex;
     std::shared_ptr<const RuleBase> rules;
+    std::string learned_by; // the learned file's `learned by`, when it has one
     std::shared_ptr<const RuleBase> current_rules() const {
         const std::lock_guard lock(rules_mutex);
         return rules;
@@ -172,7 +173,9 @@ struct Robot::Impl {
         }
         open = engine::open_actions(plan, excluded, posteriors ? &*posteriors : nullptr);
         if (open.empty()) return {};
-        return engine::choose(exploration, open, random);
+        return engine::choose(exploration, open, random,
+                              setup.ties == Ties::random ? engine::Ties::uniform
+                                                         : engine::Ties::first);
     }
 
     // Where the notices of the call running on this thread go.
@@ -204,10 +207,12 @@ struct Robot::Impl {
     }
 
     // Reads a rule file into `into`; false with diagnostics when it has errors.
-    bool read(const std::string& path, std::optional<RuleBase>& into, rapport::Diagnostics& d) {
+    bool read(const std::string& path, std::optional<RuleBase>& into, rapport::Diagnostics& d,
+              std::string* learned_by = nullptr) {
         const auto file = grammar::load_source(path, d);
         auto rules = file ? grammar::read_rules(*file, *domain, d) : std::nullopt;
         if (!rules) return false;
+        if (learned_by) *learned_by = rules->learned_by.learner;
         if (into && rules->activity != into->activity) {
             add(d, path,
                 "rules for activity '" + domain->activities[rules->activity].name +
@@ -227,12 +232,14 @@ struct Robot::Impl {
     // The hand-written rules and, when it exists, the learned rule file: the rules decided by.
     bool reload(rapport::Diagnostics& d) {
         std::optional<RuleBase> merged = hand;
+        std::string by;
         if (!setup.learned_rules.empty() && fs::exists(setup.learned_rules) &&
-            !read(setup.learned_rules, merged, d))
+            !read(setup.learned_rules, merged, d, &by))
             return false;
         auto next = std::make_shared<const RuleBase>(std::move(*merged));
         const std::lock_guard lock(rules_mutex);
         rules = std::move(next);
+        learned_by = std::move(by);
         return true;
     }
 
@@ -698,7 +705,7 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
             add(d, "", std::string("Setup::explore: ") + e.what());
             return std::nullopt;
         }
-        impl->random.seed(setup.seed);
+        impl->random = engine::decision_stream(setup.seed);
         const auto source = grammar::load_source(setup.domain, d);
         auto domain = source ? grammar::read_domain(*source, d) : std::nullopt;
         if (!domain) return std::nullopt;
@@ -798,6 +805,32 @@ std::vector<std::pair<std::string, double>> Robot::feedback() const {
 
 bool Robot::learns() const {
     return !impl_->setup.learned_rules.empty();
+}
+
+const Setup& Robot::setup() const {
+    return impl_->setup;
+}
+
+std::string Robot::algorithm() const {
+    if (impl_->algorithm) return learn::algorithm_name(*impl_->algorithm);
+    const std::lock_guard lock(impl_->rules_mutex);
+    return impl_->learned_by.empty() ? std::string("generalised") : impl_->learned_by;
+}
+
+std::size_t Robot::statements() const {
+    return impl_->current_rules()->statements.size();
+}
+
+std::optional<std::size_t> Robot::stored_traces(Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) -> std::optional<std::size_t> {
+        if (!impl_->kb) {
+            add(d, "", "this robot has no knowledge base (Setup::knowledge_base)");
+            return std::nullopt;
+        }
+        const std::lock_guard lock(impl_->kb_mutex);
+        const auto stats = impl_->kb->stats();
+        return static_cast<std::size_t>(stats.traces + stats.open_traces);
+    });
 }
 
 std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) {
@@ -939,11 +972,17 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
                                        schema.attribute(x).values[state->situation[x]]);
         rapport::Obsel env;
         env.kind = ObselKind::env;
-        env.at = now_iso8601();
+        env.at = start.at.empty() ? now_iso8601() : start.at;
         for (std::size_t x = schema.profile_size(); x < schema.size(); ++x)
             env.attrs.emplace_back(schema.attribute(x).name,
                                    schema.attribute(x).values[state->situation[x]]);
         trace.obsels.push_back(std::move(env));
+        // The checks ingest makes on a given time.
+        for (const auto& e : validate_trace(trace, schema.domain()))
+            if (e.field.starts_with("obsels[0].at")) {
+                add(d, "", "at: " + e.message);
+                return std::nullopt;
+            }
         if (impl_->setup.durable && !impl_->open_durably(trace, d)) return std::nullopt;
         return Interaction(std::move(state));
     });

@@ -179,6 +179,9 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
     server.Get("/healthz", [](const httplib::Request&, httplib::Response& res) {
         res.set_content("{\"status\":\"ok\"}", "application/json");
     });
+    server.Get("/v1/settings", [&service](const httplib::Request&, httplib::Response& res) {
+        send(res, service.settings());
+    });
     server.Get("/metrics", [&service](const httplib::Request&, httplib::Response& res) {
         res.set_content(service.metrics(), "text/plain; version=0.0.4");
     });

@@ -250,10 +250,11 @@ Reply guarded(Body body) {
 Reply Service::start(const json& request) {
     return guarded([&] {
         const json& body = object_body(request);
-        only_keys(body, {"user", "trace", "activity", "profile", "context"}, "");
+        only_keys(body, {"user", "trace", "activity", "profile", "context", "at"}, "");
         robot::Start start;
         start.user = string_at(body, "user", "", true);
         start.trace = string_at(body, "trace", "", false);
+        start.at = string_at(body, "at", "", false);
         const std::string activity = string_at(body, "activity", "", false);
         start.profile = values_at(body, "profile", "", true);
         start.context = values_at(body, "context", "", true);
@@ -450,6 +451,26 @@ Reply Service::end(const std::string& trace, const json& request) {
         }
         return Reply{200, std::move(out)};
     });
+}
+
+Reply Service::settings() {
+    const auto& setup = robot_.setup();
+    const bool learning = learner_.joinable();
+    robot::Diagnostics d;
+    const auto traces = robot_.stored_traces(d);
+    if (!traces) return error_reply(500, message_of(d));
+    return {200,
+            {{"activity", robot_.activity()},
+             {"phases", robot_.phases()},
+             {"algorithm", robot_.algorithm()},
+             {"learning", learning},
+             {"learn_every", learning ? options_.learn_every : 0},
+             {"explore", setup.explore},
+             {"seed", setup.seed},
+             {"ties", setup.ties == robot::Ties::random ? "random" : "first"},
+             {"answer_window", setup.answer_window_seconds},
+             {"statements", robot_.statements()},
+             {"traces", *traces}}};
 }
 
 Reply Service::reload() {

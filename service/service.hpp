@@ -53,6 +53,7 @@ public:
     Reply record(const std::string& trace, const json& body); // POST .../obsels
     Reply end(const std::string& trace, const json& body);    // POST .../end
     Reply reload();                                          // POST /v1/reload, SIGHUP
+    Reply settings();                                        // GET /v1/settings
     std::string metrics();                                   // GET /metrics (Prometheus text)
 
     // Finishes the learning step under way and stops the learner thread. Idempotent.

@@ -1,6 +1,11 @@
 // The experiment of paper §VII: the protocol of docs/architecture.md#the-simulator and the paper's
 // headline shape.
+#include "engine/dynamics.hpp"
+#include "engine/mdp.hpp"
+#include "engine/planner.hpp"
 #include "engine/simulator.hpp"
+#include "engine/solver.hpp"
+#include "engine/state_space.hpp"
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "rules/generate.hpp"
@@ -8,6 +13,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <fstream>
 #include <set>
 
@@ -295,4 +301,54 @@ TEST_CASE("robust on generated worlds: near the oracle early, at the floor under
     // Looser than the 1.2 of twenty worlds and ten seeds: four worlds and three seeds are few.
     CHECK(median(early_ratio) <= 1.5);
     CHECK(median(noisy_ratio) <= 1.1);
+}
+
+// `rapport simulate --via` drives a server whose robot plans each phase with plan_phase, while
+// the simulator solves the whole phase MDP backward: for the same rules (learned ones, with
+// ties and dynamics) their values must give the same greedy ties in every state.
+TEST_CASE("the simulator's whole-MDP values and the robot's plan_phase give the same ties") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    const StateSpace space(schema);
+    const Dynamics world(schema, RuleBase{});
+    SimulationOptions o;
+    o.traces = 150;
+    for (const auto method : {learn::Method::direct, learn::Method::generalised}) {
+        const RuleBase learned = simulate(schema, w.users, method, o).learned;
+        REQUIRE_FALSE(learned.statements.empty());
+        const auto compiled = compile_rewards(space, learned, Combine::most_specific);
+        const Mdp mdp = build_phase_mdp(space, compiled, &world);
+        const Solution solved = solve_backward(mdp, *topological_order(mdp), default_discount);
+        double largest = 0;
+        std::size_t states = 0, with_ties = 0;
+        for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
+            for (std::size_t p = 0; p < schema.activity().phases.size(); ++p) {
+                const Situation s = space.situation(sit);
+                const auto plan =
+                    plan_phase(schema, learned, s, p, Combine::most_specific, default_discount);
+                const auto robot = open_actions(plan, {});
+                std::vector<OpenAction> simulator;
+                const std::uint64_t st = space.state(sit, p);
+                for (std::int64_t c = mdp.first_choice[st]; c < mdp.first_choice[st + 1]; ++c)
+                    simulator.push_back({mdp.choice_action[static_cast<std::size_t>(c)],
+                                         solved.q[c],
+                                         mdp.choice_reward[static_cast<std::size_t>(c)],
+                                         {}});
+                REQUIRE(robot.size() == simulator.size());
+                for (std::size_t k = 0; k < robot.size(); ++k) {
+                    CHECK(robot[k].action == simulator[k].action);
+                    CHECK(robot[k].reward == simulator[k].reward);
+                    largest = std::max(largest, std::abs(robot[k].q - simulator[k].q));
+                }
+                if (robot.empty()) continue;
+                ++states;
+                const auto ties = greedy_ties(robot);
+                with_ties += ties.size() > 1;
+                CHECK(ties == greedy_ties(simulator));
+            }
+        MESSAGE(learn::method_name(method) << ": " << states << " states, " << with_ties
+                                           << " with ties, largest |dQ| " << largest);
+        CHECK(with_ties > 0); // the comparison reaches ties
+        CHECK(largest < 1e-12);
+    }
 }

@@ -57,6 +57,12 @@ enum class Learning {
     on_demand,              // only Robot::learn() does
 };
 
+// How a greedy decision breaks a tie between actions of equal value.
+enum class Ties {
+    first,  // the first in the phase's declaration order (`rapport policy`'s)
+    random, // uniformly at random from the decision draws, as `rapport simulate` does
+};
+
 struct Setup {
     std::string domain;             // the domain file
     std::vector<std::string> rules; // hand-written rule files, only read
@@ -80,12 +86,13 @@ struct Setup {
     bool sync_every_commit = false;
     // How decisions are made: "greedy" (the best action), "epsilon:E" (with probability E a
     // uniformly drawn open action) or "thompson" (rewards drawn from the robust learner's
-    // posterior); `seed` seeds the draws.
+    // posterior); `seed` seeds the draws, the same stream as `rapport simulate --seed`.
     std::string explore = "greedy";
     unsigned long long seed = 1;
     // With a silence value in the domain: an action left unanswered this many seconds (by the
     // obsels' times) gets it. 0: never.
     double answer_window_seconds = 0;
+    Ties ties = Ties::first;
 };
 
 // One action the robot may take now.
@@ -149,6 +156,7 @@ struct Start {
     Values profile; // every profile attribute of the domain
     Values context; // every context attribute of the activity
     std::string trace; // the id to store the trace under; empty: the user and the start time
+    std::string at;    // when it starts (ISO 8601), the time of its first obsel; empty: now
 };
 
 class Robot;
@@ -227,6 +235,12 @@ public:
     // The domain's feedback names and their values, in declaration order.
     std::vector<std::pair<std::string, double>> feedback() const;
     bool learns() const; // it has a learned rule file (Setup::learned_rules)
+    const Setup& setup() const; // as loaded
+    // The learning algorithm: Setup::algorithm, else the learned file's, else "generalised".
+    std::string algorithm() const;
+    std::size_t statements() const; // in the rules decided with (hand-written and learned)
+    // The traces the knowledge base holds, ended or open; nullopt (with a diagnostic) without one.
+    std::optional<std::size_t> stored_traces(Diagnostics& diagnostics);
 
 private:
     friend class Interaction;
