@@ -115,6 +115,26 @@ class Endpoints(Base):
             self.assertIn(name, m)
         self.conforms(self.c.reload(), "/v1/reload", "post", 200)
 
+    def test_settings(self):
+        s = self.c.request("GET", "/v1/settings")[1]
+        self.conforms(s, "/v1/settings", "get", 200)
+        self.assertEqual({k: s[k] for k in ("activity", "algorithm", "learning", "learn_every",
+                                            "explore", "seed", "ties", "answer_window")},
+                         {"activity": "video_projection", "algorithm": "generalised",
+                          "learning": True, "learn_every": 1, "explore": "greedy", "seed": 1,
+                          "ties": "first", "answer_window": 0})
+        self.assertEqual(s["phases"][0], "room")
+
+    def test_start_at(self):
+        body = {"user": "eve", "profile": PROFILE, "context": CONTEXT, "trace": "at-1"}
+        e = self.error(422, self.c.request, "POST", "/v1/traces", dict(body, at="yesterday"))
+        self.assertIn("at: not an ISO 8601 time", e.body["error"]["message"])
+        self.c.request("POST", "/v1/traces", dict(body, at="2024-01-01T00:00:00Z"))
+        self.c.end("at-1", wait=True)
+        out = run([ARGS.rapport, "kb", "export", "--kb", self.server.kb])
+        stored = [json.loads(x) for x in out.stdout.splitlines() if '"trace":"at-1"' in x]
+        self.assertEqual(stored[0]["obsels"][0]["at"], "2024-01-01T00:00:00Z")
+
     def test_one_interaction(self):
         s = self.c.start("ann", PROFILE, CONTEXT)
         self.conforms(s, "/v1/traces", "post", 201)

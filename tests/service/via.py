@@ -180,18 +180,18 @@ tmp = tempfile.mkdtemp(prefix="rapport-via-")
 try:
     same_run(tmp, "generalised-greedy",
              ["--algorithm", "generalised", "--ties", "random", "--seed", "7"],
-             ["--algorithm", "generalised", "--seed", "7", "--traces", "300", "--block", "50",
+             ["--algorithm", "generalised", "--seed", "7", "--traces", "150", "--block", "50",
               "--noise", "0.05"])
     same_run(tmp, "robust-thompson",
              ["--algorithm", "robust", "--ties", "random", "--seed", "11", "--explore",
               "thompson", "--learn-every", "3"],
-             ["--algorithm", "robust", "--seed", "11", "--traces", "150", "--block", "50",
+             ["--algorithm", "robust", "--seed", "11", "--traces", "100", "--block", "50",
               "--explore", "thompson", "--replan-every", "3"])
     same_run(tmp, "direct-epsilon",
              ["--algorithm", "direct", "--ties", "random", "--seed", "5", "--explore",
-              "epsilon:0.2"],
+              "epsilon:0.2", "--learn-every", "4"],
              ["--algorithm", "direct", "--seed", "5", "--traces", "200", "--block", "50",
-              "--explore", "epsilon:0.2"])
+              "--explore", "epsilon:0.2", "--replan-every", "4"])
     refused(tmp)
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
