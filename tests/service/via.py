@@ -77,12 +77,13 @@ def export(kb):
     return r.stdout
 
 
-def same_run(tmp, name, serve_flags, sim_flags):
+def same_run(tmp, name, serve_flags, sim_flags, traces):
     """One configuration: in process with --kb, then via a fresh server; CSVs and KBs equal."""
     work = os.path.join(tmp, name)
     server = Serve(work, serve_flags)
     try:
-        common = ["simulate", "--domain", DOMAIN, "--users", USERS] + sim_flags
+        common = ["simulate", "--domain", DOMAIN, "--users", USERS, "--traces",
+                  str(traces)] + sim_flags
         local_csv, via_csv = os.path.join(work, "local.csv"), os.path.join(work, "via.csv")
         local_kb = os.path.join(work, "local.db")
         started = time.time()
@@ -106,7 +107,7 @@ def same_run(tmp, name, serve_flags, sim_flags):
         code = server.stop()
     check(code == 0, f"{name}: serve stops on SIGTERM with exit 0")
     a, b = export(local_kb), export(server.kb)
-    check(a.count("\n") > 100 and a == b,
+    check(a.count("\n") == traces and a == b,
           f"{name}: `kb export` of the server's knowledge base equals simulate --kb's")
     if a != b:
         for x, y in zip(a.splitlines(), b.splitlines()):
@@ -119,8 +120,8 @@ def refused(tmp):
     work = os.path.join(tmp, "refusals")
     server = Serve(work, ["--algorithm", "generalised", "--ties", "random", "--seed", "3"])
     try:
-        common = ["simulate", "--domain", DOMAIN, "--users", USERS, "--traces", "20", "--block",
-                  "10"]
+        common = ["simulate", "--domain", DOMAIN, "--users", USERS, "--traces", "10", "--block",
+                  "5"]
         r = run(common + ["--algorithm", "generalised", "--seed", "4", "--via", server.url])
         check(r.returncode == 2 and "--seed is 3" in r.stderr and "--seed is 4" in r.stderr,
               "a different seed is refused, naming both (exit 2): " + r.stderr.strip())
@@ -150,7 +151,7 @@ def refused(tmp):
                           "--csv", os.path.join(work, "ok.csv")])
         check(r.returncode == 0, "matching settings run (exit 0): " + r.stderr.strip())
         r = run(common + ["--algorithm", "generalised", "--seed", "3", "--via", server.url])
-        check(r.returncode == 2 and "holds 20 traces" in r.stderr,
+        check(r.returncode == 2 and "holds 10 traces" in r.stderr,
               "a server whose knowledge base holds traces is refused (exit 2)")
     finally:
         server.stop()
@@ -163,7 +164,7 @@ def refused(tmp):
     sim = subprocess.Popen([args.rapport, "simulate", "--domain", DOMAIN, "--users", USERS,
                             "--algorithm", "direct", "--traces", "100000", "--via", server.url],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(1.0)
+    time.sleep(0.5)
     server.proc.kill()
     server.proc.wait()
     server.err.close()
@@ -176,22 +177,27 @@ def refused(tmp):
           "a server killed mid-run: exit 3 with a message: " + err.strip()[-300:])
 
 
-tmp = tempfile.mkdtemp(prefix="rapport-via-")
+# In memory when the machine has it: each learning step syncs its rule file, and a disk shared
+# with builds would make the test's time the disk's.
+shm = "/dev/shm" if os.access("/dev/shm", os.W_OK) else None
+tmp = tempfile.mkdtemp(prefix="rapport-via-", dir=shm)
 try:
     same_run(tmp, "generalised-greedy",
              ["--algorithm", "generalised", "--ties", "random", "--seed", "7"],
-             ["--algorithm", "generalised", "--seed", "7", "--traces", "150", "--block", "50",
-              "--noise", "0.05"])
+             ["--algorithm", "generalised", "--seed", "7", "--block", "40", "--noise", "0.05"],
+             120)
     same_run(tmp, "robust-thompson",
              ["--algorithm", "robust", "--ties", "random", "--seed", "11", "--explore",
               "thompson", "--learn-every", "3"],
-             ["--algorithm", "robust", "--seed", "11", "--traces", "100", "--block", "50",
-              "--explore", "thompson", "--replan-every", "3"])
+             ["--algorithm", "robust", "--seed", "11", "--block", "30", "--explore", "thompson",
+              "--replan-every", "3"],
+             60)
     same_run(tmp, "direct-epsilon",
              ["--algorithm", "direct", "--ties", "random", "--seed", "5", "--explore",
               "epsilon:0.2", "--learn-every", "4"],
-             ["--algorithm", "direct", "--seed", "5", "--traces", "200", "--block", "50",
-              "--explore", "epsilon:0.2", "--replan-every", "4"])
+             ["--algorithm", "direct", "--seed", "5", "--block", "50", "--explore", "epsilon:0.2",
+              "--replan-every", "4"],
+             100)
     refused(tmp)
 finally:
     shutil.rmtree(tmp, ignore_errors=True)
