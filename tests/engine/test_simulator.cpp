@@ -313,6 +313,7 @@ TEST_CASE("the simulator's whole-MDP values and the robot's plan_phase give the 
     const Dynamics world(schema, RuleBase{});
     SimulationOptions o;
     o.traces = 150;
+    std::size_t tied_states = 0; // over both learners: the generalised one soon has none
     for (const auto method : {learn::Method::direct, learn::Method::generalised}) {
         const RuleBase learned = simulate(schema, w.users, method, o).learned;
         REQUIRE_FALSE(learned.statements.empty());
@@ -346,9 +347,11 @@ TEST_CASE("the simulator's whole-MDP values and the robot's plan_phase give the 
                 with_ties += ties.size() > 1;
                 CHECK(ties == greedy_ties(simulator));
             }
-        MESSAGE(learn::method_name(method) << ": " << states << " states, " << with_ties
-                                           << " with ties, largest |dQ| " << largest);
-        CHECK(with_ties > 0); // the comparison reaches ties
+        MESSAGE(std::string(learn::method_name(method))
+                << ": " << states << " states, " << with_ties << " with ties, largest |dQ| "
+                << largest);
+        tied_states += with_ties;
         CHECK(largest < 1e-12);
     }
+    CHECK(tied_states > 0); // the comparison reaches ties
 }
