@@ -62,9 +62,16 @@ struct HttpRobot::Impl {
         const auto result =
             body ? client.Post(path, body->dump(), "application/json") : client.Get(path);
         const std::string what = (body ? "POST " : "GET ") + url + path;
-        if (!result)
-            throw ClientError(what + ": " + httplib::to_string(result.error()) +
-                              " (is `rapport serve` running there?)");
+        if (!result) {
+            const auto error = result.error();
+            const std::string how =
+                error == httplib::Error::Connection ? "cannot connect"
+                : error == httplib::Error::Read     ? "the connection ended before the answer"
+                : error == httplib::Error::Write    ? "the connection ended while sending"
+                                                    : "failed";
+            throw ClientError(what + ": " + how + " (" + httplib::to_string(error) +
+                              "; is `rapport serve` running there?)");
+        }
         json reply = json::parse(result->body, nullptr, false);
         if (result->status != expected) {
             const bool said = !reply.is_discarded() && reply.contains("error") &&
