@@ -21,8 +21,8 @@
 #include <filesystem>
 #include <limits>
 #include <mutex>
-#include <random>
 #include <new>
+#include <random>
 #include <string_view>
 #include <utility>
 
@@ -127,6 +127,7 @@ struct Robot::Impl {
     // they change, so that a decision keeps the rules it started with while learning goes on.
     mutable std::mutex rules_mutex;
     std::shared_ptr<const RuleBase> rules;
+    std::string learned_by; // the learned file's `learned by`, when it has one
     std::shared_ptr<const RuleBase> current_rules() const {
         const std::lock_guard lock(rules_mutex);
         return rules;
@@ -161,18 +162,18 @@ struct Robot::Impl {
                 const std::lock_guard kb_lock(kb_mutex);
                 const auto through = kb->last_feedback_reward_id();
                 if (through > posterior_through)
-                    kb->for_each_feedback_reward(*domain, schema->activity_index(),
-                                                 posterior_through, through,
-                                                 [&](const FeedbackReward& f) {
-                                                     posterior->consume(f);
-                                                 });
+                    kb->for_each_feedback_reward(
+                        *domain, schema->activity_index(), posterior_through, through,
+                        [&](const FeedbackReward& f) { posterior->consume(f); });
                 posterior_through = through;
             }
             posteriors = learn::robust_posteriors(*posterior, situation);
         }
         open = engine::open_actions(plan, excluded, posteriors ? &*posteriors : nullptr);
         if (open.empty()) return {};
-        return engine::choose(exploration, open, random);
+        return engine::choose(exploration, open, random,
+                              setup.ties == Ties::random ? engine::Ties::uniform
+                                                         : engine::Ties::first);
     }
 
     // Where the notices of the call running on this thread go.
@@ -204,10 +205,12 @@ struct Robot::Impl {
     }
 
     // Reads a rule file into `into`; false with diagnostics when it has errors.
-    bool read(const std::string& path, std::optional<RuleBase>& into, rapport::Diagnostics& d) {
+    bool read(const std::string& path, std::optional<RuleBase>& into, rapport::Diagnostics& d,
+              std::string* learned_by = nullptr) {
         const auto file = grammar::load_source(path, d);
         auto rules = file ? grammar::read_rules(*file, *domain, d) : std::nullopt;
         if (!rules) return false;
+        if (learned_by) *learned_by = rules->learned_by.learner;
         if (into && rules->activity != into->activity) {
             add(d, path,
                 "rules for activity '" + domain->activities[rules->activity].name +
@@ -227,12 +230,14 @@ struct Robot::Impl {
     // The hand-written rules and, when it exists, the learned rule file: the rules decided by.
     bool reload(rapport::Diagnostics& d) {
         std::optional<RuleBase> merged = hand;
+        std::string by;
         if (!setup.learned_rules.empty() && fs::exists(setup.learned_rules) &&
-            !read(setup.learned_rules, merged, d))
+            !read(setup.learned_rules, merged, d, &by))
             return false;
         auto next = std::make_shared<const RuleBase>(std::move(*merged));
         const std::lock_guard lock(rules_mutex);
         rules = std::move(next);
+        learned_by = std::move(by);
         return true;
     }
 
@@ -245,8 +250,8 @@ struct Robot::Impl {
         if (!ok) return false;
         if (fresh && fresh->activity != hand.activity) {
             add(d, setup.rules.front(),
-                "is now for activity '" + domain->activities[fresh->activity].name +
-                    "', not '" + schema->activity().name + "': restart the robot to change it");
+                "is now for activity '" + domain->activities[fresh->activity].name + "', not '" +
+                    schema->activity().name + "': restart the robot to change it");
             return false;
         }
         RuleBase previous = std::move(hand);
@@ -403,8 +408,9 @@ struct Interaction::State {
             reward_of[a.action] = &a;
         for (std::size_t k = 0; k < open.size(); ++k) {
             const std::size_t action = open[k].action;
-            decided[action] = choice.distribution.empty() ? (k == choice.index ? choice.probability : 0)
-                                                          : choice.distribution[k];
+            decided[action] = choice.distribution.empty()
+                                  ? (k == choice.index ? choice.probability : 0)
+                                  : choice.distribution[k];
             Option option{activity().actions[action].name, open[k].reward, open[k].q,
                           rule_of(*reward_of[action])};
             if (k != choice.index) {
@@ -427,8 +433,7 @@ struct Interaction::State {
         rapport::Obsel o;
         const auto kind = obsel_kind_named(given.kind);
         if (!kind) {
-            add(d, "",
-                "unknown obsel kind '" + given.kind + "'; expected " + obsel_kind_list());
+            add(d, "", "unknown obsel kind '" + given.kind + "'; expected " + obsel_kind_list());
             return std::nullopt;
         }
         o.kind = *kind;
@@ -446,7 +451,8 @@ struct Interaction::State {
         bool ok = true;
         switch (*kind) {
         case ObselKind::env: {
-            ok = only(!given.action.empty(), "action") && only(!given.feedback.empty(), "feedback") &&
+            ok = only(!given.action.empty(), "action") &&
+                 only(!given.feedback.empty(), "feedback") &&
                  only(given.answers.has_value(), "answers");
             const auto changes = ok ? context_values(given.attrs, d) : std::nullopt;
             if (!changes) return std::nullopt;
@@ -471,10 +477,9 @@ struct Interaction::State {
             if (!domain.feedback_index(given.feedback)) {
                 add(d, "",
                     "unknown feedback '" + given.feedback + "'" +
-                        suggestion(given.feedback, domain.feedback,
-                                   [](const FeedbackValue& f) -> std::string_view {
-                                       return f.name;
-                                   }));
+                        suggestion(
+                            given.feedback, domain.feedback,
+                            [](const FeedbackValue& f) -> std::string_view { return f.name; }));
                 return std::nullopt;
             }
             if (given.answers && (*given.answers >= trace.obsels.size() ||
@@ -482,8 +487,8 @@ struct Interaction::State {
                 add(d, "",
                     "answers obsel " + std::to_string(*given.answers) +
                         (*given.answers >= trace.obsels.size()
-                             ? ", but the interaction has " +
-                                   std::to_string(trace.obsels.size()) + " obsels"
+                             ? ", but the interaction has " + std::to_string(trace.obsels.size()) +
+                                   " obsels"
                              : ", which is not a robot action"));
                 return std::nullopt;
             }
@@ -593,8 +598,9 @@ struct Interaction::State {
             const auto rewards = extract_feedback_rewards(trace, domain, robot->feedback_options());
             const std::lock_guard lock(robot->kb_mutex);
             if (robot->kb->close_open_trace(trace, rewards, domain) == kb::AddOutcome::conflict) {
-                add(d, "", "a different trace with id '" + trace.id +
-                               "' is already in the knowledge base");
+                add(d, "",
+                    "a different trace with id '" + trace.id +
+                        "' is already in the knowledge base");
                 return std::nullopt;
             }
             ended_as.feedback_rewards = rewards.size();
@@ -603,15 +609,16 @@ struct Interaction::State {
             // The id: the one given, else the user and when the interaction started (another
             // suffix if taken).
             const bool given = !trace.id.empty();
-            const std::string base =
-                given ? trace.id
-                      : (trace.user.size() <= 200 ? trace.user + "@" : "") + trace.obsels.front().at;
+            const std::string base = given ? trace.id
+                                           : (trace.user.size() <= 200 ? trace.user + "@" : "") +
+                                                 trace.obsels.front().at;
             const std::lock_guard lock(robot->kb_mutex);
             kb::Transaction t(robot->kb->database());
             for (int n = 1;; ++n) {
                 if (given && n > 1) {
-                    add(d, "", "a different trace with id '" + base +
-                                   "' is already in the knowledge base");
+                    add(d, "",
+                        "a different trace with id '" + base +
+                            "' is already in the knowledge base");
                     return std::nullopt;
                 }
                 trace.id = n == 1 ? base : base + "#" + std::to_string(n);
@@ -621,7 +628,8 @@ struct Interaction::State {
                         add(d, "", "the interaction's trace: " + e.field + ": " + e.message);
                     return std::nullopt;
                 }
-                const auto rewards = extract_feedback_rewards(trace, domain, robot->feedback_options());
+                const auto rewards =
+                    extract_feedback_rewards(trace, domain, robot->feedback_options());
                 if (robot->kb->add_trace(trace, rewards, domain) != kb::AddOutcome::conflict) {
                     ended_as.feedback_rewards = rewards.size();
                     break;
@@ -630,7 +638,8 @@ struct Interaction::State {
             t.commit();
             ended_as.trace = trace.id;
         } else {
-            ended_as.feedback_rewards = extract_feedback_rewards(trace, domain, robot->feedback_options()).size();
+            ended_as.feedback_rewards =
+                extract_feedback_rewards(trace, domain, robot->feedback_options()).size();
         }
         ended = true;
         // Stored: a failure to learn now no longer concerns the interaction (its diagnostics
@@ -667,7 +676,8 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
             return std::nullopt;
         }
         if (setup.durable && setup.knowledge_base.empty()) {
-            add(d, "", "a durable robot needs a knowledge base to commit to (Setup::knowledge_base)");
+            add(d, "",
+                "a durable robot needs a knowledge base to commit to (Setup::knowledge_base)");
             return std::nullopt;
         }
         if (!setup.learned_rules.empty() && setup.knowledge_base.empty()) {
@@ -698,7 +708,7 @@ std::optional<Robot> Robot::load(const Setup& setup, Diagnostics& diagnostics) {
             add(d, "", std::string("Setup::explore: ") + e.what());
             return std::nullopt;
         }
-        impl->random.seed(setup.seed);
+        impl->random = engine::decision_stream(setup.seed);
         const auto source = grammar::load_source(setup.domain, d);
         auto domain = source ? grammar::read_domain(*source, d) : std::nullopt;
         if (!domain) return std::nullopt;
@@ -800,52 +810,79 @@ bool Robot::learns() const {
     return !impl_->setup.learned_rules.empty();
 }
 
-std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) {
-    return guarded(diagnostics, [&](rapport::Diagnostics& d) -> std::optional<std::vector<Interaction>> {
-        std::vector<Interaction> out;
-        if (!impl_->setup.durable) return out;
-        std::vector<Trace> open;
-        {
-            const std::lock_guard lock(impl_->kb_mutex);
-            open = impl_->kb->open_traces();
+const Setup& Robot::setup() const {
+    return impl_->setup;
+}
+
+std::string Robot::algorithm() const {
+    if (impl_->algorithm) return learn::algorithm_name(*impl_->algorithm);
+    const std::lock_guard lock(impl_->rules_mutex);
+    return impl_->learned_by.empty() ? std::string("generalised") : impl_->learned_by;
+}
+
+std::size_t Robot::statements() const {
+    return impl_->current_rules()->statements.size();
+}
+
+std::optional<std::size_t> Robot::stored_traces(Diagnostics& diagnostics) {
+    return guarded(diagnostics, [&](rapport::Diagnostics& d) -> std::optional<std::size_t> {
+        if (!impl_->kb) {
+            add(d, "", "this robot has no knowledge base (Setup::knowledge_base)");
+            return std::nullopt;
         }
-        const Schema& schema = *impl_->schema;
-        for (auto& trace : open) {
-            if (trace.activity != schema.activity().name) continue; // another robot's
-            auto state = std::make_unique<Interaction::State>();
-            state->robot = impl_.get();
-            state->situation.assign(schema.size(), 0);
-            state->refused.assign(schema.activity().actions.size(), false);
-            bool known = true;
-            for (const auto& [name, value] : trace.profile) {
-                const auto x = schema.find(name);
-                const auto v = x ? schema.attribute(*x).value_index(value) : std::nullopt;
-                if (!v) {
-                    known = false;
-                    break;
-                }
-                state->situation[*x] = static_cast<std::uint8_t>(*v);
-            }
-            // Replayed through the same checks as when recorded: a domain edited since then
-            // may refuse it.
-            if (known && validate_trace(trace, schema.domain()).empty()) {
-                for (auto& o : trace.obsels) {
-                    state->apply(o);
-                    state->trace.obsels.push_back(o);
-                }
-                state->trace.id = trace.id;
-                state->trace.user = trace.user;
-                state->trace.activity = trace.activity;
-                state->trace.profile = trace.profile;
-                out.push_back(Interaction(std::move(state)));
-            } else {
-                d.add_file(rapport::Severity::warning, "",
-                           "open trace '" + trace.id +
-                               "' no longer fits the domain; left open in the knowledge base");
-            }
-        }
-        return out;
+        const std::lock_guard lock(impl_->kb_mutex);
+        const auto stats = impl_->kb->stats();
+        return static_cast<std::size_t>(stats.traces + stats.open_traces);
     });
+}
+
+std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) {
+    return guarded(
+        diagnostics, [&](rapport::Diagnostics& d) -> std::optional<std::vector<Interaction>> {
+            std::vector<Interaction> out;
+            if (!impl_->setup.durable) return out;
+            std::vector<Trace> open;
+            {
+                const std::lock_guard lock(impl_->kb_mutex);
+                open = impl_->kb->open_traces();
+            }
+            const Schema& schema = *impl_->schema;
+            for (auto& trace : open) {
+                if (trace.activity != schema.activity().name) continue; // another robot's
+                auto state = std::make_unique<Interaction::State>();
+                state->robot = impl_.get();
+                state->situation.assign(schema.size(), 0);
+                state->refused.assign(schema.activity().actions.size(), false);
+                bool known = true;
+                for (const auto& [name, value] : trace.profile) {
+                    const auto x = schema.find(name);
+                    const auto v = x ? schema.attribute(*x).value_index(value) : std::nullopt;
+                    if (!v) {
+                        known = false;
+                        break;
+                    }
+                    state->situation[*x] = static_cast<std::uint8_t>(*v);
+                }
+                // Replayed through the same checks as when recorded: a domain edited since then
+                // may refuse it.
+                if (known && validate_trace(trace, schema.domain()).empty()) {
+                    for (auto& o : trace.obsels) {
+                        state->apply(o);
+                        state->trace.obsels.push_back(o);
+                    }
+                    state->trace.id = trace.id;
+                    state->trace.user = trace.user;
+                    state->trace.activity = trace.activity;
+                    state->trace.profile = trace.profile;
+                    out.push_back(Interaction(std::move(state)));
+                } else {
+                    d.add_file(rapport::Severity::warning, "",
+                               "open trace '" + trace.id +
+                                   "' no longer fits the domain; left open in the knowledge base");
+                }
+            }
+            return out;
+        });
 }
 
 std::optional<Learned> Robot::learn(Diagnostics& diagnostics) {
@@ -939,11 +976,17 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
                                        schema.attribute(x).values[state->situation[x]]);
         rapport::Obsel env;
         env.kind = ObselKind::env;
-        env.at = now_iso8601();
+        env.at = start.at.empty() ? now_iso8601() : start.at;
         for (std::size_t x = schema.profile_size(); x < schema.size(); ++x)
             env.attrs.emplace_back(schema.attribute(x).name,
                                    schema.attribute(x).values[state->situation[x]]);
         trace.obsels.push_back(std::move(env));
+        // The checks ingest makes on a given time.
+        for (const auto& e : validate_trace(trace, schema.domain()))
+            if (e.field.starts_with("obsels[0].at")) {
+                add(d, "", "at: " + e.message);
+                return std::nullopt;
+            }
         if (impl_->setup.durable && !impl_->open_durably(trace, d)) return std::nullopt;
         return Interaction(std::move(state));
     });
