@@ -72,7 +72,16 @@ struct World {
     }
 };
 
-const Start ann{"ann", {{"age", "adult"}}, {{"noise", "quiet"}}};
+// A start with the fields these tests give (Start has more, left empty).
+Start start_of(const std::string& user, Values profile, Values context) {
+    Start start;
+    start.user = user;
+    start.profile = std::move(profile);
+    start.context = std::move(context);
+    return start;
+}
+
+const Start ann = start_of("ann", {{"age", "adult"}}, {{"noise", "quiet"}});
 
 } // namespace
 
@@ -152,17 +161,17 @@ TEST_CASE("wrong names are errors returned, with what was meant") {
     CHECK(robot->activity() == "watch");
     CHECK(robot->phases() == std::vector<std::string>{"room", "film"});
 
-    CHECK_FALSE(robot->start({"ann", {{"age", "adult"}}, {{"nois", "quiet"}}}, d));
+    CHECK_FALSE(robot->start(start_of("ann", {{"age", "adult"}}, {{"nois", "quiet"}}), d));
     CHECK(
         mentions(d, "unknown context attribute 'nois' of activity 'watch'; did you mean 'noise'?"));
     d.clear();
-    CHECK_FALSE(robot->start({"ann", {{"age", "adlt"}}, {{"noise", "quiet"}}}, d));
+    CHECK_FALSE(robot->start(start_of("ann", {{"age", "adlt"}}, {{"noise", "quiet"}}), d));
     CHECK(mentions(d, "unknown value 'adlt' for attribute 'age'; did you mean 'adult'?"));
     d.clear();
-    CHECK_FALSE(robot->start({"ann", {{"age", "adult"}}, {}}, d));
+    CHECK_FALSE(robot->start(start_of("ann", {{"age", "adult"}}, {}), d));
     CHECK(mentions(d, "no value for noise"));
     d.clear();
-    CHECK_FALSE(robot->start({"ann", {{"noise", "quiet"}}, {{"noise", "quiet"}}}, d));
+    CHECK_FALSE(robot->start(start_of("ann", {{"noise", "quiet"}}, {{"noise", "quiet"}}), d));
     CHECK(mentions(d, "'noise' is a context attribute"));
     d.clear();
     auto talk = robot->start(ann, d);
