@@ -4,7 +4,9 @@
 
 #include <arpa/inet.h>
 #include <csignal>
+#include <cstring>
 #include <pthread.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -23,9 +25,12 @@ bool too_deep(const std::string& body) {
     bool in_string = false, escaped = false;
     for (const char c : body) {
         if (in_string) {
-            if (escaped) escaped = false;
-            else if (c == '\\') escaped = true;
-            else if (c == '"') in_string = false;
+            if (escaped)
+                escaped = false;
+            else if (c == '\\')
+                escaped = true;
+            else if (c == '"')
+                in_string = false;
         } else if (c == '"') {
             in_string = true;
         } else if (c == '[' || c == '{') {
@@ -142,10 +147,19 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
     server.set_payload_max_length(listen.max_body_bytes);
     server.set_keep_alive_max_count(1000000);
     server.set_tcp_nodelay(true);
+    // cpp-httplib 0.11 listens with a queue of 5 connections (compiled into the library): past
+    // that the kernel drops the handshakes of robots connecting at once, which retry a second
+    // later or fail. The listening socket is kept here to listen again with a longer queue.
+    int listening = -1;
+    server.set_socket_options([&listening](socket_t sock) {
+        httplib::default_socket_options(sock);
+        listening = sock;
+    });
 
     const std::string token = listen.token;
     server.set_pre_routing_handler([token](const httplib::Request& req, httplib::Response& res) {
-        if (token.empty() || req.path == "/healthz") return httplib::Server::HandlerResponse::Unhandled;
+        if (token.empty() || req.path == "/healthz")
+            return httplib::Server::HandlerResponse::Unhandled;
         const std::string given = req.get_header_value("Authorization");
         if (given.rfind("Bearer ", 0) == 0 && same_secret(given.substr(7), token))
             return httplib::Server::HandlerResponse::Unhandled;
@@ -171,8 +185,7 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
                 std::rethrow_exception(ep);
             } catch (const std::exception& e) {
                 what = e.what();
-            } catch (...) {
-            }
+            } catch (...) {}
             send(res, error_reply(500, "internal error: " + what));
         });
 
@@ -211,21 +224,24 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
     route("/obsels", &Service::record);
     route("/end", &Service::end);
 
-    if (listen.port == 0) {
-        const int port = server.bind_to_any_port(listen.host);
+    int port = listen.port;
+    if (port == 0) {
+        port = server.bind_to_any_port(listen.host);
         if (port < 0) {
             error = "cannot listen on " + listen.host + " (any port)";
             return false;
         }
-        ready(port);
-    } else {
-        if (!server.bind_to_port(listen.host, listen.port)) {
-            error = "cannot listen on " + listen.host + ":" + std::to_string(listen.port) +
-                    " (in use, or not an address of this machine)";
-            return false;
-        }
-        ready(listen.port);
+    } else if (!server.bind_to_port(listen.host, port)) {
+        error = "cannot listen on " + listen.host + ":" + std::to_string(port) +
+                " (in use, or not an address of this machine)";
+        return false;
     }
+    if (listening < 0 || ::listen(listening, SOMAXCONN) != 0) {
+        error = std::string("cannot lengthen the queue of connections: ") +
+                (listening < 0 ? "no listening socket" : std::strerror(errno));
+        return false;
+    }
+    ready(port);
 
     std::atomic<bool> stopping{false};
     std::thread signal_thread([&] {

@@ -8,6 +8,7 @@ import argparse
 import json
 import os
 import signal
+import socket
 import sqlite3
 import subprocess
 import sys
@@ -379,6 +380,34 @@ class Shutdown(unittest.TestCase):
         finally:
             s.stop(signal.SIGKILL)
             rmtree(d)
+
+
+class Backlog(Base):
+    def test_connections_queue_while_the_server_is_busy(self):
+        """Robots that connect at once are queued by the kernel until the server accepts them:
+        with the server stopped, 64 connections still complete their handshakes (cpp-httplib
+        0.11 listens with a queue of 5, past which the kernel drops the handshake), and each is
+        then answered."""
+        pid, port = self.server.proc.pid, self.server.port
+        socks = []
+        os.kill(pid, signal.SIGSTOP)
+        try:
+            for _ in range(64):
+                socks.append(socket.create_connection(("127.0.0.1", port), timeout=2))
+        finally:
+            os.kill(pid, signal.SIGCONT)
+        try:
+            for s in socks:
+                s.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+            for s in socks:
+                s.settimeout(20)
+                answer = b""
+                while chunk := s.recv(4096):
+                    answer += chunk
+                self.assertTrue(answer.startswith(b"HTTP/1.1 200"), answer[:80])
+        finally:
+            for s in socks:
+                s.close()
 
 
 class ExampleRobot(Base):
