@@ -2,6 +2,7 @@
 // Google Benchmark times each workload; the table at the end judges each target as a ratio, so
 // it holds on a shared, noisy machine. `--quick` runs smaller workloads (CI builds and runs
 // that, without judging). See docs/performance.md.
+#include "bench/service_load.hpp"
 #include "bench/workloads.hpp"
 #include "engine/compiler.hpp"
 #include "engine/mdp.hpp"
@@ -27,6 +28,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <string>
@@ -387,14 +389,15 @@ void learn_feedback(benchmark::State& state) {
 
 // Simulated traces of the example world as JSON Lines (the direct learner proposes many
 // actions, so the traces are long).
-std::string write_traces(std::size_t traces, std::size_t& obsels) {
+std::string write_traces(std::size_t traces, std::size_t& obsels,
+                         const std::string& name = "traces.jsonl") {
     const Example example;
     const Schema schema(example.domain, example.users.activity);
     engine::SimulationOptions options;
     options.traces = traces;
     options.replan_every = 1000;
     options.noise = 0.1;
-    const fs::path path = scratch / "traces.jsonl";
+    const fs::path path = scratch / name;
     std::ofstream out(path);
     obsels = 0;
     engine::simulate(schema, example.users, learn::Method::direct, options,
@@ -535,16 +538,128 @@ void simulate_readme(benchmark::State& state) {
         if (std::system(command.c_str()) != 0) state.SkipWithError("rapport simulate failed");
 }
 
+// ---- the decision service --------------------------------------------------------------
+
+// `rapport serve` on the example domain, with a knowledge base of simulated traces and the
+// rule file the generalised learner made of them, and the trivial handler (the bound): both
+// started once, for every number of clients, and stopped at the end (exit codes checked).
+std::unique_ptr<bench::ServerProcess> trivial_server, rapport_server;
+
+bool start_servers(std::string& error) {
+    if (rapport_server) return true;
+    try {
+        const fs::path dir = scratch / "serve";
+        fs::create_directories(dir);
+        const std::string kb = (dir / "kb.db").string(), rules = (dir / "learned.rules").string();
+        const std::string domain = source_dir + "/examples/video_projection/video.domain";
+        std::size_t obsels = 0;
+        const std::string jsonl = write_traces(quick ? 200 : 2000, obsels, "serve.jsonl");
+        const std::string quiet = " > /dev/null 2>&1";
+        const std::string ingest = "'" + rapport_exe + "' ingest --kb '" + kb + "' --domain '" +
+                                   domain + "' '" + jsonl + "'" + quiet;
+        const std::string learn = "'" + rapport_exe + "' learn --kb '" + kb + "' --domain '" +
+                                  domain + "' --rules '" + rules + "' --algorithm generalised" +
+                                  quiet;
+        if (std::system(ingest.c_str()) != 0 || std::system(learn.c_str()) != 0) {
+            error = "rapport ingest or learn failed";
+            return false;
+        }
+        trivial_server = std::make_unique<bench::ServerProcess>(
+            std::vector<std::string>{fs::read_symlink("/proc/self/exe").string(),
+                                     "--trivial-server-child"},
+            (dir / "trivial.err").string());
+        rapport_server = std::make_unique<bench::ServerProcess>(
+            std::vector<std::string>{rapport_exe, "serve", "--kb", kb, "--domain", domain,
+                                     "--rules", rules, "--listen", "127.0.0.1:0", "--learn-every",
+                                     "1", "--threads", std::to_string(bench::server_threads)},
+            (dir / "serve.err").string());
+        return true;
+    } catch (const std::exception& e) {
+        error = e.what();
+        return false;
+    }
+}
+
+void stop_servers() {
+    if (trivial_server) figure["trivial exit"] = trivial_server->stop();
+    if (rapport_server) figure["serve exit"] = rapport_server->stop();
+}
+
+// The 1-minute load average: how busy the shared machine was (2 cores here).
+double load_average() {
+    std::ifstream in("/proc/loadavg");
+    double load = -1;
+    in >> load;
+    return load;
+}
+
+// One number of keep-alive clients: the trivial handler, then `rapport serve` deciding, then
+// deciding while the learner consumes a trace after every 10 decisions.
+void serve(benchmark::State& state) {
+    const auto clients = static_cast<std::size_t>(state.range(0));
+    std::string error;
+    if (!start_servers(error)) {
+        state.SkipWithError(error.c_str());
+        return;
+    }
+    const double warmup_s = quick ? 0.1 : 0.5, measure_s = quick ? 0.3 : 3;
+    bench::LoadFigures trivial, served, learning;
+    for (auto _ : state) {
+        using bench::Load;
+        trivial =
+            bench::run_load(trivial_server->port(), clients, Load::decide, warmup_s, measure_s);
+        served =
+            bench::run_load(rapport_server->port(), clients, Load::decide, warmup_s, measure_s);
+        learning =
+            bench::run_load(rapport_server->port(), clients, Load::learn, warmup_s, measure_s);
+    }
+    for (const auto* f : {&trivial, &served, &learning}) {
+        if (error.empty() && !f->error.empty()) error = f->error;
+        // Keep-alive: each client holds the one connection it opened.
+        if (error.empty() && f->connections != clients)
+            error = std::to_string(f->connections) + " connections for " + std::to_string(clients) +
+                    " keep-alive clients";
+    }
+    // --quick's window is too short for every client to end a trace.
+    if (error.empty() && !quick && learning.learning_steps < 1)
+        error = "the learner did not run while decisions flowed";
+    if (!error.empty()) {
+        state.SkipWithError(error.c_str());
+        return;
+    }
+    const std::string at = " @" + std::to_string(clients);
+    figure["trivial /s" + at] = trivial.decisions_per_second;
+    figure["trivial p50" + at] = trivial.p50_ms;
+    figure["trivial p99" + at] = trivial.p99_ms;
+    figure["serve /s" + at] = served.decisions_per_second;
+    figure["serve p50" + at] = served.p50_ms;
+    figure["serve p99" + at] = served.p99_ms;
+    figure["learning /s" + at] = learning.decisions_per_second;
+    figure["learning p50" + at] = learning.p50_ms;
+    figure["learning p99" + at] = learning.p99_ms;
+    figure["learning ended" + at] = static_cast<double>(learning.traces_ended);
+    figure["learning steps" + at] = learning.learning_steps;
+    figure["load average" + at] = load_average();
+    state.counters["decisions/s"] = served.decisions_per_second;
+    state.counters["of_trivial"] = served.decisions_per_second / trivial.decisions_per_second;
+    state.counters["p99_ms"] = served.p99_ms;
+    state.counters["learning_p99_ms"] = learning.p99_ms;
+}
+
 // Collects each run's time per iteration, for the table.
 class Collector : public benchmark::ConsoleReporter {
 public:
     void ReportRuns(const std::vector<Run>& runs) override {
         for (const auto& run : runs)
-            seconds[run.benchmark_name()] =
-                run.GetAdjustedRealTime() / benchmark::GetTimeUnitMultiplier(run.time_unit);
+            if (run.error_occurred)
+                failed.push_back(run.benchmark_name());
+            else
+                seconds[run.benchmark_name()] =
+                    run.GetAdjustedRealTime() / benchmark::GetTimeUnitMultiplier(run.time_unit);
         ConsoleReporter::ReportRuns(runs);
     }
     std::map<std::string, double> seconds;
+    std::vector<std::string> failed; // their figures are not judged
 };
 
 void judge(const Collector& collector) {
@@ -576,7 +691,7 @@ void judge(const Collector& collector) {
         return std::string(buffer);
     };
     const double vi_share = figure["VI sweep GB/s"] / figure["stream GB/s"];
-    const std::vector<Row> rows = {
+    std::vector<Row> rows = {
         {"parse + lower",
          fmt("%.1f MB/s", figure["parse MB/s"]),
          ">= 20 MB/s",
@@ -640,17 +755,65 @@ void judge(const Collector& collector) {
          figure["simulate s"] <= 2,
          {"simulate_readme"}},
     };
+    std::vector<Row> service_rows;
+    for (const std::string c : {"1", "16", "64"}) {
+        const std::string at = " @" + c;
+        const double share = figure["serve /s" + at] / figure["trivial /s" + at];
+        const std::vector<std::string> needs = {"serve/" + c + "/"};
+        service_rows.push_back({"serve, " + c + " cl.", fmt("%.0f%% of trivial", 100 * share),
+                                ">= 50%", share >= 0.5, needs});
+        service_rows.push_back({"serve p99, " + c + " cl.",
+                                fmt("%.2f ms", figure["serve p99" + at]) +
+                                    fmt(" (trivial %.2f ms)", figure["trivial p99" + at]),
+                                "<= 2 ms", figure["serve p99" + at] <= 2, needs});
+        service_rows.push_back({"learning p99, " + c,
+                                fmt("%.2f ms", figure["learning p99" + at]) +
+                                    fmt(", %.0f learning steps", figure["learning steps" + at]),
+                                "<= 5 ms", figure["learning p99" + at] <= 5, needs});
+    }
+    rows.insert(rows.end(), service_rows.begin(), service_rows.end());
     std::printf("\n%-18s %-36s %-20s %s\n", "path", "measured", "target", "");
+    // A benchmark that stopped with an error (Google Benchmark's line says which) measured
+    // nothing to judge.
+    auto failed = [&](const Row& r) {
+        return std::any_of(r.needs.begin(), r.needs.end(), [&](const std::string& prefix) {
+            return std::any_of(collector.failed.begin(), collector.failed.end(),
+                               [&](const std::string& name) { return name.rfind(prefix, 0) == 0; });
+        });
+    };
     for (const auto& r : rows)
         std::printf("%-18s %-36s %-20s %s\n", r.path.c_str(),
-                    ran(r) ? r.measured.c_str() : "not run", r.target.c_str(),
-                    !ran(r) ? ""
-                    : r.met ? "met"
-                            : "MISSED");
+                    failed(r) ? "failed (see its line above)"
+                    : ran(r)  ? r.measured.c_str()
+                              : "not run",
+                    r.target.c_str(),
+                    failed(r) ? "FAILED"
+                    : !ran(r) ? ""
+                    : r.met   ? "met"
+                              : "MISSED");
     std::printf("\ngrowth (seconds)\n");
     for (const char* what : {"compile s @", "solve s @", "learn s @"})
         for (const auto& [name, value] : figure)
             if (name.rfind(what, 0) == 0) std::printf("  %-24s %.4f\n", name.c_str(), value);
+    std::printf("\nthe decision service (decisions/s, p50 / p99 ms, from the clients)\n");
+    std::printf("  %-8s %-24s %-24s %-24s %s\n", "clients", "trivial handler", "rapport serve",
+                "serve, learning", "traces ended, learning steps; load average");
+    for (const std::string c : {"1", "16", "64"}) {
+        const std::string at = " @" + c;
+        if (!figure.count("learning steps" + at)) continue; // not run, or failed
+        auto cell = [&](const std::string& what) {
+            return fmt("%.0f/s", figure[what + " /s" + at]) +
+                   fmt(", %.3f", figure[what + " p50" + at]) +
+                   fmt(" / %.3f", figure[what + " p99" + at]);
+        };
+        std::printf("  %-8s %-24s %-24s %-24s %.0f, %.0f; %.1f\n", c.c_str(),
+                    cell("trivial").c_str(), cell("serve").c_str(), cell("learning").c_str(),
+                    figure["learning ended" + at], figure["learning steps" + at],
+                    figure["load average" + at]);
+    }
+    for (const char* what : {"serve exit", "trivial exit"})
+        if (figure.count(what) && figure[what] != 0)
+            std::printf("  %s on SIGTERM: %.0f (expected 0)\n", what, figure[what]);
     if (quick) std::printf("\n(--quick: smaller workloads; the targets are for the full run)\n");
 }
 
@@ -659,6 +822,8 @@ void judge(const Collector& collector) {
 int main(int argc, char** argv) {
     if (argc == 3 && std::strcmp(argv[1], "--compile-memory-child") == 0)
         return compile_memory_child(std::strtoull(argv[2], nullptr, 10));
+    if (argc == 2 && std::strcmp(argv[1], "--trivial-server-child") == 0)
+        return bench::trivial_server_child();
     std::vector<char*> args;
     for (int i = 0; i < argc; ++i) {
         if (std::strcmp(argv[i], "--quick") == 0)
@@ -703,10 +868,18 @@ int main(int argc, char** argv) {
     RegisterBenchmark("simulate_readme", simulate_readme)
         ->Iterations(quick ? 1 : 3)
         ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("serve", serve)
+        ->Arg(1)
+        ->Arg(16)
+        ->Arg(64)
+        ->Iterations(1)
+        ->UseRealTime()
+        ->Unit(benchmark::kMillisecond);
 
     Collector collector;
     benchmark::RunSpecifiedBenchmarks(&collector);
     benchmark::Shutdown();
+    stop_servers();
     judge(collector);
     fs::remove_all(scratch);
     return 0;
