@@ -24,6 +24,7 @@
 #include <random>
 #include <new>
 #include <string_view>
+#include <unordered_map>
 #include <utility>
 
 namespace rapport::robot {
@@ -130,6 +131,35 @@ struct Robot::Impl {
     std::shared_ptr<const RuleBase> current_rules() const {
         const std::lock_guard lock(rules_mutex);
         return rules;
+    }
+
+    // Plans of a phase in a situation under the rules in use: planning is most of a decision's
+    // work, and the same situations come back (the same users, in the same rooms). Only plans
+    // of `plans_of` are kept (a plan points into its rules); emptied when full.
+    std::mutex plans_mutex;
+    std::shared_ptr<const RuleBase> plans_of;
+    std::unordered_map<std::string, std::shared_ptr<const engine::PhasePlan>> plans;
+    static constexpr std::size_t max_plans = 4096;
+
+    // plan_phase's plan, made once per rules, situation and phase.
+    std::shared_ptr<const engine::PhasePlan> plan(const std::shared_ptr<const RuleBase>& rules,
+                                                  const Situation& situation, std::size_t phase) {
+        std::string key(situation.begin(), situation.end());
+        key.append(reinterpret_cast<const char*>(&phase), sizeof phase);
+        {
+            const std::lock_guard lock(plans_mutex);
+            if (plans_of == rules)
+                if (const auto it = plans.find(key); it != plans.end()) return it->second;
+        }
+        auto made = std::make_shared<const engine::PhasePlan>(engine::plan_phase(
+            *schema, *rules, situation, phase, engine::Combine::most_specific, default_discount));
+        const std::lock_guard lock(plans_mutex);
+        if (plans_of != rules || plans.size() >= max_plans) {
+            plans.clear();
+            plans_of = rules;
+        }
+        plans.emplace(std::move(key), made);
+        return made;
     }
 
     // Interactions write through `kb`, one at a time; learning reads and writes through its
@@ -383,8 +413,8 @@ struct Interaction::State {
         }
         // The phase in the context as it is now, not as plan_situation would predict it.
         const auto rules = robot->current_rules(); // kept alive: the plan points into it
-        const auto plan = engine::plan_phase(schema(), *rules, situation, *phase,
-                                             engine::Combine::most_specific, default_discount);
+        const auto planned = robot->plan(rules, situation, *phase);
+        const engine::PhasePlan& plan = *planned;
         Decision decision;
         decision.phase = activity().phases[*phase].name;
         decided_phase = phase;
