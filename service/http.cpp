@@ -150,9 +150,12 @@ bool serve(Service& service, const Listen& listen, const std::function<void(int)
     // cpp-httplib 0.11 listens with a queue of 5 connections (compiled into the library): past
     // that the kernel drops the handshakes of robots connecting at once, which retry a second
     // later or fail. The listening socket is kept here to listen again with a longer queue.
+    // Its default options set SO_REUSEPORT, with which a second server binds the same port and
+    // takes half the connections; SO_REUSEADDR only lets a restart bind at once.
     int listening = -1;
     server.set_socket_options([&listening](socket_t sock) {
-        httplib::default_socket_options(sock);
+        const int yes = 1;
+        setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof yes);
         listening = sock;
     });
 

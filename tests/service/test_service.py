@@ -252,6 +252,22 @@ class Limits(unittest.TestCase):
         finally:
             rmtree(d)
 
+    def test_port_in_use(self):
+        """A second server on the port of a running one is refused, instead of sharing the
+        port (SO_REUSEPORT) and taking half the robots to its own knowledge base."""
+        first, second = tempdir(), tempdir()
+        s = Server(ARGS.rapport, ARGS.examples, first).start()
+        try:
+            args = Server(ARGS.rapport, ARGS.examples, second).args()
+            args[args.index("127.0.0.1:0")] = f"127.0.0.1:{s.port}"
+            r = run(args, timeout=20)
+            self.assertNotEqual(r.returncode, 0, r.stderr)
+            self.assertIn("in use", r.stderr)
+        finally:
+            s.stop(signal.SIGKILL)
+            rmtree(first)
+            rmtree(second)
+
 
 class Storage(Base):
     def test_kb_equals_ingest(self):
