@@ -168,8 +168,13 @@ LoadFigures run_load(int port, std::size_t clients, Load load, double warmup_s, 
     std::vector<std::thread> threads;
     const auto began = Clock::now();
     for (std::size_t k = 0; k < clients; ++k)
-        threads.emplace_back(client_loop, port, k, load, std::cref(stop), std::ref(connections),
-                             std::ref(results[k]));
+        threads.emplace_back([&, k] {
+            try {
+                client_loop(port, k, load, stop, connections, results[k]);
+            } catch (const std::exception& e) { // an answer that is not the JSON expected
+                results[k].error = std::string("client ") + std::to_string(k) + ": " + e.what();
+            }
+        });
     const auto window_begin = began + std::chrono::duration_cast<Clock::duration>(
                                           std::chrono::duration<double>(warmup_s));
     std::this_thread::sleep_until(window_begin);
