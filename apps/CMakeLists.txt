@@ -4,6 +4,7 @@ add_executable(rapport
     cli.cpp
     compile.cpp
     diff.cpp
+    evaluate.cpp
     fmt.cpp
     gen.cpp
     ingest.cpp

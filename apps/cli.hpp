@@ -71,6 +71,7 @@ void add_gen(CLI::App& app, int& exit_code);
 void add_learn_dynamics(CLI::App& app, int& exit_code);
 void add_diff(CLI::App& app, int& exit_code);
 void add_serve(CLI::App& app, int& exit_code);
+void add_evaluate(CLI::App& app, int& exit_code);
 
 void add_policy(CLI::App& app, int& exit_code); // and explain
 

@@ -86,6 +86,7 @@ int run(int argc, char** argv) {
     cli::add_learn_dynamics(app, exit_code);
     cli::add_diff(app, exit_code);
     cli::add_serve(app, exit_code);
+    cli::add_evaluate(app, exit_code);
 
     // CLI11 would take an unknown command for a stray argument and, with --help after it, print
     // the help of the command above and succeed: name it instead (`kb bogus` too).

@@ -45,6 +45,8 @@ constexpr std::uint64_t max_seeds = 10'000;
 struct Options {
     std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out;
     std::string explore = "greedy";
+    std::vector<std::string> follow; // rule files of a fixed rule base
+    bool algorithm_given = false;
     engine::SimulationOptions sim;
     std::size_t seeds = 1;
     bool block_given = false; // --block on the command line, not its default
@@ -578,6 +580,28 @@ int run_simulate(const Options& o) {
         throw UsageError("--rules-out writes the rules one run learned, and --seeds " +
                          std::to_string(o.seeds) + " makes " + std::to_string(o.seeds) +
                          " runs: drop --seeds, or give --seed for the run to keep");
+    std::optional<RuleBase> follow;
+    if (!o.follow.empty()) {
+        const auto refuse = [](bool given, const std::string& option) {
+            if (given)
+                throw UsageError("--follow runs one fixed rule base, which learns nothing: " +
+                                 option + " does not apply");
+        };
+        refuse(o.algorithm_given, "--algorithm");
+        refuse(o.seeds > 1, "--seeds");
+        refuse(!o.csv.empty(), "--csv");
+        refuse(!o.plot.empty(), "--plot");
+        refuse(!o.plot_script.empty(), "--plot-script");
+        refuse(!o.rules_out.empty(), "--rules-out");
+        refuse(o.sim.learn_dynamics, "--learn-dynamics");
+        follow = load_rule_base(o.follow, *domain, diagnostics);
+        print(diagnostics);
+        if (!follow) return input_error;
+        if (follow->activity != users->activity)
+            throw UsageError("--follow: the rules are for activity '" +
+                             domain->activities[follow->activity].name + "', --users for '" +
+                             domain->activities[users->activity].name + "'");
+    }
     const Schema schema(*domain, users->activity);
     const bool has_likes =
         std::any_of(users->statements.begin(), users->statements.end(),
@@ -620,6 +644,55 @@ int run_simulate(const Options& o) {
         o.sim.explore.kind == engine::Exploration::Kind::greedy
             ? ""
             : (", explore " + engine::exploration_name(o.sim.explore)).c_str());
+
+    if (follow) {
+        engine::SimulationOptions sim = o.sim;
+        sim.follow = &*follow;
+        std::unique_ptr<kb::KnowledgeBase> kb;
+        std::unique_ptr<kb::Transaction> transaction;
+        if (!o.kb.empty()) {
+            kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create,
+                                                     upgrade_notice(o.kb));
+            transaction = std::make_unique<kb::Transaction>(kb->database());
+        }
+        std::size_t done = 0;
+        const auto r = engine::simulate(
+            schema, *users, learn::Method::direct, sim,
+            [&](const Trace& t) {
+                if (!kb) return;
+                Trace copy = t;
+                kb::canonicalize(copy, *domain);
+                if (kb->add_trace(copy, extract_feedback_rewards(copy, *domain), *domain) ==
+                    kb::AddOutcome::conflict)
+                    throw UsageError(o.kb + ": already holds a different trace '" + t.id +
+                                     "'; simulate into a new knowledge base");
+            },
+            [&](std::size_t t) {
+                progress.tick(t - done);
+                done = t;
+            });
+        progress.done();
+        if (transaction) transaction->commit();
+        std::size_t phases = 0, accepted = 0, actions = 0, negative = 0;
+        double feedback = 0;
+        for (const auto& b : r.blocks) {
+            phases += b.phases;
+            accepted += b.first_accepted;
+            feedback += b.first_feedback;
+            actions += b.actions;
+            negative += b.negative_actions;
+        }
+        std::printf("follow: a fixed rule base, learning nothing\n"
+                    "first proposals: %zu phases, %zu accepted: yes rate %.4f, mean feedback "
+                    "%.4f\n"
+                    "all proposals: %zu actions, %zu negative\n",
+                    phases, accepted, phases ? static_cast<double>(accepted) / phases : 0.0,
+                    phases ? feedback / phases : 0.0, actions, negative);
+        std::fprintf(
+            stderr, "simulate: %zu traces in %.2f s\n", o.sim.traces,
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
+        return success;
+    }
 
     if (o.seeds > 1) {
         std::printf("medians over %zu seeds  %-18s %-18s %-18s %s\n", o.seeds, "negative, block 1",
@@ -772,7 +845,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
     cmd->add_option("--block", o->sim.block, "Traces per block of figures (at most --traces)")
         ->capture_default_str()
         ->check(whole_number(1, max_traces));
-    cmd->add_option("--seed", o->sim.seed, "Seed of the users, contexts, ties, exploration and noise")
+    cmd->add_option("--seed", o->sim.seed,
+                    "Seed of the users, contexts, ties, exploration and noise")
         ->capture_default_str()
         ->check(whole_number(0, std::numeric_limits<std::uint64_t>::max()));
     cmd->add_option("--replan-every", o->sim.replan_every,
@@ -816,6 +890,10 @@ void add_simulate(CLI::App& app, int& exit_code) {
                 }
             },
             "greedy|epsilon:E|thompson"));
+    cmd->add_option("--follow", o->follow,
+                    "Rule files of a fixed rule base the robot follows, learning nothing; prints "
+                    "its first proposals' acceptance (what rapport evaluate estimates)")
+        ->expected(1, -1);
     cmd->add_option("--seeds", o->seeds,
                     "Run N seeds from --seed on and print the medians (--plot draws them, --csv "
                     "writes every seed)")
@@ -828,6 +906,7 @@ void add_simulate(CLI::App& app, int& exit_code) {
         "algorithm sees the same users and contexts.");
     cmd->callback([o, cmd, &exit_code] {
         o->block_given = cmd->count("--block") > 0;
+        o->algorithm_given = cmd->count("--algorithm") > 0;
         o->sim.explore = engine::parse_exploration(o->explore); // checked above
         exit_code = run_simulate(*o);
     });

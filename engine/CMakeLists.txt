@@ -3,6 +3,7 @@ rapport_library(rapport_engine
     behaviour_diff.cpp
     compiler.cpp
     dynamics.cpp
+    evaluate.cpp
     explore.cpp
     mdp.cpp
     npy.cpp

@@ -142,7 +142,9 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
     DynamicsCounts observed(fixed_schema);
     RuleBase learned_dynamics;
     std::unique_ptr<Dynamics> learned;
-    plan.replan(session.learner().rule_base(learn::Learner::Order::any), options.discount);
+    plan.replan(options.follow ? *options.follow
+                               : session.learner().rule_base(learn::Learner::Order::any),
+                options.discount);
     BlockFigures block;
     std::vector<bool> tried(activity.actions.size());
     std::uint64_t clock = 0; // seconds since simulated_epoch
@@ -177,7 +179,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
             std::vector<learn::ChancePosterior> posteriors;
             if (thompson)
                 posteriors = *learn::robust_posteriors(shadow ? *shadow : session.learner(), s);
-            bool accepted = false;
+            bool accepted = false, first = true;
+            ++block.phases;
             while (!accepted) {
                 auto open = plan.untried(space.state(sit, p), tried);
                 if (open.empty()) break;
@@ -188,6 +191,11 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                 tried[a] = true;
                 bool answer = answers.likes(a, s);
                 if (options.noise > 0 && flip(noise)) answer = !answer;
+                if (first) {
+                    block.first_accepted += answer;
+                    block.first_feedback += domain.feedback[answer ? yes : no].value;
+                    first = false;
+                }
                 ++block.actions;
                 Obsel robot;
                 robot.kind = ObselKind::robot;
@@ -234,13 +242,13 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         }
         block.positive_traces += positive_trace;
         ++block.traces;
-        session.consume(trace);
+        if (!options.follow) session.consume(trace);
         if (shadow)
             for (const auto& fr : extract_feedback_rewards(trace, domain))
                 shadow->consume(fr);
         if (on_trace) on_trace(trace);
         if (options.learn_dynamics) observed.add(trace);
-        if (t % options.replan_every == 0) {
+        if (t % options.replan_every == 0 && !options.follow) {
             if (options.learn_dynamics) {
                 RuleBase now = observed.statements({});
                 if (!learned || !(now.statements == learned_dynamics.statements)) {

@@ -33,6 +33,9 @@ struct SimulationOptions {
     // (the method's own learner when it is the robust one) gives the posterior. Every robot
     // obsel carries its decision's probability.
     Exploration explore;
+    // The robot follows this fixed rule base instead of a learner's: it plans once and learns
+    // nothing (the online truth `rapport evaluate` estimates from logs).
+    const RuleBase* follow = nullptr;
 };
 
 struct BlockFigures {
@@ -42,6 +45,12 @@ struct BlockFigures {
     std::size_t negative_actions = 0; // actions followed by negative feedback
     std::size_t positive_traces = 0;  // traces without any negative feedback
     std::size_t failed_phases = 0;    // phases that ran out of untried actions
+    // Per phase, its first proposal (the estimand of rapport evaluate): the phases, those whose
+    // first proposal got a yes, and the sum of the first answers' values (a phase with no
+    // valid action counts as one with neither yes nor value).
+    std::size_t phases = 0;
+    std::size_t first_accepted = 0;
+    double first_feedback = 0;
 };
 
 struct SimulationResult {
