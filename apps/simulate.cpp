@@ -566,7 +566,7 @@ int run_simulate(const Options& o) {
     if (o.seeds - 1 > std::numeric_limits<std::uint64_t>::max() - o.sim.seed)
         throw UsageError("--seed " + std::to_string(o.sim.seed) + " with --seeds " +
                          std::to_string(o.seeds) + " passes the largest seed, 2^64 - 1");
-    if (!o.kb.empty() && algorithms.size() != 1)
+    if (!o.kb.empty() && algorithms.size() != 1 && o.follow.empty())
         throw UsageError("--kb records the traces of one algorithm, and --algorithm " +
                          o.algorithm + (o.algorithm == "all" ? " (the default)" : "") + " runs " +
                          std::to_string(algorithms.size()) +

@@ -20,7 +20,10 @@
 //                 correction that makes DR unbiased (measured: docs/experiment.md).
 // Each with a bootstrap 95% percentile interval over traces (the traces are the independent
 // units; a trace's phases share its user). The models are fitted once and kept fixed in the
-// resamples: the direct method's interval shows the sampling of states, not the model's error.
+// resamples (a robust fit takes about 50 ms on the example; refitting six per resample would
+// take minutes): the direct method's interval shows the sampling of states, not the model's
+// error, and DR's leaves out the models' variance, which makes it somewhat too narrow
+// (docs/experiment.md: it covered the truth of the empty rule base in 8 seeds of 10).
 #pragma once
 
 #include "engine/compiler.hpp"
