@@ -23,7 +23,7 @@
 // resamples (a robust fit takes about 50 ms on the example; refitting six per resample would
 // take minutes): the direct method's interval shows the sampling of states, not the model's
 // error, and DR's leaves out the models' variance, which makes it somewhat too narrow
-// (docs/experiment.md: it covered the truth of the empty rule base in 8 seeds of 10).
+// (docs/experiment.md: it covered the truth of the empty rule base in 7 seeds of 10).
 #pragma once
 
 #include "engine/compiler.hpp"
