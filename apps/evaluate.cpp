@@ -190,7 +190,8 @@ void add_evaluate(CLI::App& app, int& exit_code) {
     cmd->add_option("rules", o->rules, "Rule files that together form the rule base to evaluate")
         ->required();
     cmd->add_option("--baseline", o->baseline,
-                    "Rule files of a rule base to compare with (the difference, paired)")
+                    "Rule files of a rule base to compare with (the difference, paired); it takes "
+                    "the files up to the next option, so give it after RULES")
         ->expected(1, -1);
     cmd->add_option("--activity", o->activity,
                     "The activity (default: the rule files'; when given, it must be theirs)");
