@@ -116,7 +116,9 @@ public:
         // robust learner fed the same traces.
         if (thompson_ && method != learn::Method::robust)
             shadow_ = learn::make_robust_learner(schema, RuleBase{});
-        plan_.replan(session_.learner().rule_base(learn::Learner::Order::any), options.discount);
+        plan_.replan(options.follow ? *options.follow
+                                    : session_.learner().rule_base(learn::Learner::Order::any),
+                     options.discount);
     }
 
     void begin(const Trace&) override { posteriors_phase_ = npos; }
@@ -140,6 +142,7 @@ public:
     void observe(const Obsel&) override {}
 
     void end(const Trace& trace) override {
+        if (options_.follow) return; // a fixed rule base: nothing to learn, nothing to re-plan
         session_.consume(trace);
         if (shadow_)
             for (const auto& fr : extract_feedback_rewards(trace, schema_.domain()))
@@ -258,7 +261,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         bool positive_trace = true;
         for (std::size_t p = 0; p < activity.phases.size(); ++p) {
             std::fill(tried.begin(), tried.end(), false);
-            bool accepted = false;
+            bool accepted = false, first = true;
+            ++block.phases;
             while (!accepted) {
                 const auto choice = robot.decide(p, s, tried);
                 if (!choice) break;
@@ -266,6 +270,11 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                 tried[a] = true;
                 bool answer = answers.likes(a, s);
                 if (options.noise > 0 && flip(noise)) answer = !answer;
+                if (first) {
+                    block.first_accepted += answer;
+                    block.first_feedback += domain.feedback[answer ? yes : no].value;
+                    first = false;
+                }
                 ++block.actions;
                 Obsel act;
                 act.kind = ObselKind::robot;
