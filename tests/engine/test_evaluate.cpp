@@ -5,6 +5,7 @@
 #include "engine/evaluate.hpp"
 #include "engine/simulator.hpp"
 #include "grammar/reader.hpp"
+#include "tests/support/video_world.hpp"
 
 #include <doctest/doctest.h>
 
@@ -59,20 +60,7 @@ Trace one_proposal(const std::string& id, const std::string& age, const std::str
     return t;
 }
 
-struct Video {
-    Domain domain;
-    RuleBase users;
-    Video() {
-        auto slurp = [](const char* name) {
-            std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
-                             name);
-            return std::string(std::istreambuf_iterator<char>(in), {});
-        };
-        Diagnostics d;
-        domain = *grammar::read_domain({"video.domain", slurp("video.domain")}, d);
-        users = *grammar::read_rules({"users.rules", slurp("users.rules")}, domain, d);
-        REQUIRE_FALSE(d.has_errors());
-    }
+struct Video : testing::VideoWorld {
     // The traces of a simulated run.
     std::vector<Trace> log(std::size_t traces, std::uint64_t seed, const std::string& explore,
                            const RuleBase* follow = nullptr) const {

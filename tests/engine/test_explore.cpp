@@ -5,6 +5,7 @@
 #include "engine/simulator.hpp"
 #include "grammar/reader.hpp"
 #include "learn/learner.hpp"
+#include "tests/support/video_world.hpp"
 
 #include <doctest/doctest.h>
 
@@ -53,21 +54,7 @@ double worst_z(const Exploration& e, const std::vector<OpenAction>& open, Ties t
     return worst;
 }
 
-struct VideoWorld {
-    Domain domain;
-    RuleBase users;
-    VideoWorld() {
-        auto slurp = [](const char* name) {
-            std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
-                             name);
-            return std::string(std::istreambuf_iterator<char>(in), {});
-        };
-        Diagnostics d;
-        domain = *grammar::read_domain({"video.domain", slurp("video.domain")}, d);
-        users = *grammar::read_rules({"users.rules", slurp("users.rules")}, domain, d);
-        REQUIRE_FALSE(d.has_errors());
-    }
-};
+using testing::VideoWorld;
 
 } // namespace
 

@@ -9,6 +9,7 @@
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "rules/generate.hpp"
+#include "tests/support/video_world.hpp"
 
 #include <doctest/doctest.h>
 
@@ -22,21 +23,7 @@ using namespace rapport::engine;
 
 namespace {
 
-struct VideoWorld {
-    Domain domain;
-    RuleBase users;
-    VideoWorld() {
-        auto slurp = [](const char* name) {
-            std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
-                             name);
-            return std::string(std::istreambuf_iterator<char>(in), {});
-        };
-        Diagnostics d;
-        domain = *grammar::read_domain({"video.domain", slurp("video.domain")}, d);
-        users = *grammar::read_rules({"users.rules", slurp("users.rules")}, domain, d);
-        REQUIRE_FALSE(d.has_errors());
-    }
-};
+using testing::VideoWorld;
 
 double median(std::vector<double> v) {
     std::sort(v.begin(), v.end());

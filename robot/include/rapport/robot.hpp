@@ -234,7 +234,7 @@ public:
     std::vector<std::string> phases() const; // the activity's phases, in order
     // The domain's feedback names and their values, in declaration order.
     std::vector<std::pair<std::string, double>> feedback() const;
-    bool learns() const; // it has a learned rule file (Setup::learned_rules)
+    bool learns() const;        // it has a learned rule file (Setup::learned_rules)
     const Setup& setup() const; // as loaded
     // The learning algorithm: Setup::algorithm, else the learned file's, else "generalised".
     std::string algorithm() const;
