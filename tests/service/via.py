@@ -5,6 +5,7 @@ server and a server that dies mid-run are refused with a clear message and exit 
 
 import argparse
 import filecmp
+import json
 import os
 import re
 import shutil
@@ -13,6 +14,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--rapport", required=True)
@@ -164,7 +166,16 @@ def refused(tmp):
     sim = subprocess.Popen([args.rapport, "simulate", "--domain", DOMAIN, "--users", USERS,
                             "--algorithm", "direct", "--traces", "100000", "--via", server.url],
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    time.sleep(0.5)
+    # Killed once the run is under way (a trace stored), however slow the build (sanitizers).
+    deadline = time.time() + 60
+    while time.time() < deadline and sim.poll() is None:
+        try:
+            with urllib.request.urlopen(server.url + "/v1/settings", timeout=5) as answer:
+                if json.load(answer)["traces"] > 0:
+                    break
+        except OSError:
+            pass
+        time.sleep(0.05)
     server.proc.kill()
     server.proc.wait()
     server.err.close()
