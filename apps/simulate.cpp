@@ -650,6 +650,42 @@ void check_server_settings(const nlohmann::json& s, const Options& o, learn::Met
     throw UsageError(message);
 }
 
+// Where simulated traces go with --kb: stored as ingest stores them, all in one transaction
+// (committed by commit(), so that a failed run leaves none). Without --kb, nothing.
+class TraceStore {
+public:
+    TraceStore(const std::string& path, const Domain& domain)
+        : path_(path)
+        , domain_(domain) {
+        if (path.empty()) return;
+        kb_ = std::make_unique<kb::KnowledgeBase>(path, kb::OpenMode::create, upgrade_notice(path));
+        transaction_ = std::make_unique<kb::Transaction>(kb_->database());
+    }
+
+    // What simulate calls with each trace (empty without --kb).
+    std::function<void(const Trace&)> recorder() {
+        if (!kb_) return {};
+        return [this](const Trace& t) {
+            Trace copy = t;
+            kb::canonicalize(copy, domain_);
+            if (kb_->add_trace(copy, extract_feedback_rewards(copy, domain_), domain_) ==
+                kb::AddOutcome::conflict)
+                throw UsageError(path_ + ": already holds a different trace '" + t.id +
+                                 "'; simulate into a new knowledge base");
+        };
+    }
+
+    void commit() {
+        if (transaction_) transaction_->commit();
+    }
+
+private:
+    std::string path_;
+    const Domain& domain_;
+    std::unique_ptr<kb::KnowledgeBase> kb_;
+    std::unique_ptr<kb::Transaction> transaction_;
+};
+
 int run_simulate(const Options& o) {
     // The robot re-plans after every trace, building and freeing a rule base and its tables
     // each time; by default glibc gives the freed top of the heap back to the kernel at once and
@@ -763,31 +799,15 @@ int run_simulate(const Options& o) {
     if (follow) {
         engine::SimulationOptions sim = o.sim;
         sim.follow = &*follow;
-        std::unique_ptr<kb::KnowledgeBase> kb;
-        std::unique_ptr<kb::Transaction> transaction;
-        if (!o.kb.empty()) {
-            kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create,
-                                                     upgrade_notice(o.kb));
-            transaction = std::make_unique<kb::Transaction>(kb->database());
-        }
+        TraceStore store(o.kb, *domain);
         std::size_t done = 0;
-        const auto r = engine::simulate(
-            schema, *users, learn::Method::direct, sim,
-            [&](const Trace& t) {
-                if (!kb) return;
-                Trace copy = t;
-                kb::canonicalize(copy, *domain);
-                if (kb->add_trace(copy, extract_feedback_rewards(copy, *domain), *domain) ==
-                    kb::AddOutcome::conflict)
-                    throw UsageError(o.kb + ": already holds a different trace '" + t.id +
-                                     "'; simulate into a new knowledge base");
-            },
-            [&](std::size_t t) {
-                progress.tick(t - done);
-                done = t;
-            });
+        const auto r = engine::simulate(schema, *users, learn::Method::direct, sim,
+                                        store.recorder(), [&](std::size_t t) {
+                                            progress.tick(t - done);
+                                            done = t;
+                                        });
         progress.done();
-        if (transaction) transaction->commit();
+        store.commit();
         std::size_t phases = 0, accepted = 0, actions = 0, negative = 0;
         double feedback = 0;
         for (const auto& b : r.blocks) {
@@ -877,27 +897,13 @@ int run_simulate(const Options& o) {
         return write_outputs(o, curves, plot_title(o, schema), true, csv);
     }
 
-    std::unique_ptr<kb::KnowledgeBase> kb;
-    std::unique_ptr<kb::Transaction> transaction;
-    if (!o.kb.empty()) {
-        kb = std::make_unique<kb::KnowledgeBase>(o.kb, kb::OpenMode::create, upgrade_notice(o.kb));
-        transaction = std::make_unique<kb::Transaction>(kb->database());
-    }
+    TraceStore store(o.kb, *domain);
     std::vector<engine::SimulationResult> results;
     std::size_t offset = 0;
     for (const learn::Method a : algorithms) {
         std::size_t done = 0;
         results.push_back(engine::simulate(
-            schema, *users, a, o.sim,
-            kb ? std::function<void(const Trace&)>([&](const Trace& t) {
-                Trace copy = t;
-                kb::canonicalize(copy, *domain);
-                if (kb->add_trace(copy, extract_feedback_rewards(copy, *domain), *domain) ==
-                    kb::AddOutcome::conflict)
-                    throw UsageError(o.kb + ": already holds a different trace '" + t.id +
-                                     "'; simulate into a new knowledge base");
-            })
-               : std::function<void(const Trace&)>(),
+            schema, *users, a, o.sim, store.recorder(),
             [&](std::size_t t) {
                 progress.tick(t - done);
                 done = t;
@@ -908,7 +914,7 @@ int run_simulate(const Options& o) {
     progress.done();
     const double seconds =
         std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count();
-    if (transaction) transaction->commit();
+    store.commit();
     print_table(results);
     // What the learner that had to find them learned: the generalised one, if it ran.
     const auto reported =
