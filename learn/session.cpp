@@ -166,6 +166,23 @@ std::pair<Verdicts, std::string> resolutions(kb::KnowledgeBase& kb, std::int64_t
 
 } // namespace
 
+struct KeptLearner::State {
+    // What the learner was learned from: it is continued only when all of it is the same.
+    const kb::KnowledgeBase* kb = nullptr;
+    const Domain* domain = nullptr;
+    std::string path;
+    Algorithm algorithm = Algorithm::generalised;
+    std::size_t activity = 0;
+    std::string hash;               // of the file written
+    std::int64_t consumed = 0;      // the last feedback reward id fed
+    std::string fingerprint;        // of the resolutions applied
+    std::unique_ptr<Schema> schema; // the session's, which it points into
+    std::unique_ptr<Session> session;
+};
+
+KeptLearner::KeptLearner() = default;
+KeptLearner::~KeptLearner() = default;
+
 LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                             const LearnRequest& request, Diagnostics& diagnostics) {
     LearnResult result;
@@ -224,7 +241,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     if (!request.activity.empty() && domain.activities[old.activity].name != request.activity)
         return refuse(Refusal::request, "holds rules for '" + domain.activities[old.activity].name +
                                             "', not '" + request.activity + "'");
-    const Schema schema(domain, old.activity);
+    // Taken out first: a call that fails part way leaves nothing half-fed to continue.
+    std::unique_ptr<KeptLearner::State> kept =
+        request.kept ? std::move(request.kept->state_) : nullptr;
+    auto own_schema = std::make_unique<Schema>(domain, old.activity);
+    const Schema& schema = *own_schema;
 
     auto state = kb.rule_file(path.string());
     if (state && !state->pending_hash.empty()) {
@@ -284,23 +305,36 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const std::int64_t last = kb.last_feedback_reward_id();
     result.report.total = last;
 
-    RuleBase start = from_scratch ? RuleBase{} : old;
-    start.activity = old.activity;
-    std::unique_ptr<Learner> learner;
-    try {
-        learner = make_learner(algorithm, schema, start);
-    } catch (const LearnerLimitError& e) {
-        return refuse(Refusal::input, e.what());
+    const bool continued =
+        kept && !from_scratch && !maybe_hand_written && state && kept->kb == &kb &&
+        kept->domain == &domain && kept->path == path.string() && kept->algorithm == algorithm &&
+        kept->activity == old.activity && kept->consumed == consumed &&
+        kept->hash == grammar::content_hash(old_text) && kept->fingerprint == fingerprint;
+    if (!continued) {
+        RuleBase start = from_scratch ? RuleBase{} : old;
+        start.activity = old.activity;
+        kept = std::make_unique<KeptLearner::State>();
+        try {
+            kept->session = std::make_unique<Session>(
+                schema, make_learner(algorithm, schema, start), std::move(verdicts));
+        } catch (const LearnerLimitError& e) {
+            return refuse(Refusal::input, e.what());
+        }
+        kept->schema = std::move(own_schema);
     }
-    Session session(schema, std::move(learner), std::move(verdicts));
+    Session& session = *kept->session;
+    const std::size_t consumed_before = session.consumed();
     std::vector<kb::NewContradiction> found;
     std::set<Key> learners_own; // what the learner's state writes before the new feedback
     try {
         // The direct learner's state is its rules: the feedback they reflect is only needed
         // for the support of contradictions.
-        if (algorithm != Algorithm::direct || consumed > 0)
+        if (!continued && (algorithm != Algorithm::direct || consumed > 0))
             kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
-                                        [&](const FeedbackReward& f) { session.restore(f); });
+                                        [&](const FeedbackReward& f) {
+                                            session.restore(f);
+                                            ++result.report.restored;
+                                        });
         if (maybe_hand_written && !from_scratch)
             for (const auto& st : session.learner().rule_base(Learner::Order::any).statements)
                 learners_own.insert(key_of(st));
@@ -317,7 +351,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     } catch (const LearnerLimitError& e) {
         return refuse(Refusal::input, e.what());
     }
-    result.report.consumed = session.consumed();
+    result.report.consumed = session.consumed() - consumed_before;
 
     RuleBase base = old;
     if (from_scratch) std::erase_if(base.statements, learned_kind);
@@ -387,6 +421,17 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     RuleBase before = old;
     if (request.rebuild) before.statements.clear();
     result.report.changes = changes(before, after, schema);
+    if (request.kept) {
+        kept->kb = &kb;
+        kept->domain = &domain;
+        kept->path = path.string();
+        kept->algorithm = algorithm;
+        kept->activity = old.activity;
+        kept->hash = hash;
+        kept->consumed = last;
+        kept->fingerprint = fingerprint;
+        request.kept->state_ = std::move(kept);
+    }
     return result;
 }
 

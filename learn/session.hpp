@@ -69,6 +69,32 @@ private:
     std::size_t consumed_ = 0;
 };
 
+struct LearnRequest;
+struct LearnResult;
+
+// A rule file's learner kept in memory between calls of learn_rule_file in one process (the
+// robot API, `rapport serve`), so that a call feeds only the new feedback rewards instead of
+// restoring every one again. It is used only when nothing it was learned from changed since:
+// the same rule file, knowledge base and domain, the file as it was written, the same learner,
+// resolutions and feedback consumed; otherwise the call restores as usual and keeps the new
+// learner. Incremental learning equals a rebuild (tests/learn), so the file written is the same
+// either way.
+class KeptLearner {
+public:
+    KeptLearner();
+    ~KeptLearner();
+    KeptLearner(const KeptLearner&) = delete;
+    KeptLearner& operator=(const KeptLearner&) = delete;
+    // Whether the last call left a learner to continue.
+    bool holds() const { return state_ != nullptr; }
+
+private:
+    friend LearnResult learn_rule_file(kb::KnowledgeBase&, const Domain&, const LearnRequest&,
+                                       Diagnostics&);
+    struct State;
+    std::unique_ptr<State> state_;
+};
+
 // Learning one rule file from a knowledge base.
 struct LearnRequest {
     std::string rules;                  // the learned rule file, created if missing
@@ -78,11 +104,15 @@ struct LearnRequest {
     // What the user may want to see meanwhile: a wait for another learner, an edited file,
     // resolutions being applied.
     std::function<void(const std::string&)> notice;
+    // Continued when it fits, and replaced by this call's learner; the caller keeps it for the
+    // same knowledge base and domain.
+    KeptLearner* kept = nullptr;
 };
 
 struct LearnReport {
     Algorithm algorithm = Algorithm::generalised;
     std::size_t consumed = 0;         // feedback rewards fed this time
+    std::size_t restored = 0;         // fed again to restore the learner (none when kept)
     std::int64_t total = 0;           // the knowledge base's last feedback reward id
     bool from_scratch = false;        // every feedback reward was fed again
     bool written = false;             // the file was created or changed

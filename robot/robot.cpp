@@ -170,6 +170,9 @@ struct Robot::Impl {
     std::mutex learn_mutex; // one learning step or reload at a time; guards hand and learn_kb
     RuleBase hand;          // the hand-written rule files, merged
     std::unique_ptr<kb::KnowledgeBase> learn_kb;
+    // The learner between steps: a step then feeds the new feedback only (guarded by
+    // learn_mutex, for learn_kb).
+    learn::KeptLearner kept_learner;
 
     // How decisions are drawn (Setup::explore), from one generator for the whole robot.
     engine::Exploration exploration;
@@ -324,6 +327,7 @@ struct Robot::Impl {
         request.notice = [&](const std::string& text) {
             d.add_file(rapport::Severity::note, "", text);
         };
+        request.kept = &kept_learner;
         if (!learn_kb)
             learn_kb = std::make_unique<kb::KnowledgeBase>(setup.knowledge_base,
                                                            kb::OpenMode::read_write, kb_notices());

@@ -61,11 +61,13 @@ void ingest(kb::KnowledgeBase& kb, const std::vector<Trace>& batch) {
 }
 
 learn::LearnReport learn_file(kb::KnowledgeBase& kb, const std::string& rules,
-                              std::optional<learn::Algorithm> algorithm, bool rebuild = false) {
+                              std::optional<learn::Algorithm> algorithm, bool rebuild = false,
+                              learn::KeptLearner* kept = nullptr) {
     learn::LearnRequest request;
     request.rules = rules;
     request.algorithm = algorithm;
     request.rebuild = rebuild;
+    request.kept = kept;
     Diagnostics diagnostics;
     const auto result = learn::learn_rule_file(kb, example_domain(), request, diagnostics);
     for (const auto& d : diagnostics.items())
@@ -115,6 +117,66 @@ TEST_CASE("the same feedback in two batches learns what it learns in one") {
         CHECK(again.consumed == 0);
         CHECK_FALSE(again.written);
         CHECK(again.algorithm == algorithm);
+    }
+}
+
+TEST_CASE("a kept learner learns what a restored one does, and is dropped when its file changes") {
+    for (const auto algorithm :
+         {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
+        INFO(learn::algorithm_name(algorithm));
+        Scratch s(std::string("kept-") + learn::algorithm_name(algorithm));
+        // Two knowledge bases fed alike: one learned with a kept learner, one restored each time.
+        kb::KnowledgeBase kept_kb(s / "kept.kb", kb::OpenMode::create);
+        kb::KnowledgeBase fresh_kb(s / "fresh.kb", kb::OpenMode::create);
+        const std::string kept_rules = s / "kept.rules", fresh_rules = s / "fresh.rules";
+        learn::KeptLearner kept;
+        auto step = [&](std::size_t from, std::size_t to, bool continued) {
+            ingest(kept_kb, traces(from, to));
+            ingest(fresh_kb, traces(from, to));
+            const auto a = learn_file(kept_kb, kept_rules, algorithm, false, &kept);
+            const auto b = learn_file(fresh_kb, fresh_rules, algorithm);
+            CHECK(kept.holds());
+            CHECK(a.consumed == b.consumed);
+            CHECK(a.changes == b.changes);
+            CHECK(read_file(kept_rules) == read_file(fresh_rules));
+            if (continued)
+                CHECK(a.restored == 0);
+            else
+                CHECK(a.restored == b.restored);
+            const auto x = kept_kb.contradictions();
+            const auto y = fresh_kb.contradictions();
+            REQUIRE(x.size() == y.size());
+            for (std::size_t i = 0; i < x.size(); ++i) {
+                CHECK(x[i].feedback_reward_id == y[i].feedback_reward_id);
+                CHECK(x[i].support == y[i].support);
+            }
+        };
+        step(0, 100, false);
+        step(100, 200, true);
+        step(200, 250, true);
+        CHECK(learn_file(fresh_kb, fresh_rules, algorithm).restored > 0); // what keeping saves
+        // An expert deletes a learned line from both files: the file is the learner's state
+        // again, so the kept learner, which still holds the line, is not continued.
+        for (const auto& path : {kept_rules, fresh_rules}) {
+            std::string text = read_file(path);
+            const auto at = text.find(algorithm == learn::Algorithm::generalised ? "\nimportant "
+                                                                                 : "\nreward ");
+            REQUIRE(at != std::string::npos);
+            text.erase(at, text.find('\n', at + 1) - at);
+            std::ofstream(path) << text;
+        }
+        step(250, 300, false);
+        // A resolution replays everything: the kept learner is not continued either.
+        const auto found = kept_kb.contradictions();
+        if (!found.empty()) {
+            REQUIRE(kept_kb.resolve(found.front().id, kb::Resolution::keep_feedback, "", "t", "") ==
+                    kb::ResolveOutcome::resolved);
+            REQUIRE(fresh_kb.resolve(fresh_kb.contradictions().front().id,
+                                     kb::Resolution::keep_feedback, "", "t",
+                                     "") == kb::ResolveOutcome::resolved);
+            step(300, 310, false);
+        }
+        step(310, 330, true);
     }
 }
 
