@@ -198,7 +198,8 @@ std::string print_statement(const Statement& statement, const Schema& schema) {
     return s;
 }
 
-std::string print_rules(const RuleBase& rules, const Domain& domain) {
+std::string print_rules(const RuleBase& rules, const Domain& domain,
+                        std::vector<std::uint32_t>* lines) {
     const Schema schema(domain, rules.activity);
     std::vector<const Statement*> ordered;
     for (const auto& s : rules.statements)
@@ -219,11 +220,20 @@ std::string print_rules(const RuleBase& rules, const Domain& domain) {
         out += "learned by " + by.learner;
         end_line(out, begin, by.comments);
     }
+    if (lines) lines->assign(rules.statements.size(), 0);
+    std::uint32_t line = 1;
+    std::size_t counted = 0; // out[0, counted) holds line - 1 line breaks
     const Statement* previous = nullptr;
     for (const Statement* s : ordered) {
         if (!previous || previous->kind != s->kind) out += '\n';
         put_before(out, s->comments.before, 0);
         begin = out.size();
+        if (lines) {
+            line += static_cast<std::uint32_t>(
+                std::count(out.begin() + static_cast<std::ptrdiff_t>(counted), out.end(), '\n'));
+            counted = out.size();
+            (*lines)[static_cast<std::size_t>(s - rules.statements.data())] = line;
+        }
         put_statement(out, *s, schema);
         end_line(out, begin, s->comments);
         previous = s;

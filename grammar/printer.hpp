@@ -5,12 +5,17 @@
 #include "rules/domain.hpp"
 #include "rules/rule_base.hpp"
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 namespace rapport::grammar {
 
 std::string print_domain(const Domain& domain);
-std::string print_rules(const RuleBase& rules, const Domain& domain);
+// With `lines`, also the line (from 1) each of rules.statements is printed on, in its order:
+// what reading the text back would give as the statements' origins.
+std::string print_rules(const RuleBase& rules, const Domain& domain,
+                        std::vector<std::uint32_t>* lines = nullptr);
 
 // One statement on one line, without comments: `reward a when x = v => +1`.
 std::string print_statement(const Statement& statement, const Schema& schema);

@@ -178,10 +178,15 @@ struct KeptLearner::State {
     std::string fingerprint;        // of the resolutions applied
     std::unique_ptr<Schema> schema; // the session's, which it points into
     std::unique_ptr<Session> session;
+    RuleBase written; // the file written, as read_rules would read it
 };
 
 KeptLearner::KeptLearner() = default;
 KeptLearner::~KeptLearner() = default;
+
+const RuleBase* KeptLearner::written() const {
+    return state_ ? &state_->written : nullptr;
+}
 
 LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                             const LearnRequest& request, Diagnostics& diagnostics) {
@@ -205,20 +210,35 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         notice("waiting for another learn writing in " + shown_folder);
     });
 
+    // Taken out first: a call that fails part way leaves nothing half-fed to continue.
+    std::unique_ptr<KeptLearner::State> kept =
+        request.kept ? std::move(request.kept->state_) : nullptr;
+
     // The rule file as it is: the learner's state. A file with errors stops everything.
     RuleBase old;
-    std::string old_text;
+    std::string old_text, old_hash;
     std::optional<Algorithm> file_learner; // its `learned by` line
     const bool exists = fs::exists(path);
     if (exists) {
-        const auto file = grammar::load_source(request.rules, diagnostics);
-        const auto rules = file ? grammar::read_rules(*file, domain, diagnostics) : std::nullopt;
-        if (!rules) {
+        auto file = grammar::load_source(request.rules, diagnostics);
+        if (!file) {
             result.refusal = Refusal::input;
             return result;
         }
-        old = *rules;
         old_text = file->text;
+        old_hash = grammar::content_hash(old_text);
+        // The file as the kept learner wrote it needs no parse.
+        if (kept && kept->domain == &domain && kept->path == path.string() &&
+            kept->hash == old_hash) {
+            old = kept->written;
+        } else {
+            auto rules = grammar::read_rules(*file, domain, diagnostics);
+            if (!rules) {
+                result.refusal = Refusal::input;
+                return result;
+            }
+            old = std::move(*rules);
+        }
         if (const auto& named = old.learned_by.learner; !named.empty()) {
             file_learner = algorithm_named(named);
             if (!file_learner) {
@@ -241,9 +261,6 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     if (!request.activity.empty() && domain.activities[old.activity].name != request.activity)
         return refuse(Refusal::request, "holds rules for '" + domain.activities[old.activity].name +
                                             "', not '" + request.activity + "'");
-    // Taken out first: a call that fails part way leaves nothing half-fed to continue.
-    std::unique_ptr<KeptLearner::State> kept =
-        request.kept ? std::move(request.kept->state_) : nullptr;
     auto own_schema = std::make_unique<Schema>(domain, old.activity);
     const Schema& schema = *own_schema;
 
@@ -251,7 +268,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     if (state && !state->pending_hash.empty()) {
         // A crash between recording a state and making it current: the file decides.
         kb::Transaction t(kb.database());
-        kb.resolve_pending(state->id, grammar::content_hash(old_text));
+        kb.resolve_pending(state->id, old_hash);
         t.commit();
         state = kb.rule_file(path.string());
     }
@@ -277,8 +294,8 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         if (!file_learner) return refuse(Refusal::request, why);
         return refuse(Refusal::request, "the file " + why, old.learned_by.line);
     }
-    const bool edited = state && exists && !state->content_hash.empty() &&
-                        state->content_hash != grammar::content_hash(old_text);
+    const bool edited =
+        state && exists && !state->content_hash.empty() && state->content_hash != old_hash;
     // Statements the learner may not have written: the file was edited, or was never learned
     // here (written by hand, or copied in).
     const bool maybe_hand_written = exists && (!state || edited);
@@ -305,11 +322,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const std::int64_t last = kb.last_feedback_reward_id();
     result.report.total = last;
 
-    const bool continued =
-        kept && !from_scratch && !maybe_hand_written && state && kept->kb == &kb &&
-        kept->domain == &domain && kept->path == path.string() && kept->algorithm == algorithm &&
-        kept->activity == old.activity && kept->consumed == consumed &&
-        kept->hash == grammar::content_hash(old_text) && kept->fingerprint == fingerprint;
+    const bool continued = kept && !from_scratch && !maybe_hand_written && state &&
+                           kept->kb == &kb && kept->domain == &domain &&
+                           kept->path == path.string() && kept->algorithm == algorithm &&
+                           kept->activity == old.activity && kept->consumed == consumed &&
+                           kept->hash == old_hash && kept->fingerprint == fingerprint;
     if (!continued) {
         RuleBase start = from_scratch ? RuleBase{} : old;
         start.activity = old.activity;
@@ -387,7 +404,8 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                    "feedback leaves out " + std::to_string(dropped) +
                    " of its reward and important lines");
     }
-    const std::string text = grammar::print_rules(after, domain);
+    std::vector<std::uint32_t> lines;
+    const std::string text = grammar::print_rules(after, domain, request.kept ? &lines : nullptr);
     std::vector<kb::EvidenceRecord> evidence;
     for (const auto& e : session.learner().evidence()) {
         // The rule as the file reads it, without its value (the evidence gives it).
@@ -430,6 +448,9 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         kept->hash = hash;
         kept->consumed = last;
         kept->fingerprint = fingerprint;
+        kept->written = after;
+        for (std::size_t i = 0; i < lines.size(); ++i)
+            kept->written.statements[i].origin = {request.rules, lines[i]};
         request.kept->state_ = std::move(kept);
     }
     return result;

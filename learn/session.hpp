@@ -87,6 +87,9 @@ public:
     KeptLearner& operator=(const KeptLearner&) = delete;
     // Whether the last call left a learner to continue.
     bool holds() const { return state_ != nullptr; }
+    // The rule file as the last call wrote it, its statements' origins the lines they are on:
+    // what reading it back gives, without the parse (nullptr when nothing is held).
+    const RuleBase* written() const;
 
 private:
     friend LearnResult learn_rule_file(kb::KnowledgeBase&, const Domain&, const LearnRequest&,

@@ -261,12 +261,18 @@ struct Robot::Impl {
     }
 
     // The hand-written rules and, when it exists, the learned rule file: the rules decided by.
-    bool reload(rapport::Diagnostics& d) {
+    // `learned`: the learned file as the learner just wrote it, which saves reading it back.
+    bool reload(rapport::Diagnostics& d, const RuleBase* learned = nullptr) {
         std::optional<RuleBase> merged = hand;
         std::string by;
-        if (!setup.learned_rules.empty() && fs::exists(setup.learned_rules) &&
-            !read(setup.learned_rules, merged, d, &by))
+        if (learned) {
+            by = learned->learned_by.learner;
+            merged->statements.insert(merged->statements.end(), learned->statements.begin(),
+                                      learned->statements.end());
+        } else if (!setup.learned_rules.empty() && fs::exists(setup.learned_rules) &&
+                   !read(setup.learned_rules, merged, d, &by)) {
             return false;
+        }
         auto next = std::make_shared<const RuleBase>(std::move(*merged));
         const std::lock_guard lock(rules_mutex);
         rules = std::move(next);
@@ -333,7 +339,7 @@ struct Robot::Impl {
                                                            kb::OpenMode::read_write, kb_notices());
         const auto result = learn::learn_rule_file(*learn_kb, *domain, request, d);
         if (result.refusal != learn::Refusal::none) return std::nullopt;
-        if (!reload(d)) return std::nullopt;
+        if (!reload(d, kept_learner.written())) return std::nullopt;
         const auto& r = result.report;
         return Learned{learn::algorithm_name(r.algorithm), r.consumed, r.written, r.changes,
                        r.new_contradictions};

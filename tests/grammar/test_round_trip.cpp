@@ -6,6 +6,8 @@
 
 #include <doctest/doctest.h>
 
+#include <map>
+
 using namespace rapport;
 
 namespace {
@@ -47,6 +49,18 @@ TEST_CASE("printed rule bases read back to the same model, 1000 random rule base
         REQUIRE(back.has_value());
         CHECK(*back == rules);
         CHECK(grammar::print_rules(*back, domain) == text);
+        // The lines the printer says each statement is on are the ones it is read from.
+        std::vector<std::uint32_t> lines;
+        CHECK(grammar::print_rules(rules, domain, &lines) == text);
+        REQUIRE(lines.size() == rules.statements.size());
+        std::map<std::uint32_t, const Statement*> at;
+        for (const auto& st : back->statements)
+            at[st.origin.line] = &st;
+        for (std::size_t i = 0; i < lines.size(); ++i) {
+            const auto it = at.find(lines[i]);
+            REQUIRE(it != at.end());
+            CHECK(*it->second == rules.statements[i]);
+        }
     }
     CHECK(statements > 5000); // the generator really produces rules
 }

@@ -139,6 +139,21 @@ TEST_CASE("a kept learner learns what a restored one does, and is dropped when i
             CHECK(a.consumed == b.consumed);
             CHECK(a.changes == b.changes);
             CHECK(read_file(kept_rules) == read_file(fresh_rules));
+            // What it holds as written is what reading the file back gives, origins included.
+            Diagnostics d;
+            const auto source = grammar::load_source(kept_rules, d);
+            REQUIRE(source);
+            const auto read = grammar::read_rules(*source, example_domain(), d);
+            REQUIRE(read);
+            REQUIRE(kept.written());
+            const RuleBase& held = *kept.written();
+            REQUIRE(held.statements.size() == read->statements.size());
+            for (std::size_t i = 0; i < held.statements.size(); ++i) {
+                CHECK(held.statements[i] == read->statements[i]);
+                CHECK(held.statements[i].origin.file == read->statements[i].origin.file);
+                CHECK(held.statements[i].origin.line == read->statements[i].origin.line);
+            }
+            CHECK(held.learned_by.learner == read->learned_by.learner);
             if (continued)
                 CHECK(a.restored == 0);
             else
