@@ -4,6 +4,7 @@
 #include <array>
 #include <chrono>
 #include <cmath>
+#include <ctime>
 #include <random>
 
 namespace rapport::service {
@@ -194,6 +195,20 @@ void Service::stop() {
     learn_done_.notify_all();
 }
 
+namespace {
+
+// The learner's share of one core at most (Service::learner_loop): measured with the decision
+// benchmark (docs/performance.md), 0.25 still cost decisions their p99 at 16 clients.
+constexpr double learner_share = 0.1;
+
+double thread_cpu_seconds() {
+    timespec t{};
+    ::clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_nsec) * 1e-9;
+}
+
+} // namespace
+
 void Service::learner_loop() {
     std::unique_lock lock(learn_mutex_);
     for (;;) {
@@ -204,7 +219,9 @@ void Service::learner_loop() {
         lock.unlock();
         robot::Diagnostics d;
         metrics_->learning = true;
+        const double cpu_before = thread_cpu_seconds();
         auto learned = robot_.learn(d); // decisions go on meanwhile, with the rules in use
+        const double step_cpu = thread_cpu_seconds() - cpu_before;
         metrics_->learning = false;
         lock.lock();
         learned_through_ = through;
@@ -217,6 +234,11 @@ void Service::learner_loop() {
             last_learn_error_ = message_of(d);
         }
         learn_done_.notify_all();
+        // Traces end faster than steps finish under load, so the learner would run without
+        // pause and take a core from decisions: it rests so as to use at most learner_share of
+        // one core, however cheap or costly its steps; not while a caller waits for a step.
+        const auto rest = std::chrono::duration<double>(step_cpu * (1 / learner_share - 1));
+        learn_wakeup_.wait_for(lock, rest, [&] { return stopping_ || waiting_ > 0; });
     }
 }
 
@@ -439,7 +461,10 @@ Reply Service::end(const std::string& trace, const json& request) {
             out["learning"] = {{"state", "scheduled"}};
             return Reply{200, std::move(out)};
         }
+        ++waiting_;
+        learn_wakeup_.notify_one();
         learn_done_.wait(lock, [&] { return stopping_ || learned_through_ >= number; });
+        --waiting_;
         if (learned_through_ < number) {
             out["learning"] = {{"state", "scheduled"}}; // stopping: the step may not run
         } else if (!last_learn_error_.empty()) {

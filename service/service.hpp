@@ -83,6 +83,7 @@ private:
     std::mutex learn_mutex_;
     std::condition_variable learn_wakeup_, learn_done_;
     std::uint64_t ended_ = 0, scheduled_through_ = 0, learned_through_ = 0;
+    std::size_t waiting_ = 0; // callers waiting for a step: the learner does not rest then
     std::optional<robot::Learned> last_learned_;
     std::string last_learn_error_;
     bool stopping_ = false;
