@@ -162,9 +162,9 @@ int run_evaluate(const Options& o) {
     std::printf("with a logged probability: %zu; without: %zu, from %zu traces (the direct "
                 "method only)\n",
                 with_probability, log.without_probability, log.traces_without_probability);
-    std::printf("intervals: 95%%, percentile bootstrap of %zu resamples of the traces, seed "
-                "%llu\n\n",
-                o.bootstrap, static_cast<unsigned long long>(o.seed));
+    std::printf("intervals: 95%%; direct and ips: percentile bootstrap of %zu resamples of the "
+                "traces, seed %llu; dr: jackknife over %zu blocks of traces, models refitted\n\n",
+                o.bootstrap, static_cast<unsigned long long>(o.seed), options.jackknife);
     std::printf("  %-14s %-10s %8s  %-16s  %8s  %s\n", "estimator", "of", "yes rate", "interval",
                 "feedback", "interval");
     const auto section = [&](const char* name, const engine::Estimate engine::Estimates::*field) {
@@ -198,7 +198,8 @@ void add_evaluate(CLI::App& app, int& exit_code) {
     cmd->add_option("--seed", o->seed, "Seed of the bootstrap's resamples")
         ->capture_default_str()
         ->check(whole_number(0, std::numeric_limits<std::uint64_t>::max()));
-    cmd->add_option("--bootstrap", o->bootstrap, "Resamples of the traces for the intervals")
+    cmd->add_option("--bootstrap", o->bootstrap,
+                    "Resamples of the traces for the direct and ips intervals")
         ->capture_default_str()
         ->check(whole_number(100, max_bootstrap));
     cmd->add_option("--format", o->format,

@@ -18,12 +18,16 @@
 //                 cross-fitted: a sample's model is fitted on the other folds' traces, since a
 //                 model fitted on the sample itself predicts its answer and so cancels the
 //                 correction that makes DR unbiased (measured: docs/experiment.md).
-// Each with a bootstrap 95% percentile interval over traces (the traces are the independent
-// units; a trace's phases share its user). The models are fitted once and kept fixed in the
-// resamples (a robust fit takes about 50 ms on the example; refitting six per resample would
-// take minutes): the direct method's interval shows the sampling of states, not the model's
-// error, and DR's leaves out the models' variance, which makes it somewhat too narrow
-// (docs/experiment.md: it covered the truth of the empty rule base in 7 seeds of 10).
+// Intervals, 95%. Direct and IPS: a bootstrap percentile interval over traces (the traces are
+// the independent units; a trace's phases share its user), the models fitted once and kept
+// fixed, so the direct method's shows the sampling of states, not the model's error. DR: a
+// delete-a-block jackknife (10 contiguous blocks of traces, t quantile), its cross-fitted models
+// refitted without each block. A bootstrap with the models kept fixed was too narrow for DR: each
+// fold's model is fitted on the other folds' samples, so the samples' terms are not independent,
+// and the estimates' spread over seeds was 1.4 times what the interval allowed, with no bias
+// (docs/experiment.md; refitting the models in each of 1000 resamples would take minutes). The
+// jackknife holds that variance and errs wide (for independent units its variance is at least
+// the true one in expectation, the Efron-Stein inequality; measured about twice the spread).
 #pragma once
 
 #include "engine/compiler.hpp"
@@ -101,6 +105,8 @@ struct EvaluationOptions {
     // DR's cross-fitting: the trace of index t is in fold t % folds; 1: no cross-fitting (DR
     // then uses the direct method's model, fitted on everything).
     std::size_t folds = 5;
+    // DR's interval: a delete-a-block jackknife over this many contiguous blocks of traces.
+    std::size_t jackknife = 10;
 };
 
 // One estimator's figures: point estimates and their 95% percentile intervals; samples = 0

@@ -9,6 +9,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <fstream>
 
 using namespace rapport;
@@ -281,4 +282,50 @@ TEST_CASE("a rule base against itself: a difference of exactly 0, interval and a
           doctest::Approx(other.target.dr.yes_rate - other.baseline->dr.yes_rate));
     CHECK(other.difference->dr.low < other.difference->dr.high);
     CHECK(other.difference->dr.yes_rate > 0); // the partial rules are better than chance
+}
+
+TEST_CASE("DR's interval is the delete-a-block jackknife's, its models refitted per block") {
+    // The half-width is Student's t (blocks - 1 degrees of freedom) times the jackknife's standard
+    // error over the estimates of the log without each block of contiguous traces, cross-fitted
+    // models refitted on what is left: so it holds the models' own variance, which a bootstrap
+    // with the models kept fixed left out.
+    const Video v;
+    const Schema schema(v.domain, v.users.activity);
+    const RuleBase empty = rules_of("rules for video_projection\n", v.domain);
+    const auto log = read_first_proposals(v.log(120, 11, "epsilon:0.2"), schema);
+    EvaluationOptions o;
+    o.jackknife = 4;
+    const auto e = evaluate(schema, log, empty, nullptr, o);
+    std::vector<double> left_out;
+    for (std::size_t g = 0; g < o.jackknife; ++g) {
+        // Trace indices kept, so that the folds (trace % 5) stay those of the whole log.
+        EvaluationLog part = log;
+        const auto block = [&](std::size_t trace) { return trace * o.jackknife / 120; };
+        part.proposals.clear();
+        for (const auto& fp : log.proposals)
+            if (block(fp.trace) != g) part.proposals.push_back(fp);
+        part.rewards.clear();
+        part.reward_traces.clear();
+        for (std::size_t i = 0; i < log.rewards.size(); ++i)
+            if (block(log.reward_traces[i]) != g) {
+                part.rewards.push_back(log.rewards[i]);
+                part.reward_traces.push_back(log.reward_traces[i]);
+            }
+        left_out.push_back(evaluate(schema, part, empty, nullptr, o).target.dr.yes_rate);
+    }
+    double mean = 0, ss = 0;
+    for (const double x : left_out)
+        mean += x / 4;
+    for (const double x : left_out)
+        ss += (x - mean) * (x - mean);
+    const double t3 = 3.182446305284263; // Student's t, 3 degrees of freedom, 97.5%
+    const double half = t3 * std::sqrt(3.0 / 4.0 * ss);
+    REQUIRE(half > 0);
+    CHECK(e.target.dr.high - e.target.dr.yes_rate == doctest::Approx(half).epsilon(1e-9));
+    CHECK(e.target.dr.yes_rate - e.target.dr.low == doctest::Approx(half).epsilon(1e-9));
+    // IPS keeps its bootstrap percentile interval: not symmetric about the estimate.
+    CHECK(e.target.ips.high - e.target.ips.yes_rate !=
+          doctest::Approx(e.target.ips.yes_rate - e.target.ips.low).epsilon(1e-9));
+    o.jackknife = 1;
+    CHECK_THROWS_AS(evaluate(schema, log, empty, nullptr, o), std::invalid_argument);
 }
