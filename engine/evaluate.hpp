@@ -98,7 +98,7 @@ private:
 };
 
 struct EvaluationOptions {
-    std::size_t bootstrap = 1000; // resamples of the traces
+    std::size_t bootstrap = 1000; // resamples of the traces, for direct's and IPS's intervals
     std::uint64_t seed = 1;
     Combine combine = Combine::most_specific;
     double discount = 0.95;
@@ -136,8 +136,8 @@ std::vector<double> target_policy(const Schema& schema, const RuleBase& rules,
                                   double discount);
 
 // Fits the models on log.rewards and estimates. Throws std::invalid_argument when the log has
-// no sample or options.bootstrap or options.folds is 0, learn::LearnerLimitError when the
-// domain is too large for the robust learner.
+// no sample, options.bootstrap or options.folds is 0 or options.jackknife under 2,
+// learn::LearnerLimitError when the domain is too large for the robust learner.
 Evaluation evaluate(const Schema& schema, const EvaluationLog& log, const RuleBase& target,
                     const RuleBase* baseline, const EvaluationOptions& options);
 
