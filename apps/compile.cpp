@@ -548,6 +548,7 @@ void compile_one(const Options& o, const fs::path& each_real, Job& job) {
     const auto mdp = engine::build_phase_mdp(space, compiled, &dynamics);
     engine::SolverOptions solver;
     solver.discount = o.discount;
+    solver.keep_q = false; // best_actions and policy.csv compute the Q they print, row by row
     const auto solution = engine::solve(mdp, solver);
 
     // From here until the new manifest, the outputs are not up to date.
@@ -603,7 +604,8 @@ void compile_one(const Options& o, const fs::path& each_real, Job& job) {
                 for (const std::size_t a : best.back())
                     ties += (ties.empty() ? "" : "|") + activity.actions[a].name;
                 char q[32];
-                std::snprintf(q, sizeof q, "%.6g", c >= 0 ? solution.q[c] : 0.0);
+                std::snprintf(q, sizeof q, "%.6g",
+                              c >= 0 ? engine::choice_value(mdp, solution, c) : 0.0);
                 policy_csv.write(csv_line(
                     {std::to_string(st),
                      c >= 0 ? activity.actions[mdp.choice_action[static_cast<std::size_t>(c)]].name

@@ -87,11 +87,18 @@ std::uint64_t table_bytes(const StateSpace& space) {
 }
 
 CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine) {
+    CompiledRewards out;
+    compile_rewards(space, rules, combine, out);
+    return out;
+}
+
+void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
+                     CompiledRewards& out) {
     const Activity& activity = space.schema().activity();
     const auto states = static_cast<Eigen::Index>(space.states());
     const auto actions = static_cast<Eigen::Index>(activity.actions.size());
-    CompiledRewards out{RewardTable::Zero(states, actions),
-                        ValidMask::Constant(states, actions, false)};
+    out.rewards.setZero(states, actions);
+    out.valid.setConstant(states, actions, false);
     for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
         for (std::size_t p = 0; p < activity.phases.size(); ++p)
             for (const std::size_t a : activity.phases[p].actions)
@@ -158,7 +165,6 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
     // Forbidden actions carry no reward, so the table reads the same whatever the mask. (Rewards
     // are only written in their action's own phase, so without forbid rules none is invalid.)
     if (any_forbid) out.rewards = out.valid.select(out.rewards, 0.0f);
-    return out;
 }
 
 std::vector<ActionReward> evaluate_phase(const Schema& schema, const RuleBase& rules,

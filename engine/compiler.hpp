@@ -29,6 +29,10 @@ inline constexpr std::uint64_t max_table_bytes = 2ULL << 30;
 
 // Walks each rule's own coverage; never tests every rule against every state.
 CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine);
+// The same into earlier tables: tables of the same shape are overwritten where they are, so
+// that compiling again touches no new memory.
+void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
+                     CompiledRewards& into);
 
 // The reward of every action of one phase in one situation, and why.
 struct ActionReward {

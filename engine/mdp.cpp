@@ -23,6 +23,12 @@ void MdpBuilder::reserve(std::uint64_t choices, std::uint64_t successors) {
     probability_.reserve(successors);
 }
 
+void MdpBuilder::by_phase(std::uint64_t phases) {
+    if (phases == 0) throw std::logic_error("MdpBuilder: no phases");
+    mdp_.phases = phases;
+    phase_ordered_ = true;
+}
+
 void MdpBuilder::add_choice(std::uint64_t state, std::size_t action, double reward,
                             const std::vector<std::pair<std::uint64_t, double>>& successors) {
     if (state < next_state_ || state >= mdp_.states)
@@ -45,6 +51,15 @@ void MdpBuilder::add_choice(std::uint64_t state, std::size_t action, double rewa
         next_.push_back(static_cast<std::int64_t>(sorted_[i].first));
         probability_.push_back(sorted_[i].second);
     }
+    // Checked here, where the successors are at hand, instead of by a pass of the solver.
+    if (!sorted_.empty()) upwards_ = upwards_ && sorted_.front().first > state;
+    if (phase_ordered_) {
+        const std::uint64_t final = mdp_.states - 1, phase = state % mdp_.phases;
+        phase_ordered_ = state != final;
+        for (const auto& successor : sorted_)
+            phase_ordered_ = phase_ordered_ &&
+                             (successor.first == final || successor.first % mdp_.phases > phase);
+    }
     row_start_.push_back(static_cast<std::int64_t>(next_.size()));
 }
 
@@ -63,6 +78,10 @@ Mdp MdpBuilder::build() {
     std::copy(probability_.begin(), probability_.end(), t.valuePtr());
     std::vector<double>().swap(probability_);
     row_start_.push_back(0);
+    mdp_.order = upwards_         ? StateOrder::upwards
+                 : phase_ordered_ ? StateOrder::by_phase
+                                  : StateOrder::unknown;
+    if (mdp_.order != StateOrder::by_phase) mdp_.phases = 0;
     return std::move(mdp_);
 }
 
@@ -82,6 +101,7 @@ Mdp build_phase_mdp(const StateSpace& space, const CompiledRewards& compiled,
     const std::size_t actions = space.schema().activity().actions.size();
     MdpBuilder builder(space.states(), actions);
     const std::size_t phases = space.phases();
+    builder.by_phase(phases); // each action moves to the next phase, the last to the final state
     const bool moving = dynamics && !dynamics->empty();
     // The exact number of choices and successors: reserving them keeps the arrays from growing
     // to twice their size.

@@ -11,6 +11,15 @@
 
 namespace rapport::engine {
 
+// What is known of the order of an MDP's states: MdpBuilder finds it as the choices come, so
+// that solve() makes no pass over the transitions to find an order for an acyclic MDP.
+enum class StateOrder {
+    unknown,  // solve() looks for a topological order itself
+    upwards,  // every transition leads to a higher state: the reverse index order is topological
+    by_phase, // every transition leads from state s to a later phase (s % phases) or to the
+              // last state, which has no choices: phase by phase from the last is topological
+};
+
 struct Mdp {
     std::uint64_t states = 0;
     std::size_t actions = 0;
@@ -18,6 +27,10 @@ struct Mdp {
     std::vector<std::uint32_t> choice_action;
     std::vector<double> choice_reward;
     Transitions transitions; // choices x states
+    // As MdpBuilder found it; who changes the transitions later must keep it true (new
+    // rewards do), since solve() trusts it.
+    StateOrder order = StateOrder::unknown;
+    std::uint64_t phases = 0; // with StateOrder::by_phase
 
     std::int64_t choices() const { return static_cast<std::int64_t>(choice_action.size()); }
 };
@@ -30,6 +43,10 @@ public:
     MdpBuilder(std::uint64_t states, std::size_t actions);
     // Optional: the number of choices and successors to come, so that nothing grows past them.
     void reserve(std::uint64_t choices, std::uint64_t successors);
+    // States laid out as situation * phases + phase, the last one final: build() records
+    // StateOrder::by_phase if every transition turned out to lead to a later phase or to the
+    // final state (and the MDP does not lead upwards, which solves with better locality).
+    void by_phase(std::uint64_t phases);
     // Choices of a state must be added before those of any later state. A successor named
     // twice has the sum of its probabilities.
     void add_choice(std::uint64_t state, std::size_t action, double reward,
@@ -39,6 +56,8 @@ public:
 private:
     Mdp mdp_;
     std::uint64_t next_state_ = 0;
+    bool upwards_ = true;        // every successor so far above its state
+    bool phase_ordered_ = false; // with by_phase(): every successor so far in a later phase
     std::vector<std::int64_t> row_start_{0}; // per choice, into next_ and probability_
     std::vector<std::int64_t> next_;
     std::vector<double> probability_;

@@ -51,14 +51,14 @@ public:
     // Plans with other dynamics from the next re-plan on.
     void use(const Dynamics& dynamics) {
         dynamics_ = &dynamics;
-        order_.clear();
+        built_ = false;
     }
 
     void replan(const RuleBase& rules, double discount) {
         auto compiled = compile_rewards(space_, rules, Combine::most_specific);
-        if (order_.empty() || !(compiled.valid == valid_).all()) {
+        if (!built_ || !(compiled.valid == valid_).all()) {
             mdp_ = build_phase_mdp(space_, compiled, dynamics_);
-            order_ = *topological_order(mdp_); // the phase chain is acyclic
+            built_ = true;
             valid_ = std::move(compiled.valid);
         } else {
             for (std::uint64_t st = 0; st < mdp_.states; ++st)
@@ -67,7 +67,11 @@ public:
                         static_cast<Eigen::Index>(st),
                         static_cast<Eigen::Index>(mdp_.choice_action[static_cast<std::size_t>(c)]));
         }
-        solve_backward(mdp_, order_, discount, solution_);
+        // In the order the MDP was built in; Q only for the states the robot meets (untried).
+        SolverOptions options;
+        options.discount = discount;
+        options.keep_q = false;
+        solve(mdp_, options, solution_);
     }
 
     // The untried valid actions of a state, in choice order, with their Q and immediate reward.
@@ -76,8 +80,10 @@ public:
         for (std::int64_t c = mdp_.first_choice[state]; c < mdp_.first_choice[state + 1]; ++c) {
             const std::size_t a = mdp_.choice_action[static_cast<std::size_t>(c)];
             if (!tried[a])
-                open.push_back(
-                    {a, solution_.q[c], mdp_.choice_reward[static_cast<std::size_t>(c)], {}});
+                open.push_back({a,
+                                choice_value(mdp_, solution_, c),
+                                mdp_.choice_reward[static_cast<std::size_t>(c)],
+                                {}});
         }
         return open;
     }
@@ -87,7 +93,7 @@ private:
     const Dynamics* dynamics_;
     Mdp mdp_;
     ValidMask valid_;
-    std::vector<std::uint64_t> order_;
+    bool built_ = false;
     Solution solution_;
 };
 

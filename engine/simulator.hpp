@@ -99,7 +99,7 @@ public:
     virtual RuleBase learned() const = 0;
 };
 
-// Today's robot: plans on the whole phase MDP (solve_backward), breaks greedy ties uniformly
+// Today's robot: plans on the whole phase MDP (solve), breaks greedy ties uniformly
 // from decision_stream(options.seed), and learns with `method` in process.
 std::unique_ptr<SimulatedRobot> in_process_robot(const Schema& schema, const RuleBase& users,
                                                  learn::Method method,

@@ -10,34 +10,49 @@ namespace {
 
 using Index = std::int64_t;
 
-// Q of one choice under values V.
+// Q of one choice under values V: the one expression every solver and choice_value() use, so
+// that a Q computed after a solve has the bits of one computed during it.
 inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
+    const auto* outer = m.transitions.outerIndexPtr();
+    const auto* inner = m.transitions.innerIndexPtr();
+    const double* p = m.transitions.valuePtr();
     double expected = 0;
-    for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
-        expected += it.value() * v[it.col()];
+    for (auto k = outer[c]; k < outer[c + 1]; ++k)
+        expected += p[k] * v[inner[k]];
     return m.choice_reward[static_cast<std::size_t>(c)] + discount * expected;
 }
 
-// Q of a state's choices and its greedy choice, from V; returns the best Q (-inf if none).
+// The greedy choice of a state from V (the first best in choice order; -1 if it has none),
+// and its Q (-inf if none); with KeepQ, the Q of each of its choices in s.q too.
+template <bool KeepQ>
 double back_up(const Mdp& m, std::uint64_t st, Solution& s, double discount) {
     double best = -std::numeric_limits<double>::infinity();
-    s.policy[st] = -1;
+    Index chosen = -1;
     for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
-        s.q[c] = q_of(m, c, s.values, discount);
-        if (s.q[c] > best) {
-            best = s.q[c];
-            s.policy[st] = c;
+        const double q = q_of(m, c, s.values, discount);
+        if constexpr (KeepQ) s.q[c] = q;
+        if (q > best) {
+            best = q;
+            chosen = c;
         }
     }
+    s.policy[st] = chosen;
     return best;
 }
 
-// Fills Q and the greedy policy from V.
-void finish(const Mdp& m, Solution& s, double discount) {
-    s.q.resize(m.choices());
+// Sizes the buffers a solve writes (resizing keeps them when the sizes are the same).
+void size_for(const Mdp& m, bool keep_q, double discount, Solution& s) {
+    s.values.resize(static_cast<Index>(m.states));
+    s.q.resize(keep_q ? m.choices() : 0);
     s.policy.resize(m.states);
+    s.discount = discount;
+}
+
+// The greedy policy (and Q, if kept) from V.
+void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
+    size_for(m, o.keep_q, o.discount, s);
     for (std::uint64_t st = 0; st < m.states; ++st)
-        back_up(m, st, s, discount);
+        o.keep_q ? back_up<true>(m, st, s, o.discount) : back_up<false>(m, st, s, o.discount);
 }
 
 } // namespace
@@ -65,24 +80,41 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& m) {
 namespace {
 
 // One backward pass, states as `visit` gives them (each state once, successors before their
-// states): V, Q and the policy at once, so the pass is the only one over the transitions, and
-// the only write of s's buffers (resizing keeps them when the sizes are the same).
-template <typename ForEachState>
-void backward(const Mdp& m, double discount, ForEachState for_each_state, Solution& s) {
-    s.values.resize(static_cast<Index>(m.states));
-    s.q.resize(m.choices());
-    s.policy.resize(m.states);
+// states): V, the policy and (with KeepQ) Q at once, the only pass over the transitions.
+template <bool KeepQ, typename ForEachState>
+void backward_pass(const Mdp& m, double discount, ForEachState for_each_state, Solution& s) {
     for_each_state([&](std::uint64_t st) {
-        const double best = back_up(m, st, s, discount);
+        const double best = back_up<KeepQ>(m, st, s, discount);
         s.values[static_cast<Index>(st)] = s.policy[st] >= 0 ? best : 0; // terminal: V = 0
     });
+}
+
+template <typename ForEachState>
+void backward(const Mdp& m, double discount, bool keep_q, ForEachState for_each_state,
+              Solution& s) {
+    size_for(m, keep_q, discount, s);
+    if (keep_q)
+        backward_pass<true>(m, discount, for_each_state, s);
+    else
+        backward_pass<false>(m, discount, for_each_state, s);
     s.sweeps = s.iterations = 1;
     s.residual = 0;
     s.converged = true;
 }
 
+void backward_in(const Mdp& m, const std::vector<std::uint64_t>& order, double discount,
+                 bool keep_q, Solution& into) {
+    backward(
+        m, discount, keep_q,
+        [&](auto visit) {
+            for (auto it = order.rbegin(); it != order.rend(); ++it)
+                visit(*it);
+        },
+        into);
+}
+
 // Whether every transition leads to a state of higher index: then the reverse index order is
-// a topological one, with no order to compute (the phase MDP is built so).
+// a topological one, with no order to compute. (For an MDP of unknown order.)
 bool leads_upwards(const Mdp& m) {
     const auto* outer = m.transitions.outerIndexPtr();
     const auto* inner = m.transitions.innerIndexPtr();
@@ -96,13 +128,7 @@ bool leads_upwards(const Mdp& m) {
 
 void solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount,
                     Solution& into) {
-    backward(
-        m, discount,
-        [&](auto visit) {
-            for (auto it = order.rbegin(); it != order.rend(); ++it)
-                visit(*it);
-        },
-        into);
+    backward_in(m, order, discount, true, into);
 }
 
 Solution solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount) {
@@ -136,7 +162,7 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
         }
     }
     s.sweeps = s.iterations;
-    finish(m, s, o.discount);
+    finish(m, o, s);
     return s;
 }
 
@@ -200,21 +226,36 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
             if (moved <= o.tolerance) break;
         }
     }
-    finish(m, s, o.discount);
+    finish(m, o, s);
     return s;
 }
 
 void solve(const Mdp& m, const SolverOptions& o, Solution& into) {
-    if (leads_upwards(m))
-        backward(
-            m, o.discount,
+    const auto downwards = [&](auto visit) {
+        for (std::uint64_t st = m.states; st-- > 0;)
+            visit(st);
+    };
+    switch (m.order) {
+    case StateOrder::upwards:
+        return backward(m, o.discount, o.keep_q, downwards, into);
+    case StateOrder::by_phase:
+        return backward(
+            m, o.discount, o.keep_q,
             [&](auto visit) {
-                for (std::uint64_t st = m.states; st-- > 0;)
-                    visit(st);
+                const std::uint64_t final = m.states - 1;
+                visit(final);
+                for (std::uint64_t phase = m.phases; phase-- > 0;)
+                    for (std::uint64_t st = phase; st < final; st += m.phases)
+                        visit(st);
             },
             into);
+    case StateOrder::unknown:
+        break;
+    }
+    if (leads_upwards(m))
+        backward(m, o.discount, o.keep_q, downwards, into);
     else if (const auto order = topological_order(m))
-        solve_backward(m, *order, o.discount, into);
+        backward_in(m, *order, o.discount, o.keep_q, into);
     else
         into = value_iteration(m, o);
 }
@@ -225,15 +266,19 @@ Solution solve(const Mdp& m, const SolverOptions& o) {
     return s;
 }
 
+double choice_value(const Mdp& m, const Solution& s, std::int64_t c) {
+    return s.q.size() > 0 ? s.q[c] : q_of(m, c, s.values, s.discount);
+}
+
 std::vector<std::size_t> best_actions(const Mdp& m, const Solution& s, std::uint64_t state,
                                       double tolerance) {
     std::vector<std::size_t> out;
     if (s.policy[state] < 0) return out;
     double best = -std::numeric_limits<double>::infinity();
     for (Index c = m.first_choice[state]; c < m.first_choice[state + 1]; ++c)
-        best = std::max(best, s.q[c]);
+        best = std::max(best, choice_value(m, s, c));
     for (Index c = m.first_choice[state]; c < m.first_choice[state + 1]; ++c)
-        if (s.q[c] >= best - tolerance * (1 + std::abs(best)))
+        if (choice_value(m, s, c) >= best - tolerance * (1 + std::abs(best)))
             out.push_back(m.choice_action[static_cast<std::size_t>(c)]);
     std::sort(out.begin(), out.end());
     return out;

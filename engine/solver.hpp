@@ -13,16 +13,20 @@ struct SolverOptions {
     double discount = default_discount;
     double tolerance = 1e-9; // on the largest change of a value in a sweep
     std::size_t max_iterations = 100000;
+    // Q per choice in Solution::q. Without it a solve writes V and the policy alone, and
+    // choice_value() computes the Q of a choice from V where it is asked for.
+    bool keep_q = true;
 };
 
 struct Solution {
     Values values;                    // V per state
-    ChoiceValues q;                   // Q per choice
+    ChoiceValues q;                   // Q per choice, with SolverOptions::keep_q; else empty
     std::vector<std::int64_t> policy; // the chosen choice per state; -1 where there is none
     std::size_t sweeps = 0;           // passes over all states (evaluation sweeps included)
     std::size_t iterations = 0;       // improvement steps (policy iteration) or sweeps
     double residual = 0;
     bool converged = true;
+    double discount = default_discount; // solved with; choice_value() computes Q with it
 };
 
 // States in an order where every successor comes after its state; nullopt if there is a cycle.
@@ -36,9 +40,14 @@ void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, dou
 Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
 Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);
 
-// One backward pass when the MDP is acyclic, value iteration otherwise.
+// One backward pass when the MDP is acyclic, value iteration otherwise. An MDP whose builder
+// found its order (Mdp::order) is solved in that order, with no pass to find one.
 Solution solve(const Mdp& mdp, const SolverOptions& options);
 void solve(const Mdp& mdp, const SolverOptions& options, Solution& into);
+
+// Q of a choice: Solution::q's if it was kept, else computed from V with the same arithmetic
+// as the solver's (so the same bits).
+double choice_value(const Mdp& mdp, const Solution& solution, std::int64_t choice);
 
 // The actions whose Q is within `tolerance` of the best in a state, in declaration order:
 // ties, which the simulator breaks at random.

@@ -180,6 +180,32 @@ TEST_CASE("compiled rewards agree with a brute-force evaluation, random domains 
     CHECK(forbidden > compared / 50);
 }
 
+TEST_CASE("compiling into earlier tables equals compiling afresh") {
+    // The earlier tables hold another rule base's rewards and mask, of the same shape or not
+    // (each domain is compiled twice in a row, with two rule bases); none may leak.
+    testing::RandomModels random(77);
+    CompiledRewards reused;
+    std::size_t same_shape = 0;
+    for (int round = 0; round < 100; ++round) {
+        const Domain domain = random.domain();
+        const Schema schema(domain, random.uniform(0, domain.activities.size() - 1));
+        const StateSpace space(schema);
+        if (space.states() > 5000) continue;
+        for (int twice = 0; twice < 2; ++twice) {
+            const RuleBase rules = random.rule_base(schema);
+            const Combine combine = twice == 0 ? Combine::most_specific : Combine::sum;
+            same_shape += reused.rewards.rows() == static_cast<Eigen::Index>(space.states());
+            compile_rewards(space, rules, combine, reused);
+            const CompiledRewards fresh = compile_rewards(space, rules, combine);
+            REQUIRE(reused.rewards.rows() == fresh.rewards.rows());
+            REQUIRE(reused.rewards.cols() == fresh.rewards.cols());
+            CHECK((reused.rewards.array() == fresh.rewards.array()).all());
+            CHECK((reused.valid == fresh.valid).all());
+        }
+    }
+    CHECK(same_shape > 20);
+}
+
 TEST_CASE("forbid always wins; the most specific reward decides; equal ones are averaged") {
     const Domain domain =
         read_domain("profile { age: child | adult  mood: calm | lively | tired }\n"
@@ -404,4 +430,83 @@ TEST_CASE("dynamics: successors() counts what next() makes, max_successors() bou
     CHECK(dynamics.max_successors(0) == 6);
     CHECK(dynamics.max_successors(1) == 1); // dim has no chance
     CHECK(dynamics.max_successors(2) == 1);
+}
+
+TEST_CASE("the order the builder records solves as the checked path does, bit for bit") {
+    // Random acyclic MDPs laid out by phase (state = situation * phases + phase, the last state
+    // final), some leading only upwards, others also to lower indices of a later phase; each is
+    // solved in the order its builder recorded, and again with the order forgotten, so that
+    // solve() finds one itself (leads_upwards, or topological_order).
+    std::mt19937_64 rng(29);
+    std::uniform_real_distribution<double> reward(-1, 1);
+    int upwards = 0, by_phase = 0;
+    for (int round = 0; round < 200; ++round) {
+        const std::uint64_t phases = 1 + rng() % 5, situations = 1 + rng() % 30;
+        const std::uint64_t states = situations * phases + 1, final = states - 1;
+        const bool only_upwards = rng() % 3 == 0;
+        MdpBuilder b(states, 4);
+        b.by_phase(phases);
+        for (std::uint64_t st = 0; st < final; ++st) {
+            const std::uint64_t phase = st % phases;
+            for (std::size_t a = 0; a < 4; ++a) {
+                if (rng() % 4 == 0) continue; // some states have no choice: V = 0
+                std::vector<std::pair<std::uint64_t, double>> next;
+                const std::size_t successors = 1 + rng() % 3;
+                for (std::size_t k = 0; k < successors; ++k) {
+                    const std::uint64_t later = phase + 1 + rng() % (phases - phase);
+                    std::uint64_t to =
+                        later == phases ? final : (rng() % situations) * phases + later;
+                    if (only_upwards && to <= st) to = final;
+                    next.emplace_back(to, 1.0 / static_cast<double>(successors));
+                }
+                b.add_choice(st, a, reward(rng), next);
+            }
+        }
+        const Mdp fast = b.build();
+        REQUIRE(fast.order != StateOrder::unknown);
+        (fast.order == StateOrder::upwards ? upwards : by_phase)++;
+        Mdp checked = fast;
+        checked.order = StateOrder::unknown;
+        SolverOptions o;
+        o.discount = 0.9;
+        const Solution want = solve(checked, o);
+        const Solution got = solve(fast, o);
+        CHECK(got.sweeps == 1);
+        CHECK(got.values == want.values);
+        CHECK(got.policy == want.policy);
+        CHECK(got.q == want.q);
+        // Without Q kept, the Q computed on demand has the same bits, and so have the ties.
+        o.keep_q = false;
+        Solution lean;
+        solve(fast, o, lean);
+        CHECK(lean.q.size() == 0);
+        CHECK(lean.values == want.values);
+        CHECK(lean.policy == want.policy);
+        for (std::int64_t c = 0; c < fast.choices(); ++c)
+            CHECK(choice_value(fast, lean, c) == want.q[c]);
+        for (std::uint64_t st = 0; st < states; ++st)
+            CHECK(best_actions(fast, lean, st) == best_actions(checked, want, st));
+    }
+    CHECK(upwards > 20); // both orders were met
+    CHECK(by_phase > 20);
+}
+
+TEST_CASE("the builder records an order only where every transition keeps it") {
+    auto built = [](std::uint64_t states, std::uint64_t phases,
+                    const std::vector<std::pair<std::uint64_t, std::uint64_t>>& moves) {
+        MdpBuilder b(states, 1);
+        if (phases > 0) b.by_phase(phases);
+        for (const auto& [from, to] : moves)
+            b.add_choice(from, 0, 1, {{to, 1.0}});
+        return b.build().order;
+    };
+    // 2 situations x 2 phases + final (4): states 0, 2 in phase 0; 1, 3 in phase 1.
+    CHECK(built(5, 0, {{0, 1}, {1, 4}}) == StateOrder::upwards);
+    CHECK(built(5, 2, {{0, 1}, {1, 4}}) == StateOrder::upwards); // upwards wins: better locality
+    CHECK(built(5, 2, {{1, 4}, {2, 1}, {3, 4}}) == StateOrder::by_phase);
+    CHECK(built(5, 0, {{1, 4}, {2, 1}}) == StateOrder::unknown); // no layout declared
+    CHECK(built(5, 2, {{0, 1}, {2, 0}}) == StateOrder::unknown); // within a phase
+    CHECK(built(5, 2, {{3, 2}}) == StateOrder::unknown);         // to an earlier phase
+    CHECK(built(5, 2, {{2, 1}, {4, 0}}) == StateOrder::unknown); // from the final state
+    CHECK(built(3, 0, {{0, 1}, {1, 0}}) == StateOrder::unknown); // a cycle
 }
