@@ -10,33 +10,52 @@ namespace {
 
 using Index = std::int64_t;
 
-// Q of one choice under values V: the one expression every solver and choice_value() use, so
-// that a Q computed after a solve has the bits of one computed during it.
+// The arrays a Bellman backup reads, taken out of the MDP once per pass.
+struct Rows {
+    const std::int64_t* first_choice;
+    const std::int64_t* outer;
+    const std::int64_t* inner;
+    const double* probability;
+    const double* reward;
+
+    explicit Rows(const Mdp& m)
+        : first_choice(m.first_choice.data())
+        , outer(m.transitions.outerIndexPtr())
+        , inner(m.transitions.innerIndexPtr())
+        , probability(m.transitions.valuePtr())
+        , reward(m.choice_reward.data()) {}
+
+    // Q of choice c under values v: the one expression every solver and choice_value() use,
+    // so that a Q computed after a solve has the bits of one computed during it.
+    double q(Index c, const double* v, double discount) const {
+        double expected = 0;
+        for (auto k = outer[c]; k < outer[c + 1]; ++k)
+            expected += probability[k] * v[inner[k]];
+        return reward[c] + discount * expected;
+    }
+};
+
 inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
-    const auto* outer = m.transitions.outerIndexPtr();
-    const auto* inner = m.transitions.innerIndexPtr();
-    const double* p = m.transitions.valuePtr();
-    double expected = 0;
-    for (auto k = outer[c]; k < outer[c + 1]; ++k)
-        expected += p[k] * v[inner[k]];
-    return m.choice_reward[static_cast<std::size_t>(c)] + discount * expected;
+    return Rows(m).q(c, v.data(), discount);
 }
 
 // The greedy choice of a state from V (the first best in choice order; -1 if it has none),
-// and its Q (-inf if none); with KeepQ, the Q of each of its choices in s.q too.
+// and its Q (-inf if none); with KeepQ, the Q of each of its choices in q too. Always inlined:
+// g++ 12 called it once a state, which cost the backward pass 15%.
 template <bool KeepQ>
-double back_up(const Mdp& m, std::uint64_t st, Solution& s, double discount) {
+[[gnu::always_inline]] inline double back_up(const Rows& rows, std::uint64_t st, const double* v, double discount,
+               std::int64_t* policy, double* q) {
     double best = -std::numeric_limits<double>::infinity();
     Index chosen = -1;
-    for (Index c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c) {
-        const double q = q_of(m, c, s.values, discount);
-        if constexpr (KeepQ) s.q[c] = q;
-        if (q > best) {
-            best = q;
+    for (Index c = rows.first_choice[st]; c < rows.first_choice[st + 1]; ++c) {
+        const double qc = rows.q(c, v, discount);
+        if constexpr (KeepQ) q[c] = qc;
+        if (qc > best) {
+            best = qc;
             chosen = c;
         }
     }
-    s.policy[st] = chosen;
+    policy[st] = chosen;
     return best;
 }
 
@@ -51,8 +70,10 @@ void size_for(const Mdp& m, bool keep_q, double discount, Solution& s) {
 // The greedy policy (and Q, if kept) from V.
 void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
     size_for(m, o.keep_q, o.discount, s);
+    const Rows rows(m);
     for (std::uint64_t st = 0; st < m.states; ++st)
-        o.keep_q ? back_up<true>(m, st, s, o.discount) : back_up<false>(m, st, s, o.discount);
+        o.keep_q ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
+                 : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
 }
 
 } // namespace
@@ -83,9 +104,13 @@ namespace {
 // states): V, the policy and (with KeepQ) Q at once, the only pass over the transitions.
 template <bool KeepQ, typename ForEachState>
 void backward_pass(const Mdp& m, double discount, ForEachState for_each_state, Solution& s) {
+    const Rows rows(m);
+    double* v = s.values.data();
+    std::int64_t* policy = s.policy.data();
+    double* q = s.q.data();
     for_each_state([&](std::uint64_t st) {
-        const double best = back_up<KeepQ>(m, st, s, discount);
-        s.values[static_cast<Index>(st)] = s.policy[st] >= 0 ? best : 0; // terminal: V = 0
+        const double best = back_up<KeepQ>(rows, st, v, discount, policy, q);
+        v[st] = policy[st] >= 0 ? best : 0; // terminal: V = 0
     });
 }
 
