@@ -5,6 +5,7 @@
 #include "bench/service_load.hpp"
 #include "bench/workloads.hpp"
 #include "engine/compiler.hpp"
+#include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/planner.hpp"
 #include "engine/simulator.hpp"
@@ -27,12 +28,14 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <map>
 #include <memory>
 #include <random>
 #include <sstream>
 #include <string>
 #include <sys/wait.h>
+#include <thread>
 #include <unistd.h>
 
 namespace fs = std::filesystem;
@@ -45,6 +48,8 @@ bool quick = false;
 std::string rapport_exe = RAPPORT_EXE;
 std::string source_dir = RAPPORT_SOURCE_DIR;
 fs::path scratch;
+
+constexpr double inf = std::numeric_limits<double>::infinity();
 
 // Figures measured by the benchmarks, for the table at the end.
 std::map<std::string, double> figure;
@@ -124,31 +129,48 @@ void compile(benchmark::State& state) {
     const auto states = static_cast<std::uint64_t>(state.range(0));
     const CompileWorkload w(states);
     const engine::StateSpace space(w.schema);
-    const std::size_t actions = w.schema.activity().actions.size();
-    double compile_s = 0, fill_s = 0;
+    const auto rows = static_cast<Eigen::Index>(space.states());
+    const auto actions = static_cast<Eigen::Index>(w.schema.activity().actions.size());
+    constexpr auto combine = engine::Combine::most_specific;
+    // Compiled into again and again (as re-planning could): after this first compile, the
+    // tables' memory is touched, so the timed ones measure the compile, not page faults.
+    engine::CompiledRewards again;
+    engine::compile_rewards(space, w.rules, combine, again);
+    // The bound: the same tables filled with a constant, in memory touched before it is timed
+    // and kept between runs, so that it measures the writes and not how this machine faults
+    // pages in (the first touch of 100 MB took 17x the writes on one machine, 2.5x on another).
+    engine::RewardTable rewards = engine::RewardTable::Zero(rows, actions);
+    engine::ValidMask valid = engine::ValidMask::Constant(rows, actions, false);
+    // The least time of each over the runs: the run least disturbed on a shared machine.
+    double cold_s = inf, compile_s = inf, fill_s = inf;
     for (auto _ : state) {
+        // What `rapport compile` pays: fresh tables, faulted in as they are first written.
         auto start = Clock::now();
-        auto compiled = engine::compile_rewards(space, w.rules, engine::Combine::most_specific);
-        compile_s += seconds_since(start);
-        benchmark::DoNotOptimize(compiled.rewards.data());
-        compiled = {};
-        // The bound: the same tables filled with a constant.
+        auto fresh = engine::compile_rewards(space, w.rules, combine);
+        cold_s = std::min(cold_s, seconds_since(start));
         start = Clock::now();
-        engine::RewardTable rewards(static_cast<Eigen::Index>(space.states()),
-                                    static_cast<Eigen::Index>(actions));
+        engine::compile_rewards(space, w.rules, combine, again);
+        compile_s = std::min(compile_s, seconds_since(start));
+        if (!(fresh.rewards.array() == again.rewards.array()).all() ||
+            !(fresh.valid == again.valid).all())
+            state.SkipWithError("compiling into earlier tables gave other tables");
+        fresh = {};
+        start = Clock::now();
         rewards.setConstant(0.5f);
-        engine::ValidMask valid(static_cast<Eigen::Index>(space.states()),
-                                static_cast<Eigen::Index>(actions));
         valid.setConstant(true);
-        fill_s += seconds_since(start);
+        fill_s = std::min(fill_s, seconds_since(start));
         benchmark::DoNotOptimize(rewards.data());
         benchmark::DoNotOptimize(valid.data());
+        benchmark::ClobberMemory();
     }
     const std::string at = std::to_string(space.states());
-    figure["compile s @" + at] = compile_s / static_cast<double>(state.iterations());
+    figure["compile s @" + at] = cold_s;
+    figure["recompile s @" + at] = compile_s;
     figure["compile / fill @" + at] = compile_s / fill_s;
+    figure["cold compile / fill @" + at] = cold_s / fill_s;
     state.counters["states"] = static_cast<double>(space.states());
     state.counters["x_fill"] = compile_s / fill_s;
+    state.counters["cold_x_fill"] = cold_s / fill_s;
 }
 
 // Peak memory of a compile, in a process of its own (its high-water mark is its own).
@@ -189,23 +211,122 @@ void compile_memory(benchmark::State& state) {
 
 // ---- solve ------------------------------------------------------------------------------
 
+// The bound for an acyclic solve: the bare backward pass over the same CSR arrays, each state
+// once after its successors, writing its best Q into V and the first choice reaching it into the
+// policy (what a solve gives), nothing else (no Q per choice). In reverse index order where
+// every transition leads upwards, else over a reverse topological order computed once, untimed.
+class BareBackward {
+public:
+    explicit BareBackward(const engine::Mdp& mdp)
+        : mdp_(mdp) {
+        if (mdp.order != engine::StateOrder::upwards) order_ = *engine::topological_order(mdp);
+    }
+
+    void run(double discount) {
+        v_.resize(mdp_.states);
+        policy_.resize(mdp_.states);
+        if (order_.empty())
+            for (std::uint64_t s = mdp_.states; s-- > 0;)
+                back_up(s, discount);
+        else
+            for (auto it = order_.rbegin(); it != order_.rend(); ++it)
+                back_up(*it, discount);
+        benchmark::DoNotOptimize(v_.data());
+        benchmark::DoNotOptimize(policy_.data());
+    }
+
+    // Whether a solution has the same bits.
+    bool same(const engine::Solution& s) const {
+        if (s.policy != policy_) return false;
+        for (std::uint64_t st = 0; st < mdp_.states; ++st)
+            if (s.values[static_cast<Eigen::Index>(st)] != v_[st]) return false;
+        return true;
+    }
+
+private:
+    void back_up(std::uint64_t s, double discount) {
+        const auto* outer = mdp_.transitions.outerIndexPtr();
+        const auto* inner = mdp_.transitions.innerIndexPtr();
+        const double* p = mdp_.transitions.valuePtr();
+        double best = -std::numeric_limits<double>::infinity();
+        std::int64_t chosen = -1;
+        for (std::int64_t c = mdp_.first_choice[s]; c < mdp_.first_choice[s + 1]; ++c) {
+            double future = 0;
+            for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                future += p[k] * v_[static_cast<std::size_t>(inner[k])];
+            const double q = mdp_.choice_reward[static_cast<std::size_t>(c)] + discount * future;
+            if (q > best) {
+                best = q;
+                chosen = c;
+            }
+        }
+        v_[s] = chosen >= 0 ? best : 0;
+        policy_[s] = chosen;
+    }
+
+    const engine::Mdp& mdp_;
+    std::vector<std::uint64_t> order_;
+    std::vector<double> v_;
+    std::vector<std::int64_t> policy_;
+};
+
+// The example's phase MDPs: 0, the video projection world; 1, the world whose context moves
+// (examples/dynamics). Each under the rules of its simulated users, built as `rapport compile`
+// builds it, and solved as the commands solve it (into a kept Solution, Q on demand), against
+// the bare backward pass; batches of solves, so that the clock's own cost is negligible.
 void solve_acyclic(benchmark::State& state) {
-    const Example example;
-    const Schema schema(example.domain, example.users.activity);
-    const RuleBase rules = learn::make_omniscient(schema, example.users)->rule_base();
+    const bool moving = state.range(0) == 1;
+    const std::string dir =
+        source_dir + (moving ? "/examples/dynamics/" : "/examples/video_projection/");
+    Diagnostics diagnostics;
+    const Domain domain = *grammar::read_domain(
+        *grammar::load_source(dir + (moving ? "film.domain" : "video.domain"), diagnostics),
+        diagnostics);
+    const RuleBase users = *grammar::read_rules(
+        *grammar::load_source(dir + "users.rules", diagnostics), domain, diagnostics);
+    const Schema schema(domain, users.activity);
+    const RuleBase rules = learn::make_omniscient(schema, users)->rule_base();
     const engine::StateSpace space(schema);
     const auto compiled = engine::compile_rewards(space, rules, engine::Combine::most_specific);
-    const engine::Mdp mdp = engine::build_phase_mdp(space, compiled);
-    const auto order = engine::topological_order(mdp);
-    std::size_t sweeps = 0;
+    const engine::Dynamics dynamics(schema, rules);
+    const engine::Mdp mdp = engine::build_phase_mdp(space, compiled, &dynamics);
+    engine::SolverOptions lean, with_q;
+    lean.keep_q = false;
+    engine::Solution solution;
+    BareBackward bare(mdp);
+    const std::size_t batch = std::max<std::size_t>(1, 2'000'000 / mdp.states);
+    // The least time of a batch of each: on a shared machine, the batch least disturbed.
+    double solve_s = inf, q_s = inf, bare_s = inf;
     for (auto _ : state) {
-        auto solution = engine::solve_backward(mdp, *order, default_discount);
-        sweeps = solution.sweeps;
-        benchmark::DoNotOptimize(solution.values.data());
+        auto start = Clock::now();
+        for (std::size_t k = 0; k < batch; ++k) {
+            engine::solve(mdp, lean, solution);
+            benchmark::DoNotOptimize(solution.values.data());
+        }
+        solve_s = std::min(solve_s, seconds_since(start));
+        start = Clock::now();
+        for (std::size_t k = 0; k < batch; ++k)
+            bare.run(default_discount);
+        bare_s = std::min(bare_s, seconds_since(start));
+        if (!bare.same(solution)) state.SkipWithError("the solve and the bare pass differ");
+        start = Clock::now();
+        for (std::size_t k = 0; k < batch; ++k) {
+            engine::solve(mdp, with_q, solution);
+            benchmark::DoNotOptimize(solution.q.data());
+        }
+        q_s = std::min(q_s, seconds_since(start));
     }
-    figure["acyclic sweeps"] = static_cast<double>(sweeps);
+    const std::string at = moving ? " @dynamics" : " @video";
+    const auto solves = static_cast<double>(batch);
+    figure["acyclic solve ms" + at] = solve_s / solves * 1e3;
+    figure["acyclic sweeps" + at] = static_cast<double>(solution.sweeps);
+    figure["acyclic / bare" + at] = solve_s / bare_s;
+    figure["acyclic with Q / bare" + at] = q_s / bare_s;
+    figure["acyclic states" + at] = static_cast<double>(mdp.states);
     state.counters["states"] = static_cast<double>(mdp.states);
-    state.counters["sweeps"] = static_cast<double>(sweeps);
+    state.counters["us_per_solve"] = solve_s / solves * 1e6;
+    state.counters["x_bare"] = solve_s / bare_s;
+    state.counters["with_q_x_bare"] = q_s / bare_s;
 }
 
 // Bytes a value-iteration sweep reads in sequence: the transition rows (values, column indices,
@@ -244,21 +365,52 @@ void solve_cyclic_vi(benchmark::State& state) {
     state.counters["GB/s"] = figure["VI sweep GB/s"];
 }
 
+// Sums [begin, end) with eight independent accumulators: the adds are eight chains, not one,
+// so the read bounds the loop, not the latency of an add.
+double sum_of(const double* begin, const double* end) {
+    double a[8] = {};
+    for (; end - begin >= 8; begin += 8)
+        for (int j = 0; j < 8; ++j)
+            a[j] += begin[j];
+    for (; begin != end; ++begin)
+        a[0] += *begin;
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
+// The bound a value-iteration sweep is judged against: a read of as many bytes as a sweep
+// reads, on one thread or on two (each half), from memory touched before it is timed.
 void streaming_read(benchmark::State& state) {
+    const auto threads = static_cast<std::size_t>(state.range(0));
     const engine::Mdp& mdp = cyclic_mdp();
-    std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)), 1.0);
+    const std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)),
+                                   1.0);
     double total = 0;
     for (auto _ : state) {
         const auto start = Clock::now();
-        double sum = 0;
-        for (double x : data)
-            sum += x;
-        benchmark::DoNotOptimize(sum);
+        std::vector<double> sums(threads);
+        std::vector<std::thread> others;
+        const std::size_t share = data.size() / threads;
+        for (std::size_t t = 1; t < threads; ++t)
+            others.emplace_back([&, t] {
+                sums[t] = sum_of(data.data() + t * share, t + 1 == threads
+                                                              ? data.data() + data.size()
+                                                              : data.data() + (t + 1) * share);
+            });
+        sums[0] =
+            sum_of(data.data(), threads == 1 ? data.data() + data.size() : data.data() + share);
+        for (auto& t : others)
+            t.join();
         total += seconds_since(start);
+        double sum = 0;
+        for (const double x : sums)
+            sum += x;
+        if (sum != static_cast<double>(data.size())) state.SkipWithError("the sum is wrong");
     }
-    figure["stream GB/s"] = static_cast<double>(data.size() * sizeof(double)) *
-                            static_cast<double>(state.iterations()) / total / 1e9;
-    state.counters["GB/s"] = figure["stream GB/s"];
+    const double rate = static_cast<double>(data.size() * sizeof(double)) *
+                        static_cast<double>(state.iterations()) / total;
+    figure["stream GB/s @" + std::to_string(threads)] = rate / 1e9;
+    state.counters["bytes_per_second"] = rate;
+    state.counters["MB"] = static_cast<double>(data.size() * sizeof(double)) / 1e6;
 }
 
 void solve_cyclic_pi(benchmark::State& state) {
@@ -276,40 +428,10 @@ void solve_cyclic_pi(benchmark::State& state) {
     figure["PI s"] = total / static_cast<double>(state.iterations());
 }
 
-// The bound for the large solve: a plain single-threaded CSR sweep in reverse state order
-// (every successor of a phase state has a higher index), as many sweeps as Rapport made, that
-// gives the values and the greedy policy (Rapport also keeps Q per choice) in buffers kept
-// between solves, as Rapport's are.
-double plain_csr_sweeps(const engine::Mdp& mdp, std::size_t sweeps, double discount,
-                        std::vector<double>& v, std::vector<std::int64_t>& policy) {
-    v.resize(mdp.states);
-    policy.resize(mdp.states);
-    const auto* outer = mdp.transitions.outerIndexPtr();
-    const auto* inner = mdp.transitions.innerIndexPtr();
-    const double* p = mdp.transitions.valuePtr();
-    for (std::size_t sweep = 0; sweep < sweeps; ++sweep)
-        for (std::uint64_t s = mdp.states; s-- > 0;) {
-            double best = 0;
-            bool any = false;
-            policy[s] = -1;
-            for (std::int64_t c = mdp.first_choice[s]; c < mdp.first_choice[s + 1]; ++c) {
-                double q = mdp.choice_reward[static_cast<std::size_t>(c)];
-                double future = 0;
-                for (auto k = outer[c]; k < outer[c + 1]; ++k)
-                    future += p[k] * v[static_cast<std::size_t>(inner[k])];
-                q += discount * future;
-                if (!any || q > best) {
-                    best = q;
-                    policy[s] = c;
-                }
-                any = true;
-            }
-            v[s] = best;
-        }
-    benchmark::DoNotOptimize(policy.data());
-    return v[0];
-}
-
+// The compile workloads' phase MDPs (acyclic, every transition upwards), re-solved into the
+// same Solution as commands solve (Q on demand), against the bare backward pass that also
+// keeps its buffers. The first, cold solve of each, which also faults in fresh memory, is timed
+// apart.
 void solve_large(benchmark::State& state) {
     const auto states = static_cast<std::uint64_t>(state.range(0));
     const CompileWorkload w(states);
@@ -317,30 +439,34 @@ void solve_large(benchmark::State& state) {
     const engine::Mdp mdp = engine::build_phase_mdp(
         space, engine::compile_rewards(space, w.rules, engine::Combine::most_specific));
     engine::SolverOptions options;
-    // Both keep their buffers from one solve to the next (re-planning); the first, cold solve of
-    // each, which also faults in fresh memory, is timed apart.
+    options.keep_q = false;
     engine::Solution solution;
-    std::vector<double> v;
-    std::vector<std::int64_t> policy;
-    double solve_s = 0, plain_s = 0, cold_solve_s = 0, cold_plain_s = 0;
-    bool cold = true;
+    BareBackward bare(mdp);
+    // The first, cold round of each apart; of the others, the least time of each, the round
+    // least disturbed on a shared machine (the two alternate which runs first).
+    double solve_s = inf, bare_s = inf, cold_solve_s = 0, cold_bare_s = 0;
+    std::int64_t round = 0;
     for (auto _ : state) {
-        auto start = Clock::now();
-        engine::solve(mdp, options, solution);
-        (cold ? cold_solve_s : solve_s) += seconds_since(start);
-        start = Clock::now();
-        const double v0 = plain_csr_sweeps(mdp, solution.sweeps, options.discount, v, policy);
-        (cold ? cold_plain_s : plain_s) += seconds_since(start);
-        if (std::abs(v0 - solution.values[0]) > 1e-6) state.SkipWithError("solutions differ");
-        cold = false;
+        const bool cold = round == 0, solve_first = round++ % 2 == 0;
+        for (int k = 0; k < 2; ++k) {
+            const auto start = Clock::now();
+            if ((k == 0) == solve_first)
+                engine::solve(mdp, options, solution);
+            else
+                bare.run(options.discount);
+            const double s = seconds_since(start);
+            double& into = (k == 0) == solve_first ? (cold ? cold_solve_s : solve_s)
+                                                   : (cold ? cold_bare_s : bare_s);
+            into = cold ? s : std::min(into, s);
+        }
+        if (!bare.same(solution)) state.SkipWithError("the solve and the bare pass differ");
     }
     const std::string at = std::to_string(mdp.states);
-    const double warm = static_cast<double>(state.iterations() - 1);
-    figure["solve s @" + at] = solve_s / warm;
-    figure["solve / plain CSR @" + at] = solve_s / plain_s;
-    figure["cold solve / plain CSR @" + at] = cold_solve_s / cold_plain_s;
+    figure["solve s @" + at] = solve_s;
+    figure["solve / bare @" + at] = solve_s / bare_s;
+    figure["cold solve / bare @" + at] = cold_solve_s / cold_bare_s;
     state.counters["states"] = static_cast<double>(mdp.states);
-    state.counters["x_plain"] = solve_s / plain_s;
+    state.counters["x_bare"] = solve_s / bare_s;
 }
 
 // ---- learn ------------------------------------------------------------------------------
@@ -670,7 +796,6 @@ void judge(const Collector& collector) {
         return 0.0;
     };
     figure["policy query ms"] = time_of("policy_query") * 1e3;
-    figure["acyclic solve ms"] = time_of("solve_acyclic") * 1e3;
     figure["simulate s"] = time_of("simulate_readme");
     const std::string at = std::to_string(big);
     struct Row {
@@ -690,7 +815,18 @@ void judge(const Collector& collector) {
         std::snprintf(buffer, sizeof buffer, format, x);
         return std::string(buffer);
     };
-    const double vi_share = figure["VI sweep GB/s"] / figure["stream GB/s"];
+    // A sweep's time over the time a read of its bytes takes.
+    const double vi_x_stream2 = figure["stream GB/s @2"] / figure["VI sweep GB/s"];
+    const double vi_x_stream1 = figure["stream GB/s @1"] / figure["VI sweep GB/s"];
+    auto acyclic_row = [&](const std::string& path, const std::string& at, const std::string& arg) {
+        const double ms = figure["acyclic solve ms" + at], x = figure["acyclic / bare" + at];
+        return Row{path,
+                   fmt("%.4f ms, ", ms) + fmt("%.2fx bare", x) +
+                       fmt(" (with Q %.2fx)", figure["acyclic with Q / bare" + at]),
+                   "1 sweep, <= 1 ms, <= 1.2x",
+                   figure["acyclic sweeps" + at] == 1 && ms <= 1 && x <= 1.2,
+                   {"solve_acyclic/" + arg}};
+    };
     std::vector<Row> rows = {
         {"parse + lower",
          fmt("%.1f MB/s", figure["parse MB/s"]),
@@ -703,7 +839,8 @@ void judge(const Collector& collector) {
          figure["print MB/s"] >= 50,
          {"parse_and_print"}},
         {"compile",
-         fmt("%.2fx fill", figure["compile / fill @" + at]),
+         fmt("%.2fx fill", figure["compile / fill @" + at]) +
+             fmt(" (fresh tables %.2fx)", figure["cold compile / fill @" + at]),
          "<= 3x fill",
          figure["compile / fill @" + at] <= 3,
          {"compile/"}},
@@ -712,26 +849,23 @@ void judge(const Collector& collector) {
          "<= 1.5x table",
          figure["compile peak / table"] <= 1.5,
          {"compile_memory"}},
-        {"solve, acyclic",
-         fmt("%.3f ms", figure["acyclic solve ms"]) + fmt(", %.0f sweep", figure["acyclic sweeps"]),
-         "1 sweep, <= 1 ms",
-         figure["acyclic sweeps"] == 1 && figure["acyclic solve ms"] <= 1,
-         {"solve_acyclic"}},
+        acyclic_row("solve, acyclic", " @video", "0"),
+        acyclic_row("solve, acyclic dyn.", " @dynamics", "1"),
         {"solve, cyclic VI",
-         fmt("%.0f%% of streaming", 100 * vi_share),
-         ">= 30%",
-         vi_share >= 0.3,
-         {"solve_cyclic_vi", "streaming_read"}},
+         fmt("sweep %.2fx a 2-thread read", vi_x_stream2) + fmt(" (%.2fx 1-thread)", vi_x_stream1),
+         "<= 1.5x (part 3)",
+         vi_x_stream2 <= 1.5,
+         {"solve_cyclic_vi", "streaming_read/2", "streaming_read/1"}},
         {"solve, cyclic PI",
          fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]),
          ">= 5x",
          figure["VI s"] / figure["PI s"] >= 5,
          {"solve_cyclic_vi", "solve_cyclic_pi"}},
         {"solve, large",
-         fmt("%.2fx plain CSR", figure["solve / plain CSR @" + at]) +
-             fmt(" (cold %.2fx)", figure["cold solve / plain CSR @" + at]),
-         "<= 1.5x",
-         figure["solve / plain CSR @" + at] <= 1.5,
+         fmt("%.2fx bare backward", figure["solve / bare @" + at]) +
+             fmt(" (cold %.2fx)", figure["cold solve / bare @" + at]),
+         "<= 1.2x",
+         figure["solve / bare @" + at] <= 1.2,
          {"solve_large"}},
         {"learn",
          fmt("%.2f s", figure["learn s"]) + fmt(", last/first %.2f", figure["learn last / first"]),
@@ -792,9 +926,16 @@ void judge(const Collector& collector) {
                     : r.met   ? "met"
                               : "MISSED");
     std::printf("\ngrowth (seconds)\n");
-    for (const char* what : {"compile s @", "solve s @", "learn s @"})
+    for (const char* what : {"compile s @", "recompile s @", "solve s @", "learn s @"})
         for (const auto& [name, value] : figure)
             if (name.rfind(what, 0) == 0) std::printf("  %-24s %.4f\n", name.c_str(), value);
+    std::printf("\nacyclic solve / bare backward pass (Q on demand)\n");
+    for (const char* what : {"acyclic / bare @", "solve / bare @"})
+        for (const auto& [name, value] : figure)
+            if (name.rfind(what, 0) == 0) std::printf("  %-24s %.3f\n", name.c_str(), value);
+    std::printf("\nstreaming read of a VI sweep's bytes: %.2f GB/s on 1 thread, %.2f GB/s on 2; "
+                "load average %.2f\n",
+                figure["stream GB/s @1"], figure["stream GB/s @2"], load_average());
     std::printf("\nthe decision service (decisions/s, p50 / p99 ms, from the clients)\n");
     std::printf("  %-8s %-24s %-24s %-24s %s\n", "clients", "trivial handler", "rapport serve",
                 "serve, learning", "traces ended, learning steps; load average");
@@ -847,12 +988,19 @@ int main(int argc, char** argv) {
         ->Arg(big)
         ->Iterations(1)
         ->Unit(benchmark::kMillisecond);
-    RegisterBenchmark("solve_acyclic", solve_acyclic)->Unit(benchmark::kMicrosecond);
+    RegisterBenchmark("solve_acyclic", solve_acyclic)
+        ->Arg(0)
+        ->Arg(1)
+        ->Iterations(50)
+        ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("solve_cyclic_vi", solve_cyclic_vi)
         ->Iterations(1)
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("streaming_read", streaming_read)
+        ->Arg(1)
+        ->Arg(2)
         ->Iterations(10)
+        ->UseRealTime()
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("solve_cyclic_pi", solve_cyclic_pi)
         ->Iterations(1)
@@ -860,7 +1008,7 @@ int main(int argc, char** argv) {
     for (std::int64_t n = 10'000; n <= big; n *= 10)
         RegisterBenchmark("solve_large", solve_large)
             ->Arg(n)
-            ->Iterations(4) // the first is cold
+            ->Iterations(1 + std::max<std::int64_t>(10, 10'000'000 / n)) // the first is cold
             ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("learn", learn_feedback)->Iterations(1)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("ingest", ingest)->Iterations(1)->Unit(benchmark::kMillisecond);
