@@ -225,12 +225,36 @@ public:
     void run(double discount) {
         v_.resize(mdp_.states);
         policy_.resize(mdp_.states);
+        // The arrays taken out once, as a hand-written loop would.
+        const std::int64_t* first = mdp_.first_choice.data();
+        const auto* outer = mdp_.transitions.outerIndexPtr();
+        const auto* inner = mdp_.transitions.innerIndexPtr();
+        const double* p = mdp_.transitions.valuePtr();
+        const double* reward = mdp_.choice_reward.data();
+        double* v = v_.data();
+        std::int64_t* policy = policy_.data();
+        const auto back_up = [&](std::uint64_t s) {
+            double best = -inf;
+            std::int64_t chosen = -1;
+            for (std::int64_t c = first[s]; c < first[s + 1]; ++c) {
+                double future = 0;
+                for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                    future += p[k] * v[inner[k]];
+                const double q = reward[c] + discount * future;
+                if (q > best) {
+                    best = q;
+                    chosen = c;
+                }
+            }
+            v[s] = chosen >= 0 ? best : 0;
+            policy[s] = chosen;
+        };
         if (order_.empty())
             for (std::uint64_t s = mdp_.states; s-- > 0;)
-                back_up(s, discount);
+                back_up(s);
         else
             for (auto it = order_.rbegin(); it != order_.rend(); ++it)
-                back_up(*it, discount);
+                back_up(*it);
         benchmark::DoNotOptimize(v_.data());
         benchmark::DoNotOptimize(policy_.data());
     }
@@ -244,26 +268,6 @@ public:
     }
 
 private:
-    void back_up(std::uint64_t s, double discount) {
-        const auto* outer = mdp_.transitions.outerIndexPtr();
-        const auto* inner = mdp_.transitions.innerIndexPtr();
-        const double* p = mdp_.transitions.valuePtr();
-        double best = -std::numeric_limits<double>::infinity();
-        std::int64_t chosen = -1;
-        for (std::int64_t c = mdp_.first_choice[s]; c < mdp_.first_choice[s + 1]; ++c) {
-            double future = 0;
-            for (auto k = outer[c]; k < outer[c + 1]; ++k)
-                future += p[k] * v_[static_cast<std::size_t>(inner[k])];
-            const double q = mdp_.choice_reward[static_cast<std::size_t>(c)] + discount * future;
-            if (q > best) {
-                best = q;
-                chosen = c;
-            }
-        }
-        v_[s] = chosen >= 0 ? best : 0;
-        policy_[s] = chosen;
-    }
-
     const engine::Mdp& mdp_;
     std::vector<std::uint64_t> order_;
     std::vector<double> v_;
@@ -292,6 +296,10 @@ void solve_acyclic(benchmark::State& state) {
     const engine::Mdp mdp = engine::build_phase_mdp(space, compiled, &dynamics);
     engine::SolverOptions lean, with_q;
     lean.keep_q = false;
+    // The path before issue 25: the order found by a pass (leads_upwards, or a topological
+    // sort), Q written for every choice.
+    engine::Mdp unordered = mdp;
+    unordered.order = engine::StateOrder::unknown;
     engine::Solution solution;
     BareBackward bare(mdp);
     const std::size_t batch = std::max<std::size_t>(1, 2'000'000 / mdp.states);
@@ -311,7 +319,7 @@ void solve_acyclic(benchmark::State& state) {
         if (!bare.same(solution)) state.SkipWithError("the solve and the bare pass differ");
         start = Clock::now();
         for (std::size_t k = 0; k < batch; ++k) {
-            engine::solve(mdp, with_q, solution);
+            engine::solve(unordered, with_q, solution);
             benchmark::DoNotOptimize(solution.q.data());
         }
         q_s = std::min(q_s, seconds_since(start));
@@ -321,12 +329,12 @@ void solve_acyclic(benchmark::State& state) {
     figure["acyclic solve ms" + at] = solve_s / solves * 1e3;
     figure["acyclic sweeps" + at] = static_cast<double>(solution.sweeps);
     figure["acyclic / bare" + at] = solve_s / bare_s;
-    figure["acyclic with Q / bare" + at] = q_s / bare_s;
+    figure["acyclic checked, Q / bare" + at] = q_s / bare_s;
     figure["acyclic states" + at] = static_cast<double>(mdp.states);
     state.counters["states"] = static_cast<double>(mdp.states);
     state.counters["us_per_solve"] = solve_s / solves * 1e6;
     state.counters["x_bare"] = solve_s / bare_s;
-    state.counters["with_q_x_bare"] = q_s / bare_s;
+    state.counters["checked_q_x_bare"] = q_s / bare_s;
 }
 
 // Bytes a value-iteration sweep reads in sequence: the transition rows (values, column indices,
@@ -822,7 +830,7 @@ void judge(const Collector& collector) {
         const double ms = figure["acyclic solve ms" + at], x = figure["acyclic / bare" + at];
         return Row{path,
                    fmt("%.4f ms, ", ms) + fmt("%.2fx bare", x) +
-                       fmt(" (with Q %.2fx)", figure["acyclic with Q / bare" + at]),
+                       fmt(" (checked, Q: %.2fx)", figure["acyclic checked, Q / bare" + at]),
                    "1 sweep, <= 1 ms, <= 1.2x",
                    figure["acyclic sweeps" + at] == 1 && ms <= 1 && x <= 1.2,
                    {"solve_acyclic/" + arg}};
