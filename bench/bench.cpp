@@ -823,9 +823,10 @@ void judge(const Collector& collector) {
         std::snprintf(buffer, sizeof buffer, format, x);
         return std::string(buffer);
     };
-    // A sweep's time over the time a read of its bytes takes.
-    const double vi_x_stream2 = figure["stream GB/s @2"] / figure["VI sweep GB/s"];
-    const double vi_x_stream1 = figure["stream GB/s @1"] / figure["VI sweep GB/s"];
+    // A sweep's time over the time the faster read of its bytes takes: two threads on an idle
+    // machine; one when the other core is busy and the second thread only slows the read.
+    const double stream = std::max(figure["stream GB/s @1"], figure["stream GB/s @2"]);
+    const double vi_x_stream = stream / figure["VI sweep GB/s"];
     auto acyclic_row = [&](const std::string& path, const std::string& at, const std::string& arg) {
         const double ms = figure["acyclic solve ms" + at], x = figure["acyclic / bare" + at];
         return Row{path,
@@ -860,9 +861,10 @@ void judge(const Collector& collector) {
         acyclic_row("solve, acyclic", " @video", "0"),
         acyclic_row("solve, acyclic dyn.", " @dynamics", "1"),
         {"solve, cyclic VI",
-         fmt("sweep %.2fx a 2-thread read", vi_x_stream2) + fmt(" (%.2fx 1-thread)", vi_x_stream1),
+         fmt("sweep %.2fx the faster read", vi_x_stream) + fmt(" (%.1f", figure["stream GB/s @1"]) +
+             fmt(" / %.1f GB/s)", figure["stream GB/s @2"]),
          "<= 1.5x (part 3)",
-         vi_x_stream2 <= 1.5,
+         vi_x_stream <= 1.5,
          {"solve_cyclic_vi", "streaming_read/2", "streaming_read/1"}},
         {"solve, cyclic PI",
          fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]),
