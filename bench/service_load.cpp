@@ -179,10 +179,20 @@ LoadFigures run_load(int port, std::size_t clients, Load load, double warmup_s, 
                                           std::chrono::duration<double>(warmup_s));
     std::this_thread::sleep_until(window_begin);
     const double steps_before = load == Load::learn ? learning_steps(port, f.error) : 0;
-    const auto window_end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
-                                               std::chrono::duration<double>(measure_s));
+    auto window_end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                         std::chrono::duration<double>(measure_s));
     std::this_thread::sleep_until(window_end);
-    const double steps_after = load == Load::learn ? learning_steps(port, f.error) : 0;
+    double steps_after = load == Load::learn ? learning_steps(port, f.error) : 0;
+    // The learner rests between steps (Service::learner_loop): the window goes on, up to five
+    // times as long, until a step has finished in it.
+    const auto longest = window_end + std::chrono::duration_cast<Clock::duration>(
+                                          std::chrono::duration<double>(4 * measure_s));
+    while (load == Load::learn && f.error.empty() && steps_after <= steps_before &&
+           window_end < longest) {
+        window_end += std::chrono::milliseconds(250);
+        std::this_thread::sleep_until(window_end);
+        steps_after = learning_steps(port, f.error);
+    }
     stop = true;
     for (auto& t : threads)
         t.join();

@@ -557,6 +557,15 @@ std::string Service::metrics() {
     line("# HELP rapport_learning Whether a learning step is running now.");
     line("# TYPE rapport_learning gauge");
     line(std::string("rapport_learning ") + (m.learning.load() ? "1" : "0"));
+    std::uint64_t backlog = 0;
+    {
+        const std::lock_guard lock(learn_mutex_);
+        backlog = ended_ - learned_through_;
+    }
+    line("# HELP rapport_learning_backlog Ended interactions no learning step has covered yet "
+         "(the learner rests between steps, so this grows under sustained load).");
+    line("# TYPE rapport_learning_backlog gauge");
+    line("rapport_learning_backlog " + std::to_string(backlog));
     robot::Diagnostics d;
     const std::size_t contradictions = robot_.open_contradictions(d);
     if (!robot::has_errors(d)) {

@@ -162,6 +162,7 @@ class Endpoints(Base):
         e = self.c.end(t, wait=True)
         self.conforms(e, "/v1/traces/{id}/end", "post", 200)
         self.assertEqual(e["learning"]["state"], "done")
+        self.assertEqual(gauge(self.c.metrics(), "rapport_learning_backlog"), 0)
         self.error(404, self.c.show, t, spec=("/v1/traces/{id}", "get"))
 
     def test_400(self):
