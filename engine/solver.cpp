@@ -43,8 +43,8 @@ inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
 // and its Q (-inf if none); with KeepQ, the Q of each of its choices in q too. Always inlined:
 // g++ 12 called it once a state, which cost the backward pass 15%.
 template <bool KeepQ>
-[[gnu::always_inline]] inline double back_up(const Rows& rows, std::uint64_t st, const double* v, double discount,
-               std::int64_t* policy, double* q) {
+[[gnu::always_inline]] inline double back_up(const Rows& rows, std::uint64_t st, const double* v,
+                                             double discount, std::int64_t* policy, double* q) {
     double best = -std::numeric_limits<double>::infinity();
     Index chosen = -1;
     for (Index c = rows.first_choice[st]; c < rows.first_choice[st + 1]; ++c) {
