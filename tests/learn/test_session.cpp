@@ -83,6 +83,18 @@ std::string read_file(const std::string& path) {
     return s.str();
 }
 
+// The contradictions found are the same ones, with the same support.
+void check_same_contradictions(kb::KnowledgeBase& one, kb::KnowledgeBase& two) {
+    const auto a = one.contradictions();
+    const auto b = two.contradictions();
+    REQUIRE(a.size() == b.size());
+    for (std::size_t i = 0; i < a.size(); ++i) {
+        CHECK(a[i].feedback_reward_id == b[i].feedback_reward_id);
+        CHECK(a[i].rule == b[i].rule);
+        CHECK(a[i].support == b[i].support);
+    }
+}
+
 } // namespace
 
 TEST_CASE("the same feedback in two batches learns what it learns in one") {
@@ -103,15 +115,7 @@ TEST_CASE("the same feedback in two batches learns what it learns in one") {
         CHECK_FALSE(second.from_scratch);
         CHECK(first.consumed + second.consumed == whole.consumed);
         CHECK(read_file(s / "two.rules") == read_file(s / "one.rules"));
-        // The contradictions found are the same ones, with the same support.
-        const auto a = one.contradictions();
-        const auto b = two.contradictions();
-        REQUIRE(a.size() == b.size());
-        for (std::size_t i = 0; i < a.size(); ++i) {
-            CHECK(a[i].feedback_reward_id == b[i].feedback_reward_id);
-            CHECK(a[i].rule == b[i].rule);
-            CHECK(a[i].support == b[i].support);
-        }
+        check_same_contradictions(one, two);
         // Nothing new: nothing fed, nothing written.
         const auto again = learn_file(two, s / "two.rules", std::nullopt);
         CHECK(again.consumed == 0);
@@ -158,13 +162,7 @@ TEST_CASE("a kept learner learns what a restored one does, and is dropped when i
                 CHECK(a.restored == 0);
             else
                 CHECK(a.restored == b.restored);
-            const auto x = kept_kb.contradictions();
-            const auto y = fresh_kb.contradictions();
-            REQUIRE(x.size() == y.size());
-            for (std::size_t i = 0; i < x.size(); ++i) {
-                CHECK(x[i].feedback_reward_id == y[i].feedback_reward_id);
-                CHECK(x[i].support == y[i].support);
-            }
+            check_same_contradictions(kept_kb, fresh_kb);
         };
         step(0, 100, false);
         step(100, 200, true);
