@@ -24,21 +24,94 @@ void add_gen(CLI::App& app, int& exit_code) {
     world->add_option("--attributes", o->attributes, "Profile and context attributes")
         ->capture_default_str()
         ->check(whole_number(1, 12));
+    auto profile = std::make_shared<std::size_t>(0), context = std::make_shared<std::size_t>(0);
+    auto* profile_option =
+        world->add_option("--profile", *profile, "Profile attributes ((attributes + 1) / 2)")
+            ->check(whole_number(0, 12));
+    auto* context_option =
+        world->add_option("--context", *context, "Context attributes (the others)")
+            ->check(whole_number(0, 12));
+    world->add_option("--min-values", o->min_values, "At least this many values per attribute")
+        ->capture_default_str()
+        ->check(whole_number(2, 12));
     world->add_option("--values", o->max_values, "At most this many values per attribute")
         ->capture_default_str()
         ->check(whole_number(2, 12));
     world->add_option("--phases", o->phases, "Phases of the activity")
         ->capture_default_str()
         ->check(whole_number(1, 12));
+    world->add_option("--min-actions", o->min_actions, "At least this many actions per phase")
+        ->capture_default_str()
+        ->check(whole_number(2, 12));
     world->add_option("--actions", o->max_actions, "At most this many actions per phase")
         ->capture_default_str()
         ->check(whole_number(2, 12));
+    world
+        ->add_option("--min-deciders", o->min_deciders,
+                     "At least this many attributes decide a phase")
+        ->capture_default_str()
+        ->check(whole_number(1, 3));
+    world
+        ->add_option("--max-deciders", o->max_deciders,
+                     "At most this many attributes decide a phase")
+        ->capture_default_str()
+        ->check(whole_number(1, 3));
+    auto decide_from = std::make_shared<std::string>("any");
+    world
+        ->add_option("--decide-from", *decide_from,
+                     "Deciding attributes from: any, profile, context, or both (one of each)")
+        ->capture_default_str()
+        ->check(CLI::IsMember({"any", "profile", "context", "both"}));
+    world->add_option("--unliked", o->unliked, "Actions of each phase that no situation likes")
+        ->capture_default_str()
+        ->check(whole_number(0, 11));
+    world
+        ->add_option("--favourite", o->favourite,
+                     "Percent of situations that like the phase's favourite action")
+        ->capture_default_str()
+        ->check(whole_number(0, 100));
+    world
+        ->add_option("--multi-liked", o->multi_liked,
+                     "Phases in which a situation may like more than one action")
+        ->capture_default_str()
+        ->check(whole_number(0, 12));
+    auto* max_liked_option =
+        world
+            ->add_option("--max-liked", o->max_liked,
+                         "In those phases, each situation likes 1 to this many actions")
+            ->capture_default_str()
+            ->check(whole_number(2, 12));
     world->add_option("-o,--out", *out, "The folder to write world.domain and users.rules into")
         ->required();
-    world->footer("Each phase's liked action is decided by one to three attributes; every "
-                  "situation has exactly one "
-                  "liked action per phase.");
-    world->callback([o, out, &exit_code] {
+    world->footer("Each phase's liked actions are decided by one to three attributes; unless "
+                  "--multi-liked, every situation has exactly one liked action per phase. "
+                  "Without the options after --attributes a seed gives the world it always "
+                  "gave.");
+    world->callback([=, &exit_code] {
+        if (profile_option->count() > 0 && context_option->count() > 0) {
+            if (world->get_option("--attributes")->count() > 0 &&
+                o->attributes != *profile + *context)
+                throw UsageError("--attributes " + std::to_string(o->attributes) +
+                                 " is not --profile " + std::to_string(*profile) +
+                                 " plus --context " + std::to_string(*context));
+            o->attributes = *profile + *context;
+            if (o->attributes == 0 || o->attributes > 12)
+                throw UsageError("--profile plus --context: 1 to 12 attributes, not " +
+                                 std::to_string(o->attributes));
+        } else if (context_option->count() > 0) {
+            if (*context > o->attributes)
+                throw UsageError("--context " + std::to_string(*context) +
+                                 " is more than --attributes " + std::to_string(o->attributes));
+            *profile = o->attributes - *context;
+        }
+        if (profile_option->count() > 0 || context_option->count() > 0) o->profile = *profile;
+        if (max_liked_option->count() > 0 && o->multi_liked == 0)
+            throw UsageError("--max-liked needs --multi-liked (the phases it applies to)");
+        o->decide_from = *decide_from == "profile"   ? DecideFrom::profile
+                         : *decide_from == "context" ? DecideFrom::context
+                         : *decide_from == "both"    ? DecideFrom::both
+                                                     : DecideFrom::any;
+        if (const std::string why = world_options_error(*o); !why.empty()) throw UsageError(why);
         const World w = generate_world(*o);
         grammar::ensure_folder(*out);
         grammar::write_file_atomically(*out + "/world.domain", grammar::print_domain(w.domain));

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <set>
 
 using namespace rapport;
@@ -245,6 +246,161 @@ TEST_CASE("gen world: one to three deciding attributes and one liked action per 
     const World first = generate_world(one), second = generate_world(two);
     CHECK(grammar::print_rules(first.users, first.domain) !=
           grammar::print_rules(second.users, second.domain));
+}
+
+TEST_CASE("gen world: each knob gives the worlds it promises") {
+    struct Family {
+        const char* name;
+        WorldOptions o;
+    };
+    std::vector<Family> families;
+    auto add = [&](const char* name, auto set) {
+        WorldOptions o;
+        set(o);
+        families.push_back({name, o});
+    };
+    add("profile only", [](WorldOptions& o) {
+        o.attributes = 6;
+        o.profile = 2;
+        o.decide_from = DecideFrom::profile;
+        o.min_deciders = 2;
+    });
+    add("context only", [](WorldOptions& o) {
+        o.attributes = 5;
+        o.profile = 1;
+        o.decide_from = DecideFrom::context;
+        o.min_values = 3;
+        o.max_values = 5;
+    });
+    add("both", [](WorldOptions& o) {
+        o.attributes = 8;
+        o.profile = 4;
+        o.decide_from = DecideFrom::both;
+        o.max_deciders = 3;
+        o.min_actions = 6;
+        o.max_actions = 8;
+    });
+    add("no profile", [](WorldOptions& o) {
+        o.attributes = 3;
+        o.profile = 0;
+        o.min_deciders = 3;
+    });
+    add("skewed", [](WorldOptions& o) {
+        o.min_actions = 4;
+        o.max_actions = 6;
+        o.unliked = 2;
+        o.favourite = 60;
+    });
+    add("multi-liked", [](WorldOptions& o) {
+        o.attributes = 6;
+        o.min_actions = 4;
+        o.max_actions = 5;
+        o.phases = 5;
+        o.multi_liked = 2;
+        o.max_liked = 3;
+    });
+    std::size_t multi_seen = 0;
+    for (const Family& f : families) {
+        for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+            WorldOptions o = f.o;
+            o.seed = seed;
+            INFO(f.name << ", seed " << seed);
+            REQUIRE(world_options_error(o).empty());
+            const World w = generate_world(o);
+            CHECK(grammar::print_rules(w.users, w.domain) ==
+                  grammar::print_rules(generate_world(o).users, w.domain));
+            const Schema schema(w.domain, 0);
+            CHECK(schema.size() == o.attributes);
+            CHECK(schema.profile_size() == o.profile.value_or((o.attributes + 1) / 2));
+            for (std::size_t x = 0; x < schema.size(); ++x) {
+                CHECK(schema.cardinality(x) >= o.min_values);
+                CHECK(schema.cardinality(x) <= o.max_values);
+            }
+            const SimulatedUsers users(schema, w.users);
+            const auto situations = all_situations(schema);
+            std::size_t multi_phases = 0;
+            for (const Phase& phase : schema.activity().phases) {
+                CHECK(phase.actions.size() >= o.min_actions);
+                CHECK(phase.actions.size() <= o.max_actions);
+                std::set<std::size_t> deciding;
+                for (const auto& st : w.users.statements)
+                    if (std::find(phase.actions.begin(), phase.actions.end(), st.action) !=
+                        phase.actions.end())
+                        for (std::size_t x = 0; x < schema.size(); ++x)
+                            if (!st.condition.is_any(schema, x)) deciding.insert(x);
+                CHECK(deciding.size() >= o.min_deciders);
+                CHECK(deciding.size() <= o.max_deciders);
+                const auto profile = static_cast<std::size_t>(
+                    std::count_if(deciding.begin(), deciding.end(),
+                                  [&](std::size_t x) { return x < schema.profile_size(); }));
+                if (o.decide_from == DecideFrom::profile) CHECK(profile == deciding.size());
+                if (o.decide_from == DecideFrom::context) CHECK(profile == 0);
+                if (o.decide_from == DecideFrom::both) {
+                    CHECK(profile >= 1);
+                    CHECK(profile < deciding.size());
+                }
+                std::map<std::size_t, std::size_t> liked_in; // action -> situations
+                std::size_t most = 0;
+                for (const Situation& s : situations) {
+                    std::size_t liked = 0;
+                    for (const std::size_t a : phase.actions)
+                        if (users.likes(a, s)) {
+                            ++liked;
+                            ++liked_in[a];
+                        }
+                    CHECK(liked >= 1);
+                    most = std::max(most, liked);
+                }
+                CHECK(most <= (o.multi_liked > 0 ? o.max_liked : 1));
+                multi_phases += most > 1;
+                CHECK(phase.actions.size() - liked_in.size() >= o.unliked);
+                if (o.favourite > 0 && situations.size() >= 50) {
+                    std::size_t top = 0;
+                    for (const auto& [a, n] : liked_in)
+                        top = std::max(top, n);
+                    // The favourite's share is drawn: 60% expected, well above an even share.
+                    CHECK(static_cast<double>(top) >= 0.4 * static_cast<double>(situations.size()));
+                }
+            }
+            CHECK(multi_phases <= o.multi_liked);
+            multi_seen += multi_phases;
+        }
+    }
+    CHECK(multi_seen > 0);
+    // Knobs that contradict each other, refused with a reason.
+    auto refused = [](auto set) {
+        WorldOptions o;
+        set(o);
+        return world_options_error(o);
+    };
+    CHECK(refused([](WorldOptions& o) { o.min_values = 4; }) ==
+          "--min-values 4 is more than --values 3");
+    CHECK(refused([](WorldOptions& o) { o.min_actions = 5; }) ==
+          "--min-actions 5 is more than --actions 4");
+    CHECK(refused([](WorldOptions& o) {
+              o.profile = 0;
+              o.decide_from = DecideFrom::profile;
+          }) == "--decide-from profile needs a profile attribute, and the world has none");
+    CHECK(refused([](WorldOptions& o) {
+              o.attributes = 4;
+              o.profile = 2;
+              o.decide_from = DecideFrom::context;
+              o.min_deciders = 3;
+          }) == "--min-deciders 3: only 2 attributes to draw from (--decide-from context)");
+    CHECK(refused([](WorldOptions& o) {
+              o.decide_from = DecideFrom::both;
+              o.max_deciders = 1;
+          }).find("--max-deciders of at least 2") != std::string::npos);
+    CHECK(refused([](WorldOptions& o) { o.unliked = 2; }).find("no action to like") !=
+          std::string::npos);
+    CHECK(refused([](WorldOptions& o) {
+              o.multi_liked = 1;
+              o.max_liked = 4;
+              o.unliked = 1;
+          }).find("no phase has more than 3 actions") != std::string::npos);
+    WorldOptions none;
+    none.attributes = 0;
+    CHECK_THROWS_AS(generate_world(none), std::invalid_argument);
 }
 
 // A few of the worlds that scripts/random-worlds judges twenty of (docs/experiment.md): the
