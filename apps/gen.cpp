@@ -84,9 +84,9 @@ void add_gen(CLI::App& app, int& exit_code) {
     world->add_option("-o,--out", *out, "The folder to write world.domain and users.rules into")
         ->required();
     world->footer("Each phase's liked actions are decided by one to three attributes; unless "
-                  "--multi-liked, every situation has exactly one liked action per phase. "
-                  "Without the options after --attributes a seed gives the world it always "
-                  "gave.");
+                  "--multi-liked, every situation has exactly one liked action per phase. Given "
+                  "only --seed, --attributes, --values, --phases and --actions, a seed gives the "
+                  "world it gave before the other options existed.");
     world->callback([=, &exit_code] {
         if (profile_option->count() > 0 && context_option->count() > 0) {
             if (world->get_option("--attributes")->count() > 0 &&
