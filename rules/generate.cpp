@@ -148,6 +148,7 @@ World generate_world(const WorldOptions& o) {
             std::shuffle(likable.begin(), likable.end(), rng);
             likable.erase(likable.begin(), likable.begin() + static_cast<long>(o.unliked));
         }
+        // The favourite's place in `likable`; likable.size() when there is none.
         const std::size_t favourite =
             o.favourite > 0 ? uniform(0, likable.size() - 1) : likable.size();
         std::vector<std::size_t> value(deciders.size(), 0);
