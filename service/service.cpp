@@ -7,6 +7,9 @@
 #include <ctime>
 #include <random>
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 namespace rapport::service {
 
 namespace {
@@ -210,6 +213,10 @@ double thread_cpu_seconds() {
 } // namespace
 
 void Service::learner_loop() {
+    // On Linux a thread has a nice value of its own: the lowest priority lets a decision that
+    // wakes take the core from a learning step at once, rather than at the end of its slice.
+    // Best effort: a system that refuses leaves the learner at the service's priority.
+    ::setpriority(PRIO_PROCESS, static_cast<id_t>(::gettid()), 19);
     std::unique_lock lock(learn_mutex_);
     for (;;) {
         learn_wakeup_.wait(lock,
