@@ -52,6 +52,7 @@ struct Effect : x3::position_tagged {
 
 struct After : x3::position_tagged { // `after ACTION [when CONDITION]: EFFECT, ...`
     Identifier action;
+    boost::optional<Identifier> user; // `for user ID`: parsed only to be refused with a reason
     boost::optional<Condition> condition;
     std::vector<Effect> effects;
 };
@@ -108,17 +109,20 @@ struct LearnedBy : x3::position_tagged { // `learned by LEARNER`, right after th
 
 struct Important : x3::position_tagged {
     Identifier action;
+    boost::optional<Identifier> user; // `for user ID`: parsed only to be refused with a reason
     std::vector<Identifier> attributes;
 };
 
 struct Reward : x3::position_tagged {
     Identifier action;
+    boost::optional<Identifier> user; // `for user ID`: a rule about one user
     boost::optional<Condition> condition;
     Number value;
 };
 
 struct Guarded : x3::position_tagged { // `forbid` and `like`: an action and a condition
     Identifier action;
+    boost::optional<Identifier> user; // `for user ID`: a rule about one user
     boost::optional<Condition> condition;
 };
 

@@ -65,6 +65,25 @@ const auto condition_def = test % kw("and");
 const auto when = kw("when") > condition;
 BOOST_SPIRIT_DEFINE(test, test_values, condition, single_value, value_list)
 
+// `for user ID` after a statement's action (docs/formats.md#rules-about-one-user). A user id is
+// a knowledge base's user id written as one token: letters, digits and `_ . @ -`, not a keyword
+// (so that `for user when` is no rule about a user named `when`). `user` is not reserved.
+inline const auto user_char = x3::char_("a-zA-Z0-9_.@-");
+struct user_keyword_class;
+struct user_id_text_class;
+struct user_id_class : annotate_position {};
+struct for_user_class;
+const x3::rule<user_keyword_class> user_keyword = "'user'";
+const x3::rule<user_id_text_class, std::string> user_id_text = "a user id";
+const x3::rule<user_id_class, ast::Identifier> user_id = "a user id";
+const x3::rule<for_user_class, ast::Identifier> for_user = "'for user'";
+const auto user_keyword_def = kw("user");
+const auto user_id_text_def =
+    !x3::lexeme[keyword_symbols >> !user_char] >> x3::raw[x3::lexeme[+user_char]];
+const auto user_id_def = user_id_text;
+const auto for_user_def = kw("for") > user_keyword > user_id;
+BOOST_SPIRIT_DEFINE(user_keyword, user_id_text, user_id, for_user)
+
 // Dynamics: `after ACTION [when CONDITION]: ATTRIBUTE = VALUE [P] | VALUE P ..., ...`.
 struct outcome_class : annotate_position {};
 struct outcomes_class;
@@ -80,7 +99,7 @@ const auto outcome_def = identifier >> -number;
 const auto outcomes_def = outcome % '|';
 const auto effect_def = identifier > '=' > outcomes;
 const auto effects_def = effect % ',';
-const auto after_def = kw("after") > identifier > -when > ':' > effects;
+const auto after_def = kw("after") > identifier > -for_user > -when > ':' > effects;
 BOOST_SPIRIT_DEFINE(outcome, outcomes, effect, effects, after)
 
 } // namespace rapport::grammar::common

@@ -138,6 +138,11 @@ std::optional<Statement> SchemaLowering::after(const ast::After& a) {
     const auto action = action_index(a.action);
     const auto cond = condition(a.condition);
     bool ok = action && cond;
+    if (a.user) {
+        l_.error(*a.user, "an 'after' statement has no 'for user' form: the context changes the "
+                          "same way whoever the user is");
+        ok = false;
+    }
     std::vector<bool> changed(schema_.size(), false);
     for (const auto& e : a.effects) {
         const auto x = attribute_index(e.attribute);

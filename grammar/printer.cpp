@@ -132,6 +132,10 @@ void put_number(std::string& out, double value) {
     out.append(buffer, r.ptr);
 }
 
+void put_user(std::string& out, const std::string& user) {
+    if (!user.empty()) out.append(" for user ").append(user);
+}
+
 // A statement, appended to `out`: printing a large rule file builds no string per statement.
 void put_statement(std::string& out, const Statement& statement, const Schema& schema) {
     const std::string& action = schema.activity().actions[statement.action].name;
@@ -143,16 +147,19 @@ void put_statement(std::string& out, const Statement& statement, const Schema& s
         break;
     case StatementKind::forbid:
         out.append("forbid ").append(action);
+        put_user(out, statement.user);
         put_condition(out, statement.condition, schema, " when ");
         break;
     case StatementKind::reward:
         out.append("reward ").append(action);
+        put_user(out, statement.user);
         put_condition(out, statement.condition, schema, " when ");
         out += " => ";
         put_number(out, statement.value);
         break;
     case StatementKind::like:
         out.append("like ").append(action);
+        put_user(out, statement.user);
         put_condition(out, statement.condition, schema, " when ");
         break;
     case StatementKind::after:
@@ -225,7 +232,7 @@ std::string print_rules(const RuleBase& rules, const Domain& domain,
     std::size_t counted = 0; // out[0, counted) holds line - 1 line breaks
     const Statement* previous = nullptr;
     for (const Statement* s : ordered) {
-        if (!previous || previous->kind != s->kind) out += '\n';
+        if (!previous || previous->kind != s->kind || previous->user != s->user) out += '\n';
         put_before(out, s->comments.before, 0);
         begin = out.size();
         if (lines) {

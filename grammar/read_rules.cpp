@@ -35,6 +35,12 @@ struct StatementSyntax {
     const boost::optional<ast::Condition>& condition() const {
         return kind == StatementKind::reward ? reward.condition : guarded.condition;
     }
+    const boost::optional<ast::Identifier>& user() const {
+        return kind == StatementKind::important ? important.user
+               : kind == StatementKind::reward  ? reward.user
+               : kind == StatementKind::after   ? after.user
+                                                : guarded.user;
+    }
 };
 
 void recover_at_statement(ParseDriver& driver) {
@@ -179,6 +185,14 @@ public:
         out.origin = {source.file().name, source.line_of(where.begin) + 1};
         const auto action = names.action_index(s.action());
         bool valid = action.has_value();
+        if (s.kind == StatementKind::important && s.important.user) {
+            error(*s.important.user,
+                  "an 'important' statement has no 'for user' form: it says what matters for "
+                  "the group; write the user's own forbid, reward or like rules instead");
+            valid = false;
+        } else if (s.kind != StatementKind::after && s.user()) {
+            valid = user_id(*s.user(), out) && valid;
+        }
         if (s.kind == StatementKind::important) {
             out.attributes = important_attributes(s.important);
         } else if (s.kind == StatementKind::after) {
@@ -227,7 +241,7 @@ public:
         if (!std::is_sorted(order.begin(), order.end(), less))
             std::stable_sort(order.begin(), order.end(), less);
         auto same = [&](const Statement& a, const Statement& b) {
-            return a.kind == b.kind && a.action == b.action &&
+            return a.kind == b.kind && a.action == b.action && a.user == b.user &&
                    (a.kind == StatementKind::important || a.condition == b.condition);
         };
         std::vector<std::pair<std::size_t, std::size_t>> repeated; // (statement, its first)
@@ -243,12 +257,24 @@ public:
         for (const auto& [i, first] : repeated)
             error(spans_[i],
                   std::string("repeated ") + kind_name(st[i].kind) + " for action '" +
-                      schema.activity().actions[st[i].action].name +
-                      (st[i].kind == StatementKind::important ? "'" : "' with the same condition") +
+                      schema.activity().actions[st[i].action].name + "'" +
+                      (st[i].user.empty() ? "" : " for user '" + st[i].user + "'") +
+                      (st[i].kind == StatementKind::important ? "" : " with the same condition") +
                       " (line " + std::to_string(st[first].origin.line) + ")");
     }
 
 private:
+    // A rule's user id, within the length of a trace's user id.
+    bool user_id(const ast::Identifier& id, Statement& out) {
+        if (id.name.size() > max_name_bytes) {
+            error(id, "user id is " + std::to_string(id.name.size()) +
+                          " bytes long; the limit is " + std::to_string(max_name_bytes));
+            return false;
+        }
+        out.user = id.name;
+        return true;
+    }
+
     std::vector<std::size_t> important_attributes(const ast::Important& s) {
         std::vector<bool> named(schema_->size(), false);
         for (const auto& a : s.attributes) {

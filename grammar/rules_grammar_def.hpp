@@ -39,10 +39,11 @@ const auto by_keyword_def = kw("by");
 const auto header_def = kw("rules") > for_keyword > identifier;
 // `learned` and `by` are not reserved: only here, right after the header, are they keywords.
 const auto learned_by_def = kw("learned") > by_keyword > identifier;
-const auto important_def = kw("important") > identifier > ':' > common::value_list;
-const auto reward_def = kw("reward") > identifier > -when > "=>" > number;
-const auto forbid_def = kw("forbid") > identifier > -when;
-const auto like_def = kw("like") > identifier > -when;
+const auto important_def =
+    kw("important") > identifier > -common::for_user > ':' > common::value_list;
+const auto reward_def = kw("reward") > identifier > -common::for_user > -when > "=>" > number;
+const auto forbid_def = kw("forbid") > identifier > -common::for_user > -when;
+const auto like_def = kw("like") > identifier > -common::for_user > -when;
 
 BOOST_SPIRIT_DEFINE(for_keyword, by_keyword, header, learned_by, important, reward, forbid, like,
                     after)

@@ -55,7 +55,8 @@ private:
 PhaseCoverage like_coverage(const RuleBase& rules, const Schema& schema, std::size_t phase) {
     std::vector<const Condition*> likes;
     for (const auto& s : rules.statements)
-        if (s.kind == StatementKind::like && schema.activity().actions[s.action].phase == phase)
+        if (s.kind == StatementKind::like && s.user.empty() &&
+            schema.activity().actions[s.action].phase == phase)
             likes.push_back(&s.condition);
     PhaseCoverage out;
     CoverageSearch search(schema, std::move(likes));

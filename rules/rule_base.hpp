@@ -8,6 +8,7 @@
 
 #include <cstdint>
 #include <string>
+#include <string_view>
 #include <vector>
 
 namespace rapport {
@@ -40,6 +41,11 @@ struct RuleBase {
     void normalize(const Schema& schema);
     bool operator==(const RuleBase&) const = default;
 };
+
+// Whether `id` can be written as the user id of a rule about one user (`for user ID`,
+// docs/formats.md#rules-about-one-user): 1 to max_name_bytes bytes of letters, digits and
+// `_ . @ -`. (The grammar also refuses a keyword there.)
+bool is_rule_user_id(std::string_view id);
 
 // The canonical order of two statements of one rule base.
 bool canonical_less(const Schema& schema, const Statement& a, const Statement& b);

@@ -32,6 +32,9 @@ struct Origin {
 struct Statement {
     StatementKind kind = StatementKind::reward;
     std::size_t action = 0;
+    // forbid, reward, like: the knowledge base's user id of a rule about one user (`for user
+    // ID`, docs/formats.md#rules-about-one-user); empty for a rule about every user.
+    std::string user;
     Condition condition;                 // forbid, reward, like
     double value = 0;                    // reward
     std::vector<std::size_t> attributes; // important: schema indices, ascending
@@ -40,7 +43,7 @@ struct Statement {
     Origin origin;
 
     bool operator==(const Statement& o) const {
-        return kind == o.kind && action == o.action && condition == o.condition &&
+        return kind == o.kind && action == o.action && user == o.user && condition == o.condition &&
                value == o.value && attributes == o.attributes && effects == o.effects &&
                comments == o.comments;
     }

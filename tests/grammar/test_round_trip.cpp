@@ -39,7 +39,7 @@ TEST_CASE("printed rule bases read back to the same model, 1000 random rule base
     for (int round = 0; round < 1000; ++round) {
         const Domain domain = random.domain();
         const Schema schema(domain, random.uniform(0, domain.activities.size() - 1));
-        const RuleBase rules = random.rule_base(schema);
+        const RuleBase rules = random.rule_base(schema, round % 2 == 1); // odd: with users
         statements += static_cast<int>(rules.statements.size());
         const std::string text = grammar::print_rules(rules, domain);
         Diagnostics diagnostics;

@@ -165,12 +165,13 @@ public:
         return s;
     }
 
-    RuleBase rule_base(const Schema& schema) {
+    // With `users`, some forbid, reward and like statements are about one user.
+    RuleBase rule_base(const Schema& schema, bool users = false) {
         RuleBase base;
         base.activity = schema.activity_index();
         base.header_comments = comments();
         std::set<std::pair<std::size_t, std::size_t>> important_done;
-        std::set<std::tuple<int, std::size_t, std::vector<ValueMask>>> seen;
+        std::set<std::tuple<int, std::size_t, std::string, std::vector<ValueMask>>> seen;
         const std::size_t n = uniform(0, 25);
         const std::size_t actions = schema.activity().actions.size();
         for (std::size_t k = 0; k < n; ++k) {
@@ -182,7 +183,8 @@ public:
                 std::vector<ValueMask> key;
                 for (std::size_t i = 0; i < schema.size(); ++i)
                     key.push_back(after.condition.mask(i));
-                if (!seen.insert(std::make_tuple(static_cast<int>(after.kind), after.action, key))
+                if (!seen.insert(std::make_tuple(static_cast<int>(after.kind), after.action,
+                                                 std::string(), key))
                          .second)
                     continue;
                 base.statements.push_back(std::move(after));
@@ -197,10 +199,12 @@ public:
                 if (s.attributes.empty()) s.attributes.push_back(uniform(0, schema.size() - 1));
             } else {
                 s.condition = condition(schema);
+                if (users && chance(0.5)) s.user = chance(0.5) ? "u1" : "ann.b@home-2";
                 std::vector<ValueMask> key;
                 for (std::size_t i = 0; i < schema.size(); ++i)
                     key.push_back(s.condition.mask(i));
-                if (!seen.insert(std::make_tuple(static_cast<int>(s.kind), s.action, key)).second)
+                if (!seen.insert(std::make_tuple(static_cast<int>(s.kind), s.action, s.user, key))
+                         .second)
                     continue;
                 if (s.kind == StatementKind::reward) s.value = unit_value();
             }
