@@ -1,7 +1,9 @@
 #include "apps/cli.hpp"
 
 #include "grammar/reader.hpp"
+#include "rules/limits.hpp"
 #include "rules/printable.hpp"
+#include "rules/rule_base.hpp"
 
 #include <charconv>
 #include <cmath>
@@ -50,6 +52,16 @@ CLI::Validator real_number(double min, double max, bool above_min) {
             return {};
         },
         "in " + range);
+}
+
+CLI::Validator user_id_check() {
+    return CLI::Validator(
+        [](const std::string& input) -> std::string {
+            if (is_rule_user_id(input)) return {};
+            return "expected a user id of 1 to " + std::to_string(max_name_bytes) +
+                   " letters, digits and '_', '.', '@', '-', found '" + printable(input) + "'";
+        },
+        "USER");
 }
 
 void print(const Diagnostics& diagnostics) {

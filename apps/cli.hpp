@@ -52,6 +52,8 @@ std::size_t choose_activity(const Domain& domain, const std::string& name, const
 // decimal number in [min, max], or in (min, max] when `above_min` (NaN and infinities refused).
 CLI::Validator whole_number(std::uint64_t min, std::uint64_t max);
 CLI::Validator real_number(double min, double max, bool above_min = false);
+// `--user ID`: a user id as a rule file writes it (rules/rule_base.hpp, is_rule_user_id).
+CLI::Validator user_id_check();
 
 // Thrown by a command for a wrong command line that CLI11 cannot see (exit 2).
 struct UsageError : std::runtime_error {

@@ -61,6 +61,7 @@ struct Options {
     std::string combine = "specific";
     double discount = default_discount;
     unsigned jobs = 1;
+    std::string user; // whose rules about one user apply; empty: the group's tables
 };
 
 struct Job {
@@ -388,6 +389,7 @@ json inputs_of(const Options& o, const SourceFile& domain, const std::vector<Sou
     m["rapport"] = RAPPORT_VERSION;
     m["combine"] = o.combine;
     m["discount"] = o.discount;
+    if (!o.user.empty()) m["user"] = o.user; // absent: the group's tables, as before users
     m["domain"] = {{"path", o.domain}, {"hash", grammar::content_hash(domain.text)}};
     m["rules"] = json::array();
     for (const auto& f : rules)
@@ -544,7 +546,7 @@ void compile_one(const Options& o, const fs::path& each_real, Job& job) {
     }
 
     const auto combine = o.combine == "sum" ? engine::Combine::sum : engine::Combine::most_specific;
-    const auto compiled = engine::compile_rewards(space, *rules, combine);
+    const auto compiled = engine::compile_rewards(space, *rules, combine, o.user);
     const auto mdp = engine::build_phase_mdp(space, compiled, &dynamics);
     engine::SolverOptions solver;
     solver.discount = o.discount;
@@ -786,6 +788,10 @@ void add_compile(CLI::App& app, int& exit_code) {
     cmd->add_option("--discount", o->discount, "The MDP's discount factor")
         ->capture_default_str()
         ->check(real_number(0, 1));
+    cmd->add_option("--user", o->user,
+                    "Compile for this user: their 'for user' rules apply (default: the group's "
+                    "rules only)")
+        ->check(user_id_check());
     cmd->footer(
         "Writes rewards.npy (float32, states x actions), valid.npy (bool), states.csv, "
         "actions.csv, policy.csv, policy.json and manifest.json (the hashes of the inputs and "

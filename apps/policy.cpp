@@ -24,6 +24,7 @@ struct Inputs {
     std::string state;
     std::string combine = "specific";
     double discount = default_discount;
+    std::string user; // whose rules about one user apply; empty: the group's only
 };
 
 engine::Combine combine_of(const std::string& name) {
@@ -43,6 +44,10 @@ void add_inputs(CLI::App* cmd, Inputs& in) {
     cmd->add_option("--discount", in.discount, "The MDP's discount factor")
         ->capture_default_str()
         ->check(real_number(0, 1));
+    cmd->add_option("--user", in.user,
+                    "For this user: their 'for user' rules apply beside the group's, and win where "
+                    "they match (default: the group's rules only)")
+        ->check(user_id_check());
 }
 
 // The domain and the rule base both commands work on, or nullopt after printing why not.
@@ -56,6 +61,11 @@ std::optional<Loaded> load(const Inputs& in) {
     auto rules = domain ? load_rule_base(in.rules, *domain, diagnostics) : std::nullopt;
     print(diagnostics);
     if (!rules) return std::nullopt;
+    // A user with no rules of their own is no error (most users have none): said, and planned
+    // with the group's rules.
+    if (!in.user.empty() && !engine::has_rules_for(*rules, in.user))
+        std::fprintf(stderr, "note: no rule is about user '%s': the group's rules apply\n",
+                     in.user.c_str());
     return Loaded{std::move(*domain), std::move(*rules)};
 }
 
@@ -92,7 +102,7 @@ int run_policy(const Inputs& in, const std::string& format) {
     std::vector<std::vector<std::string>> rows;
     nlohmann::ordered_json json = nlohmann::ordered_json::array();
     for_each_situation(partial, schema, [&](const Situation& s) {
-        const auto plan = engine::plan_situation(schema, *rules, s, combine, in.discount);
+        const auto plan = engine::plan_situation(schema, *rules, s, combine, in.discount, in.user);
         std::vector<std::string> row;
         std::vector<std::vector<std::size_t>> best;
         for (std::size_t i = 0; i < schema.size(); ++i)
@@ -193,12 +203,13 @@ int run_explain(const Inputs& in, const std::string& phase_name) {
             throw UsageError("--phase: unknown phase '" + phase_name + "' of activity '" +
                              activity.name + "'");
     }
-    const auto plan = engine::plan_situation(schema, *rules, s, combine, in.discount);
+    const auto plan = engine::plan_situation(schema, *rules, s, combine, in.discount, in.user);
     std::string situation;
     for (std::size_t i = 0; i < schema.size(); ++i)
         situation +=
             (i ? " " : "") + schema.attribute(i).name + "=" + schema.attribute(i).values[s[i]];
     std::printf("situation: %s\n", situation.c_str());
+    if (!in.user.empty()) std::printf("user: %s\n", in.user.c_str());
     for (const auto& pp : plan.phases) {
         if (only && pp.phase != *only) continue;
         if (pp.situation != s) {
@@ -245,14 +256,19 @@ int run_explain(const Inputs& in, const std::string& phase_name) {
                 std::printf("      then %s = %s\n", schema.attribute(x).name.c_str(),
                             outcomes.c_str());
             }
+            // The user's own rules decide where they match: a group rule is then overridden.
+            const bool user_decided = !a.decided.empty() && !a.decided.front()->user.empty();
             for (const Statement* r : a.matched) {
                 const bool decided =
                     std::find(a.decided.begin(), a.decided.end(), r) != a.decided.end();
-                const char* why = combine == engine::Combine::sum ? "added"
-                                  : decided                       ? (a.decided.size() > 1
-                                                                         ? "decided, averaged with equally specific rules"
-                                                                         : "decided: the most specific")
-                                                                  : "less specific";
+                const char* why =
+                    combine == engine::Combine::sum   ? "added"
+                    : decided                         ? (a.decided.size() > 1
+                                                             ? "decided, averaged with equally specific rules"
+                                                             : (r->user.empty() ? "decided: the most specific"
+                                                                                : "decided: the user's own rule"))
+                    : user_decided && r->user.empty() ? "the group's, overridden by the user's"
+                                                      : "less specific";
                 std::printf("      %s: %s (%s; covers %llu situations)\n", where(*r).c_str(),
                             grammar::print_statement(*r, schema).c_str(), why,
                             static_cast<unsigned long long>(r->condition.coverage()));

@@ -691,8 +691,9 @@ public:
         , by_action_(2,
                      std::vector<std::vector<const Statement*>>(schema.activity().actions.size())) {
         for (std::size_t side = 0; side < 2; ++side)
-            for (const auto& s : sides[side]->statements)
-                if (s.kind == StatementKind::forbid || s.kind == StatementKind::reward)
+            for (const auto& s : sides[side]->statements) // the group's behaviour
+                if ((s.kind == StatementKind::forbid || s.kind == StatementKind::reward) &&
+                    s.user.empty())
                     by_action_[side][s.action].push_back(&s);
     }
 
@@ -868,7 +869,9 @@ BehaviourDiff diff_behaviour(const Schema& schema, const RuleBase& old_rules,
         if (moves(s)) all.push_back(&s.condition);
     for (const RuleBase* side : sides)
         for (const auto& s : side->statements)
-            if (s.kind == StatementKind::forbid || s.kind == StatementKind::reward || moves(s))
+            if (((s.kind == StatementKind::forbid || s.kind == StatementKind::reward) &&
+                 s.user.empty()) ||
+                moves(s))
                 all.push_back(&s.condition);
     Partition part(schema, options.max_regions);
     part.refine(0, pointers(distinct(schema, all)));

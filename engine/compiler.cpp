@@ -86,14 +86,21 @@ std::uint64_t table_bytes(const StateSpace& space) {
     return cells * actions * (sizeof(float) + sizeof(bool));
 }
 
-CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine) {
+bool has_rules_for(const RuleBase& rules, std::string_view user) {
+    if (user.empty()) return false;
+    return std::any_of(rules.statements.begin(), rules.statements.end(),
+                       [&](const Statement& s) { return s.user == user; });
+}
+
+CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
+                                std::string_view user) {
     CompiledRewards out;
-    compile_rewards(space, rules, combine, out);
+    compile_rewards(space, rules, combine, out, user);
     return out;
 }
 
 void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
-                     CompiledRewards& out) {
+                     CompiledRewards& out, std::string_view user) {
     const Activity& activity = space.schema().activity();
     const auto states = static_cast<Eigen::Index>(space.states());
     const auto actions = static_cast<Eigen::Index>(activity.actions.size());
@@ -105,14 +112,18 @@ void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine com
                 out.valid(static_cast<Eigen::Index>(space.state(sit, p)),
                           static_cast<Eigen::Index>(a)) = true;
 
+    // A user's rules rank before every group rule: their rank is their coverage, a group
+    // rule's is past every coverage (a tabled space has far fewer than 2^63 situations).
+    constexpr std::uint64_t group_rank = std::uint64_t{1} << 63;
     struct Rule {
-        std::uint64_t coverage;
+        std::uint64_t coverage; // the rank: smaller decides
         const Statement* statement;
     };
     std::vector<std::vector<Rule>> rewards(activity.actions.size());
     Walker walk(space);
     bool any_forbid = false;
     for (const auto& s : rules.statements) {
+        if (!applies_to(s, user)) continue;
         if (s.kind == StatementKind::forbid) {
             any_forbid = true;
             const std::size_t p = activity.actions[s.action].phase;
@@ -121,7 +132,10 @@ void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine com
                           static_cast<Eigen::Index>(s.action)) = false;
             });
         } else if (s.kind == StatementKind::reward) {
-            rewards[s.action].push_back({s.condition.coverage(), &s});
+            rewards[s.action].push_back(
+                {std::min<std::uint64_t>(s.condition.coverage(), group_rank - 1) +
+                     (s.user.empty() ? group_rank : 0),
+                 &s});
         }
     }
     // Per action, rules from the most specific: the first coverage that reaches a situation
@@ -169,14 +183,14 @@ void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine com
 
 std::vector<ActionReward> evaluate_phase(const Schema& schema, const RuleBase& rules,
                                          const Situation& situation, std::size_t phase,
-                                         Combine combine) {
+                                         Combine combine, std::string_view user) {
     const Activity& activity = schema.activity();
     std::vector<ActionReward> out;
     for (const std::size_t a : activity.phases[phase].actions) {
         ActionReward r;
         r.action = a;
         for (const auto& s : rules.statements) {
-            if (s.action != a || !s.condition.matches(situation)) continue;
+            if (s.action != a || !applies_to(s, user) || !s.condition.matches(situation)) continue;
             if (s.kind == StatementKind::forbid) r.forbidden_by.push_back(&s);
             if (s.kind == StatementKind::reward) r.matched.push_back(&s);
         }
@@ -188,12 +202,16 @@ std::vector<ActionReward> evaluate_phase(const Schema& schema, const RuleBase& r
                 total += static_cast<float>(s->value);
             r.reward = total;
         } else if (!r.matched.empty()) {
+            // The user's matching rules, when there are some, are the more specific.
+            const bool own = std::any_of(r.matched.begin(), r.matched.end(),
+                                         [](const Statement* s) { return !s->user.empty(); });
             std::uint64_t best = std::numeric_limits<std::uint64_t>::max();
             for (const Statement* s : r.matched)
-                best = std::min<std::uint64_t>(best, s->condition.coverage());
+                if (s->user.empty() != own)
+                    best = std::min<std::uint64_t>(best, s->condition.coverage());
             double total = 0;
             for (const Statement* s : r.matched)
-                if (s->condition.coverage() == best) {
+                if (s->user.empty() != own && s->condition.coverage() == best) {
                     r.decided.push_back(s);
                     total += s->value;
                 }

@@ -15,21 +15,24 @@ namespace {
 // V of (situation, phase) over the states its actions reach, memoised.
 class Reachable {
 public:
-    Reachable(const Schema& schema, const RuleBase& rules, Combine combine, double discount)
+    Reachable(const Schema& schema, const RuleBase& rules, Combine combine, double discount,
+              std::string_view user)
         : schema_(schema)
         , rules_(rules)
         , combine_(combine)
         , discount_(discount)
+        , user_(user)
         , dynamics_(schema, rules) {}
 
     const Dynamics& dynamics() const { return dynamics_; }
+    std::string_view user() const { return user_; }
 
     double value(const Situation& s, std::size_t phase) {
         if (phase == schema_.activity().phases.size()) return 0;
         const auto key = std::make_pair(std::string(s.begin(), s.end()), phase);
         if (const auto it = memo_.find(key); it != memo_.end()) return it->second;
         double best = -std::numeric_limits<double>::infinity();
-        for (const auto& a : evaluate_phase(schema_, rules_, s, phase, combine_))
+        for (const auto& a : evaluate_phase(schema_, rules_, s, phase, combine_, user_))
             if (a.valid) best = std::max(best, a.reward + discount_ * expected(s, phase, a.action));
         const double v = best == -std::numeric_limits<double>::infinity() ? 0 : best;
         memo_.emplace(key, v);
@@ -49,6 +52,7 @@ private:
     const RuleBase& rules_;
     Combine combine_;
     double discount_;
+    std::string_view user_;
     Dynamics dynamics_;
     // Keyed by the situation's bytes as a string: GCC 12 at -O3 warns falsely
     // (-Wstringop-overread) on comparing vectors of bytes inside a map.
@@ -62,7 +66,7 @@ PhasePlan plan_with(Reachable& reachable, const Schema& schema, const RuleBase& 
     PhasePlan pp;
     pp.phase = p;
     pp.situation = s;
-    pp.actions = evaluate_phase(schema, rules, s, p, combine);
+    pp.actions = evaluate_phase(schema, rules, s, p, combine, reachable.user());
     double best = -std::numeric_limits<double>::infinity();
     for (const auto& a : pp.actions) {
         const double q = a.reward + discount * reachable.expected(s, p, a.action);
@@ -83,10 +87,10 @@ PhasePlan plan_with(Reachable& reachable, const Schema& schema, const RuleBase& 
 
 SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
                              const Situation& situation, Combine combine, double discount,
-                             double tie_tolerance) {
+                             std::string_view user, double tie_tolerance) {
     const Activity& activity = schema.activity();
     SituationPlan plan{situation, {}};
-    Reachable reachable(schema, rules, combine, discount);
+    Reachable reachable(schema, rules, combine, discount, user);
     Situation s = situation;
     for (std::size_t p = 0; p < activity.phases.size(); ++p) {
         plan.phases.push_back(
@@ -104,8 +108,9 @@ SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
 }
 
 PhasePlan plan_phase(const Schema& schema, const RuleBase& rules, const Situation& situation,
-                     std::size_t phase, Combine combine, double discount, double tie_tolerance) {
-    Reachable reachable(schema, rules, combine, discount);
+                     std::size_t phase, Combine combine, double discount, std::string_view user,
+                     double tie_tolerance) {
+    Reachable reachable(schema, rules, combine, discount, user);
     return plan_with(reachable, schema, rules, situation, phase, combine, discount, tie_tolerance);
 }
 

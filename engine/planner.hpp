@@ -25,14 +25,15 @@ struct SituationPlan {
     std::vector<PhasePlan> phases;
 };
 
+// `user`: whose rules about one user apply (engine/compiler.hpp); empty: the group's only.
 SituationPlan plan_situation(const Schema& schema, const RuleBase& rules,
                              const Situation& situation, Combine combine, double discount,
-                             double tie_tolerance = 1e-9);
+                             std::string_view user = {}, double tie_tolerance = 1e-9);
 
 // One phase planned in a situation the caller knows (a robot's current context), not the one
 // plan_situation predicts for it; the later phases' values follow the dynamics from there.
 PhasePlan plan_phase(const Schema& schema, const RuleBase& rules, const Situation& situation,
                      std::size_t phase, Combine combine, double discount,
-                     double tie_tolerance = 1e-9);
+                     std::string_view user = {}, double tie_tolerance = 1e-9);
 
 } // namespace rapport::engine

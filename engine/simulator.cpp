@@ -15,7 +15,8 @@ namespace rapport::engine {
 SimulatedUsers::SimulatedUsers(const Schema& schema, const RuleBase& likes)
     : likes_(schema.activity().actions.size()) {
     for (const auto& s : likes.statements)
-        if (s.kind == StatementKind::like) likes_[s.action].push_back(s.condition);
+        if (s.kind == StatementKind::like && s.user.empty()) // the group's likes
+            likes_[s.action].push_back(s.condition);
 }
 
 bool SimulatedUsers::likes(std::size_t action, const Situation& situation) const {

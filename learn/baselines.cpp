@@ -24,7 +24,7 @@ public:
         rules_.activity = schema.activity_index();
         std::vector<bool> liked_everywhere(schema.activity().actions.size(), false);
         for (const auto& s : users.statements) {
-            if (s.kind != StatementKind::like) continue;
+            if (s.kind != StatementKind::like || !s.user.empty()) continue;
             rules_.statements.push_back(reward(s.action, s.condition, +1));
             if (s.condition == Condition::any(schema)) liked_everywhere[s.action] = true;
         }
@@ -101,7 +101,7 @@ RuleBase true_important_attributes(const RuleBase& users, const Schema& schema) 
     std::vector<std::vector<bool>> tested(schema.activity().actions.size(),
                                           std::vector<bool>(schema.size(), false));
     for (const auto& s : users.statements) {
-        if (s.kind != StatementKind::like) continue;
+        if (s.kind != StatementKind::like || !s.user.empty()) continue;
         for (std::size_t i = 0; i < schema.size(); ++i)
             if (!s.condition.is_any(schema, i)) tested[s.action][i] = true;
     }

@@ -3,6 +3,8 @@
 #include "learn/learners.hpp"
 #include "learn/robust.hpp"
 
+#include <algorithm>
+
 namespace rapport::learn {
 
 std::optional<Algorithm> algorithm_named(std::string_view name) {
@@ -29,7 +31,17 @@ const char* algorithm_names() {
 }
 
 std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
-                                      const RuleBase& initial) {
+                                      const RuleBase& given) {
+    // The learners learn the group's rules: rules about one user are no state of theirs (a
+    // learned file keeps them as written, see session.cpp).
+    const bool any_user = std::any_of(given.statements.begin(), given.statements.end(),
+                                      [](const Statement& s) { return !s.user.empty(); });
+    RuleBase group;
+    if (any_user) {
+        group = given;
+        std::erase_if(group.statements, [](const Statement& s) { return !s.user.empty(); });
+    }
+    const RuleBase& initial = any_user ? group : given;
     switch (algorithm) {
     case Algorithm::direct:
         return make_direct_learner(schema, initial);

@@ -62,8 +62,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+// A rule about one user is the expert's, kept as written (the learners learn the group's).
 bool learned_kind(const Statement& s) {
-    return s.kind == StatementKind::important || s.kind == StatementKind::reward;
+    return s.user.empty() &&
+           (s.kind == StatementKind::important || s.kind == StatementKind::reward);
 }
 
 using Key =
@@ -100,10 +102,12 @@ std::vector<std::string> changes(const RuleBase& before, const RuleBase& after,
     std::map<Key, const Statement*> old_rules, new_rules;
     std::map<std::size_t, std::vector<std::size_t>> old_important, new_important;
     for (const auto& s : before.statements) {
+        if (!s.user.empty()) continue; // kept as written, never changed by learning
         if (s.kind == StatementKind::reward) old_rules[key_of(s)] = &s;
         if (s.kind == StatementKind::important) old_important[s.action] = s.attributes;
     }
     for (const auto& s : after.statements) {
+        if (!s.user.empty()) continue;
         if (s.kind == StatementKind::reward) new_rules[key_of(s)] = &s;
         if (s.kind == StatementKind::important) new_important[s.action] = s.attributes;
     }

@@ -180,6 +180,41 @@ TEST_CASE("compiled rewards agree with a brute-force evaluation, random domains 
     CHECK(forbidden > compared / 50);
 }
 
+TEST_CASE("compiled tables for a user agree with evaluate_phase; the group's ignore user rules") {
+    testing::RandomModels random(2612);
+    std::size_t compared = 0, own = 0;
+    for (int round = 0; round < 200; ++round) {
+        const Domain domain = random.domain();
+        const Schema schema(domain, random.uniform(0, domain.activities.size() - 1));
+        const StateSpace space(schema);
+        if (space.states() > 5000) continue;
+        const RuleBase rules = random.rule_base(schema, true);
+        RuleBase group = rules;
+        std::erase_if(group.statements, [](const Statement& s) { return !s.user.empty(); });
+        for (const Combine combine : {Combine::most_specific, Combine::sum}) {
+            const CompiledRewards groups = compile_rewards(space, group, combine);
+            const CompiledRewards none = compile_rewards(space, rules, combine);
+            CHECK((none.valid == groups.valid).all());
+            CHECK(none.rewards == groups.rewards);
+            const CompiledRewards u1 = compile_rewards(space, rules, combine, "u1");
+            for (std::uint64_t sit = 0; sit < space.situations(); ++sit)
+                for (std::size_t p = 0; p < space.phases(); ++p) {
+                    const auto row = static_cast<Eigen::Index>(space.state(sit, p));
+                    for (const auto& a :
+                         evaluate_phase(schema, rules, space.situation(sit), p, combine, "u1")) {
+                        const auto col = static_cast<Eigen::Index>(a.action);
+                        CHECK(u1.valid(row, col) == a.valid);
+                        CHECK(u1.rewards(row, col) == static_cast<float>(a.reward));
+                        ++compared;
+                        own += !a.decided.empty() && !a.decided.front()->user.empty();
+                    }
+                }
+        }
+    }
+    CHECK(compared > 5000);
+    CHECK(own > compared / 50); // the users' rules decided often enough to be tested
+}
+
 TEST_CASE("compiling into earlier tables equals compiling afresh") {
     // The earlier tables hold another rule base's rewards and mask, of the same shape or not
     // (each domain is compiled twice in a row, with two rule bases); none may leak.
@@ -251,6 +286,81 @@ TEST_CASE("forbid always wins; the most specific reward decides; equal ones are 
     const StateSpace space(fs);
     CHECK(compile_rewards(space, even, Combine::most_specific).rewards(0, 0) ==
           doctest::Approx(0.25));
+}
+
+TEST_CASE("a user's rules apply only for that user, and beat every group rule where they match") {
+    const Domain domain =
+        read_domain("profile { age: child | adult  mood: calm | lively | tired }\n"
+                    "feedback { yes = +1 }\nactivity a { phase p: go | stay | nap }");
+    const Schema schema(domain, 0);
+    const RuleBase rules = read_rules("rules for a\n"
+                                      "reward go when age = adult and mood = calm => +1\n"
+                                      "reward go => +0.5\n"
+                                      "reward stay => -1\n"
+                                      "forbid nap when age = child\n"
+                                      "reward go for user u4 => -0.25\n"
+                                      "reward stay for user u4 when mood = calm => +1\n"
+                                      "forbid nap for user u4 when mood = tired\n"
+                                      "reward nap for user u9 => +1\n",
+                                      domain);
+    auto at = [&](const char* age, const char* mood, std::string_view user,
+                  Combine combine = Combine::most_specific) {
+        Situation s{static_cast<std::uint8_t>(*schema.attribute(0).value_index(age)),
+                    static_cast<std::uint8_t>(*schema.attribute(1).value_index(mood))};
+        return evaluate_phase(schema, rules, s, 0, combine, user);
+    };
+    // The group, and a user no rule is about, get the group's rules only.
+    for (const std::string_view user : {std::string_view{}, std::string_view{"u5"}}) {
+        CHECK(at("adult", "calm", user)[0].reward == doctest::Approx(1));
+        CHECK(at("adult", "tired", user)[0].reward == doctest::Approx(0.5));
+        CHECK(at("adult", "calm", user)[1].reward == doctest::Approx(-1));
+        CHECK(at("adult", "tired", user)[2].valid);
+        CHECK(at("adult", "tired", user)[2].reward == 0);
+    }
+    // u4's `go` rule covers every situation, yet beats the group's most specific one.
+    CHECK(at("adult", "calm", "u4")[0].reward == doctest::Approx(-0.25));
+    CHECK(at("adult", "calm", "u4")[0].matched.size() == 3);
+    CHECK(at("adult", "calm", "u4")[0].decided.size() == 1);
+    CHECK(at("adult", "calm", "u4")[0].decided.front()->user == "u4");
+    // Where u4's own rule does not match, the group's decide.
+    CHECK(at("adult", "calm", "u4")[1].reward == doctest::Approx(1));
+    CHECK(at("adult", "lively", "u4")[1].reward == doctest::Approx(-1));
+    // Forbids add up: the group's for children, u4's when tired.
+    CHECK_FALSE(at("child", "calm", "u4")[2].valid);
+    CHECK_FALSE(at("adult", "tired", "u4")[2].valid);
+    CHECK(at("adult", "lively", "u4")[2].valid);
+    CHECK(at("adult", "lively", "u9")[2].reward == doctest::Approx(1));
+    // Summed, a user's rules are summed in with the group's.
+    CHECK(at("adult", "calm", "u4", Combine::sum)[0].reward == doctest::Approx(1 + 0.5 - 0.25));
+    CHECK(has_rules_for(rules, "u4"));
+    CHECK_FALSE(has_rules_for(rules, "u5"));
+    CHECK_FALSE(has_rules_for(rules, ""));
+
+    // The tables say what evaluate_phase says, for the group and for each user.
+    const StateSpace space(schema);
+    for (const Combine combine : {Combine::most_specific, Combine::sum})
+        for (const std::string_view user : {"", "u4", "u9", "u5"}) {
+            INFO("user '", std::string(user), "'");
+            const auto compiled = compile_rewards(space, rules, combine, user);
+            for (std::uint64_t sit = 0; sit < space.situations(); ++sit) {
+                const auto expected = evaluate_phase(schema, rules, space.situation(sit), 0,
+                                                     combine, user);
+                for (const auto& a : expected) {
+                    const auto row = static_cast<Eigen::Index>(space.state(sit, 0));
+                    const auto column = static_cast<Eigen::Index>(a.action);
+                    CHECK(compiled.valid(row, column) == a.valid);
+                    CHECK(compiled.rewards(row, column) == doctest::Approx(a.reward));
+                }
+            }
+        }
+    // Planning for u4 chooses by u4's rules: `stay` when calm, where the group would `go`.
+    const Situation adult_calm{1, 0};
+    CHECK(plan_situation(schema, rules, adult_calm, Combine::most_specific, 0.95)
+              .phases[0]
+              .best == std::vector<std::size_t>{0});
+    CHECK(plan_situation(schema, rules, adult_calm, Combine::most_specific, 0.95, "u4")
+              .phases[0]
+              .best == std::vector<std::size_t>{1});
 }
 
 TEST_CASE(".npy files have the NumPy header and the table's bytes") {
