@@ -25,6 +25,7 @@
 #include <random>
 #include <string_view>
 #include <unordered_map>
+#include <unordered_set>
 #include <utility>
 
 namespace rapport::robot {
@@ -136,28 +137,50 @@ struct Robot::Impl {
 
     // Plans of a phase in a situation under the rules in use: planning is most of a decision's
     // work, and the same situations come back (the same users, in the same rooms). Only plans
-    // of `plans_of` are kept (a plan points into its rules); emptied when full.
+    // of `plans_of` are kept (a plan points into its rules); emptied when full. A user with
+    // rules of their own (`for user`) has plans of their own; every other user shares the
+    // group's.
     std::mutex plans_mutex;
     std::shared_ptr<const RuleBase> plans_of;
+    std::unordered_set<std::string> plans_users; // the users plans_of has rules about
     std::unordered_map<std::string, std::shared_ptr<const engine::PhasePlan>> plans;
     static constexpr std::size_t max_plans = 4096;
 
-    // plan_phase's plan, made once per rules, situation and phase.
+    static std::unordered_set<std::string> users_of(const RuleBase& rules) {
+        std::unordered_set<std::string> users;
+        for (const auto& s : rules.statements)
+            if (!s.user.empty()) users.insert(s.user);
+        return users;
+    }
+
+    // plan_phase's plan, made once per rules, situation, phase and user with rules.
     std::shared_ptr<const engine::PhasePlan> plan(const std::shared_ptr<const RuleBase>& rules,
-                                                  const Situation& situation, std::size_t phase) {
+                                                  const Situation& situation, std::size_t phase,
+                                                  const std::string& user) {
         std::string key(situation.begin(), situation.end());
         key.append(reinterpret_cast<const char*>(&phase), sizeof phase);
+        bool own = false;
         {
             const std::lock_guard lock(plans_mutex);
-            if (plans_of == rules)
+            if (plans_of == rules) {
+                own = plans_users.count(user) > 0;
+                if (own) key += user; // after the fixed-length part: no two keys collide
                 if (const auto it = plans.find(key); it != plans.end()) return it->second;
+            } else {
+                own = engine::has_rules_for(*rules, user);
+                if (own) key += user;
+            }
         }
-        auto made = std::make_shared<const engine::PhasePlan>(engine::plan_phase(
-            *schema, *rules, situation, phase, engine::Combine::most_specific, default_discount));
+        auto made = std::make_shared<const engine::PhasePlan>(
+            engine::plan_phase(*schema, *rules, situation, phase, engine::Combine::most_specific,
+                               default_discount, own ? std::string_view(user) : ""));
         const std::lock_guard lock(plans_mutex);
-        if (plans_of != rules || plans.size() >= max_plans) {
+        if (plans_of != rules) {
             plans.clear();
             plans_of = rules;
+            plans_users = users_of(*rules);
+        } else if (plans.size() >= max_plans) {
+            plans.clear();
         }
         plans.emplace(std::move(key), made);
         return made;
@@ -428,7 +451,7 @@ struct Interaction::State {
         }
         // The phase in the context as it is now, not as plan_situation would predict it.
         const auto rules = robot->current_rules(); // kept alive: the plan points into it
-        const auto planned = robot->plan(rules, situation, *phase);
+        const auto planned = robot->plan(rules, situation, *phase, trace.user);
         const engine::PhasePlan& plan = *planned;
         Decision decision;
         decision.phase = activity().phases[*phase].name;

@@ -243,6 +243,37 @@ TEST_CASE("decide plans the given phase in the current context") {
     CHECK(d.empty());
 }
 
+TEST_CASE("a user's own rules decide for that user; every other user gets the group's") {
+    World w;
+    w.scratch.write("bob.rules", "rules for watch\n"
+                                 "reward news for user bob when noise = quiet => +1\n"
+                                 "forbid comedy for user bob\n");
+    Setup setup = w.setup();
+    setup.rules.push_back(w.scratch.file("bob.rules"));
+    Diagnostics d;
+    auto robot = Robot::load(setup, d);
+    REQUIRE(robot);
+    const Values quiet{{"noise", "quiet"}};
+    // Decided twice each, so that a plan kept for one user is never served to the other.
+    for (int round = 0; round < 2; ++round) {
+        auto bob = robot->start(start_of("bob", {{"age", "adult"}}, quiet), d);
+        REQUIRE(bob);
+        const auto bobs = bob->decide("film", d);
+        REQUIRE(bobs);
+        CHECK(bobs->action == "news");
+        CHECK(bobs->rule == "reward news for user bob when noise = quiet => +1");
+        for (const auto& o : bobs->alternatives)
+            CHECK(o.action != "comedy"); // forbidden for bob
+        auto carol = robot->start(start_of("carol", {{"age", "adult"}}, quiet), d);
+        REQUIRE(carol);
+        const auto carols = carol->decide("film", d);
+        REQUIRE(carols);
+        CHECK(carols->action == "comedy");
+        CHECK(carols->rule == "reward comedy when noise = quiet => +1");
+    }
+    CHECK(d.empty());
+}
+
 TEST_CASE("actions refused in this interaction are left out") {
     World w;
     Diagnostics d;

@@ -370,6 +370,26 @@ class Reload(Base):
         self.assertEqual(self.room(), "move_master_bedroom", "a broken file keeps the rules")
 
 
+class PerUser(Base):
+    room = Reload.room
+    write_house = Reload.write_house
+
+    def test_user_rules(self):
+        self.write_house(HOUSE + "reward move_master_bedroom => 1\n"
+                         "reward move_kitchen for user gus => 1\n"
+                         "forbid move_master_bedroom for user gus\n")
+        self.c.reload()
+        self.assertEqual(self.room(), "move_master_bedroom", "fay: the group's rules")
+        t = self.c.start("gus", PROFILE, CONTEXT)["trace"]
+        d = self.c.decide(t)
+        self.conforms(d, "/v1/traces/{id}/decision", "post", 200)
+        self.assertEqual(d["action"], "move_kitchen", "gus: his own rules")
+        self.assertEqual(d["rule"], "reward move_kitchen for user gus => +1")
+        self.assertNotIn("move_master_bedroom", [a["action"] for a in d["alternatives"]])
+        self.c.end(t)
+        self.assertEqual(self.room(), "move_master_bedroom", "fay still gets the group's")
+
+
 class Sighup(Reload):
     def test_sighup(self):
         self.write_house(HOUSE + "reward move_children_bedroom => 1\n")

@@ -152,6 +152,9 @@ struct Ask {
 
 // Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
 struct Start {
+    // The knowledge base's user id. Rule files' rules about this user (`for user ID`) apply to
+    // this interaction's decisions, and win over the group's where they match; a user no rule
+    // is about is decided for by the group's rules.
     std::string user;
     Values profile;    // every profile attribute of the domain
     Values context;    // every context attribute of the activity
