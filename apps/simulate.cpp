@@ -14,6 +14,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -41,6 +42,7 @@ namespace fs = std::filesystem;
 // large domain (1.2 GB at the bound), and a direct run of 10^6 traces on the bundled example
 // takes about 20 minutes.
 constexpr std::uint64_t max_traces = 1'000'000;
+constexpr std::uint64_t max_population = 1'000'000; // users of --population
 constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
@@ -748,6 +750,27 @@ int run_simulate(const Options& o) {
         std::any_of(users->statements.begin(), users->statements.end(),
                     [](const Statement& s) { return s.kind == StatementKind::like; });
     if (!has_likes) throw UsageError(o.users + ": a simulated-user model needs `like` rules");
+    // A user's own likes apply to a user of the population only: said, not silently ignored.
+    for (const auto& s : users->statements) {
+        if (s.user.empty()) continue;
+        const bool in_population = [&] {
+            if (o.sim.population == 0 || s.user.size() < 2 || s.user[0] != 'u' || s.user[1] == '0')
+                return false;
+            std::size_t k = 0;
+            const auto end = s.user.data() + s.user.size();
+            const auto [ptr, ec] = std::from_chars(s.user.data() + 1, end, k);
+            return ec == std::errc() && ptr == end && k >= 1 && k <= o.sim.population;
+        }();
+        if (!in_population)
+            std::fprintf(
+                stderr,
+                "rapport: warning: %s:%u: user '%s' is not simulated (%s): this like "
+                "is never used\n",
+                printable(s.origin.file).c_str(), s.origin.line, s.user.c_str(),
+                o.sim.population == 0
+                    ? "give --population N to simulate users u1..uN"
+                    : ("the population is u1..u" + std::to_string(o.sim.population)).c_str());
+    }
     // The robot re-plans on the whole MDP, so it needs the tables compile would write: the same
     // bound, said before anything is allocated (not a bad_alloc half-way).
     const engine::StateSpace space(schema);
@@ -983,6 +1006,10 @@ void add_simulate(CLI::App& app, int& exit_code) {
     cmd->add_option("--noise", o->sim.noise, "Chance that a simulated answer is flipped")
         ->capture_default_str()
         ->check(real_number(0, 1));
+    cmd->add_option("--population", o->sim.population,
+                    "Draw N users u1..uN once, with random profiles from the seed; each trace is "
+                    "one of them (default: each trace a new user)")
+        ->check(whole_number(1, max_population));
     cmd->add_option("--csv", o->csv, "Write the figures per block and algorithm as CSV");
     cmd->add_option("--plot", o->plot,
                     "Draw the two curves of the paper's Fig. 4 (FILE.svg or FILE.png)")

@@ -13,14 +13,32 @@
 namespace rapport::engine {
 
 SimulatedUsers::SimulatedUsers(const Schema& schema, const RuleBase& likes)
-    : likes_(schema.activity().actions.size()) {
-    for (const auto& s : likes.statements)
-        if (s.kind == StatementKind::like && s.user.empty()) // the group's likes
+    : schema_(schema)
+    , likes_(schema.activity().actions.size()) {
+    const Activity& activity = schema.activity();
+    for (const auto& s : likes.statements) {
+        if (s.kind != StatementKind::like) continue;
+        if (s.user.empty()) {
             likes_[s.action].push_back(s.condition);
+            continue;
+        }
+        auto [it, fresh] = own_.try_emplace(s.user);
+        if (fresh) {
+            it->second.phases.assign(activity.phases.size(), false);
+            it->second.likes.resize(activity.actions.size());
+        }
+        it->second.phases[activity.actions[s.action].phase] = true;
+        it->second.likes[s.action].push_back(s.condition);
+    }
 }
 
-bool SimulatedUsers::likes(std::size_t action, const Situation& situation) const {
-    return std::any_of(likes_[action].begin(), likes_[action].end(),
+bool SimulatedUsers::likes(std::size_t action, const Situation& situation,
+                           std::string_view user) const {
+    const std::vector<Condition>* rules = &likes_[action];
+    if (const auto it = own_.find(user);
+        it != own_.end() && it->second.phases[schema_.activity().actions[action].phase])
+        rules = &it->second.likes[action];
+    return std::any_of(rules->begin(), rules->end(),
                        [&](const Condition& c) { return c.matches(situation); });
 }
 
@@ -238,20 +256,41 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
     std::vector<bool> tried(activity.actions.size());
     std::uint64_t clock = 0; // seconds since simulated_epoch
     auto stamp = [&](Obsel& obsel) { obsel.at = simulated_time(clock++); };
+    auto draw = [&](std::size_t i, std::mt19937_64& from) {
+        return static_cast<std::uint8_t>(
+            std::uniform_int_distribution<std::size_t>(0, schema.cardinality(i) - 1)(from));
+    };
+    // A population's profiles, drawn once from a stream of their own: the same users for every
+    // algorithm and every trace count.
+    std::vector<Situation> population(options.population);
+    std::mt19937_64 people(options.seed ^ 0x9E3779B97F4A7C15ULL);
+    for (auto& profile : population) {
+        profile.resize(schema.profile_size());
+        for (std::size_t i = 0; i < schema.profile_size(); ++i)
+            profile[i] = draw(i, people);
+    }
     for (std::size_t t = 1; t <= options.traces; ++t) {
         if (t > 1) clock += 60;
         Situation s(schema.size());
-        for (std::size_t i = 0; i < schema.size(); ++i)
-            s[i] = static_cast<std::uint8_t>(std::uniform_int_distribution<std::size_t>(
-                0, schema.cardinality(i) - 1)(situations));
+        std::string user = "sim";
+        if (population.empty()) {
+            for (std::size_t i = 0; i < schema.size(); ++i)
+                s[i] = draw(i, situations);
+            for (std::size_t i = 0; i < schema.profile_size(); ++i)
+                user += "-" + schema.attribute(i).values[s[i]];
+        } else {
+            const std::size_t k =
+                std::uniform_int_distribution<std::size_t>(0, population.size() - 1)(situations);
+            user = "u" + std::to_string(k + 1);
+            std::copy(population[k].begin(), population[k].end(), s.begin());
+            for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
+                s[i] = draw(i, situations);
+        }
         Trace trace;
         trace.id = "t" + std::to_string(t);
         trace.activity = activity.name;
-        std::string user = "sim";
-        for (std::size_t i = 0; i < schema.profile_size(); ++i) {
+        for (std::size_t i = 0; i < schema.profile_size(); ++i)
             trace.profile.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
-            user += "-" + schema.attribute(i).values[s[i]];
-        }
         trace.user = user;
         Obsel env;
         env.kind = ObselKind::env;
@@ -275,7 +314,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
                 if (!choice) break;
                 const std::size_t a = choice->action;
                 tried[a] = true;
-                bool answer = answers.likes(a, s);
+                bool answer = answers.likes(a, s, trace.user);
                 if (options.noise > 0 && flip(noise)) answer = !answer;
                 if (first) {
                     block.first_accepted += answer;

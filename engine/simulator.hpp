@@ -8,9 +8,11 @@
 #include "rules/limits.hpp"
 
 #include <functional>
+#include <map>
 #include <memory>
 #include <optional>
 #include <random>
+#include <string_view>
 #include <vector>
 
 namespace rapport::engine {
@@ -37,6 +39,9 @@ struct SimulationOptions {
     // The robot follows this fixed rule base instead of a learner's: it plans once and learns
     // nothing (the online truth `rapport evaluate` estimates from logs).
     const RuleBase* follow = nullptr;
+    // 0: each trace is a new user with a random profile. N: N users `u1`..`uN` are drawn once,
+    // each with a random profile, and each trace is one of them, uniformly.
+    std::size_t population = 0;
 };
 
 struct BlockFigures {
@@ -63,14 +68,21 @@ struct SimulationResult {
     std::optional<std::size_t> converged_after;
 };
 
-// A simulated user: yes to an action exactly when one of its `like` rules matches.
+// A simulated user: yes to an action exactly when one of its `like` rules matches. A user's own
+// likes of a phase (`like A for user U`) replace the group's likes of that phase for that user.
 class SimulatedUsers {
 public:
     SimulatedUsers(const Schema& schema, const RuleBase& likes);
-    bool likes(std::size_t action, const Situation& situation) const;
+    bool likes(std::size_t action, const Situation& situation, std::string_view user = {}) const;
 
 private:
-    std::vector<std::vector<Condition>> likes_; // per action
+    struct Own {
+        std::vector<bool> phases;                  // the phases the user has likes in
+        std::vector<std::vector<Condition>> likes; // per action
+    };
+    const Schema& schema_;
+    std::vector<std::vector<Condition>> likes_; // the group's, per action
+    std::map<std::string, Own, std::less<>> own_;
 };
 
 // The robot's side of the simulation: it decides, sees what happens and learns from each

@@ -16,6 +16,7 @@
 #include <algorithm>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <set>
 
 using namespace rapport;
@@ -31,6 +32,75 @@ double median(std::vector<double> v) {
 }
 
 } // namespace
+
+TEST_CASE("a user's own likes of a phase replace the group's of that phase for that user") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    Diagnostics d;
+    const auto own = grammar::read_rules(
+        {"own.rules", grammar::print_rules(w.users, w.domain) +
+                          "like propose_comedy for user u7\n"
+                          "like set_volume_low for user u7 when noise = high\n"},
+        w.domain, d);
+    REQUIRE(own);
+    const SimulatedUsers group(schema, w.users), users(schema, *own);
+    const Activity& activity = schema.activity();
+    const auto genre = *activity.phase_index("genre");
+    const auto volume = *activity.phase_index("volume");
+    const auto comedy = *activity.action_index("propose_comedy");
+    const auto low = *activity.action_index("set_volume_low");
+    const StateSpace space(schema);
+    std::size_t differs = 0;
+    for (std::uint64_t sit = 0; sit < space.situations(); ++sit) {
+        const Situation s = space.situation(sit);
+        const bool high = schema.attribute(2).values[s[2]] == "high";
+        for (std::size_t a = 0; a < activity.actions.size(); ++a) {
+            const std::size_t p = activity.actions[a].phase;
+            // Every other user, and u7 in the phases u7 has no likes in, answer as the group.
+            CHECK(users.likes(a, s) == group.likes(a, s));
+            CHECK(users.likes(a, s, "u8") == group.likes(a, s));
+            const bool u7 = p == genre    ? a == comedy
+                            : p == volume ? a == low && high
+                                          : group.likes(a, s);
+            CHECK(users.likes(a, s, "u7") == u7);
+            differs += u7 != group.likes(a, s);
+        }
+    }
+    CHECK(differs > 0);
+}
+
+TEST_CASE("a population: N persistent users u1..uN, each with one profile") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 300;
+    o.population = 5;
+    std::map<std::string, std::vector<std::pair<std::string, std::string>>> profiles;
+    std::set<std::string> contexts;
+    simulate(schema, w.users, learn::Method::generalised, o, [&](const Trace& t) {
+        const auto [it, fresh] = profiles.try_emplace(t.user, t.profile);
+        CHECK(it->second == t.profile); // a user keeps their profile
+        std::string c;
+        for (const auto& [k, v] : t.obsels[0].attrs)
+            c += k + "=" + v + ";";
+        contexts.insert(c);
+    });
+    CHECK(profiles.size() == 5);
+    for (const auto& [user, profile] : profiles)
+        CHECK((user == "u1" || user == "u2" || user == "u3" || user == "u4" || user == "u5"));
+    CHECK(contexts.size() > 20); // contexts still vary from trace to trace
+    // The same seed draws the same population; another seed another one.
+    std::map<std::string, std::vector<std::pair<std::string, std::string>>> again, other;
+    o.traces = 100;
+    simulate(schema, w.users, learn::Method::direct, o,
+             [&](const Trace& t) { again.try_emplace(t.user, t.profile); });
+    for (const auto& [user, profile] : again)
+        CHECK(profiles.at(user) == profile);
+    o.seed = 2;
+    simulate(schema, w.users, learn::Method::direct, o,
+             [&](const Trace& t) { other.try_emplace(t.user, t.profile); });
+    CHECK(other != again);
+}
 
 TEST_CASE("simulated users answer exactly as their like rules say") {
     const VideoWorld w;
