@@ -23,7 +23,10 @@ namespace {
 // per combination seen, p the posterior chance of a yes. Where the evidence is still divided
 // between sets, a combination of all their attributes on which their average chance differs
 // from the heaviest set's gets a reward of its own, the average: the robot does not stake a
-// situation on one reading of few answers. Everything is a function of the counts,
+// situation on one reading of few answers. A combination nobody has answered for is expected
+// liked as often as the action's seen ones were, over the phase's guess: how often the phase's
+// newly liked combinations went to an action already liked elsewhere (a Chinese restaurant),
+// and to which. Everything is a function of the counts,
 // which do not depend on the order of the feedback: learning incrementally equals a rebuild, one
 // wrong answer weighs as one answer, and the chosen set changes when the evidence does.
 
@@ -45,6 +48,12 @@ public:
     // The average is taken over the combinations of the plausible sets' attributes together;
     // a set that would take their number past this bound is left out.
     static constexpr std::size_t max_averaged_combinations = 1024;
+    // An unseen combination's chance of a yes: the action's seen combinations, over a prior
+    // centred on the phase's guess for the action (phase_guesses) with the weight of this many
+    // combinations. Chosen on the families default, context-only, many-values, skewed and
+    // large-7 of scripts/random-worlds (against 8 and 10^6, the guess alone); without a guess
+    // (centred on 1/2) it is the rule before the guesses.
+    static constexpr double phase_guess_weight = 2;
 
     RobustLearner(const Schema& schema, const RuleBase&, std::size_t memory_limit)
         : schema_(schema)
@@ -99,9 +108,16 @@ public:
         RuleBase base;
         base.activity = schema_.activity_index();
         const auto weights = set_weights();
+        const auto guesses = phase_guesses();
         for (std::size_t a = 0; a < models_.size(); ++a) {
             const Model& m = models_[a];
-            if (m.answers == 0) continue;
+            if (m.answers == 0) {
+                // Never answered, yet the phase has liked combinations: its guess.
+                if (guesses[a])
+                    base.statements.push_back(
+                        reward(a, Condition::any(schema_), rounded(2 * *guesses[a] - 1)));
+                continue;
+            }
             const Candidate& best = heaviest(a, weights[a]);
             if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
             // Where each cell's rule is, in case a divided combination is that very cell.
@@ -111,11 +127,11 @@ public:
                 base.statements.push_back(
                     reward(a, cell_condition(best.attributes, key), rounded(2 * chance(n) - 1)));
             }
-            const double unseen = unseen_chance(best);
+            const double unseen = unseen_chance(best, guesses[a].value_or(0.5));
             if (best.cells.size() < combinations(best.attributes))
                 base.statements.push_back(
                     reward(a, Condition::any(schema_), rounded(2 * unseen - 1)));
-            add_divided(base, a, best, unseen, weights[a], cell_rule);
+            add_divided(base, a, best, unseen, guesses[a].value_or(0.5), weights[a], cell_rule);
         }
         if (order == Order::canonical) base.normalize(schema_);
         return base;
@@ -136,6 +152,7 @@ public:
     // learn::robust_posteriors: per action, the mixture over the candidate sets.
     std::vector<ChancePosterior> posteriors(const Situation& situation) const {
         const auto weights = set_weights();
+        const auto guesses = phase_guesses();
         std::vector<ChancePosterior> out(models_.size());
         for (std::size_t a = 0; a < models_.size(); ++a) {
             const Model& m = models_[a];
@@ -159,7 +176,9 @@ public:
                     for (const auto& [key, n] : c.cells)
                         liked += chance(n);
                     const auto seen = static_cast<double>(c.cells.size());
-                    out[a].push_back({weight, 1 + liked, 1 + seen - liked});
+                    const double g = guesses[a].value_or(0.5);
+                    out[a].push_back({weight, phase_guess_weight * g + liked,
+                                      phase_guess_weight * (1 - g) + seen - liked});
                 }
                 kept += weight;
             }
@@ -195,13 +214,53 @@ private:
         return (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
     }
 
-    // A combination not yet seen is liked as often as the seen ones were: counted per
-    // combination, not per answer, as the robot repeats what is liked.
-    static double unseen_chance(const Candidate& c) {
+    // A combination not yet seen is liked as often as the seen ones were, counted per
+    // combination, not per answer, as the robot repeats what is liked; over a prior centred on
+    // the phase's guess.
+    double unseen_chance(const Candidate& c, double guess) const {
         double liked = 0;
         for (const auto& [key, n] : c.cells)
             liked += chance(n);
-        return (liked + 1) / (static_cast<double>(c.cells.size()) + 2);
+        return (liked + phase_guess_weight * guess) /
+               (static_cast<double>(c.cells.size()) + phase_guess_weight);
+    }
+
+    // Per action, the phase's guess of its chance of a yes in a combination nobody has answered
+    // for, as a Chinese restaurant: under the set that best explains the whole phase, each
+    // combination in which an action was liked is a table of that action; a newly liked
+    // combination goes to an action already liked elsewhere at the rate the phase's answers
+    // show (each liked combination after the first, counted against whether its action had
+    // been liked before), shared by how often each was liked, else to an action never liked yet.
+    // A phase without a liked combination yet has no guess (nullopt): an even chance.
+    std::vector<std::optional<double>> phase_guesses() const {
+        std::vector<std::optional<double>> guess(models_.size());
+        for (const Phase& phase : schema_.activity().phases) {
+            std::vector<double> joint(log_prior_);
+            for (std::size_t a : phase.actions)
+                for (std::size_t i = 0; i < joint.size(); ++i)
+                    joint[i] += models_[a].log_evidence[i];
+            const auto set = static_cast<std::size_t>(std::max_element(joint.begin(), joint.end()) -
+                                                      joint.begin());
+            std::vector<double> liked(phase.actions.size(), 0);
+            double tables = 0, kinds = 0;
+            for (std::size_t k = 0; k < phase.actions.size(); ++k) {
+                for (const auto& [key, n] : models_[phase.actions[k]].candidates[set].cells)
+                    if (n.yes > n.no) ++liked[k];
+                tables += liked[k];
+                kinds += liked[k] > 0;
+            }
+            const auto actions = static_cast<double>(phase.actions.size());
+            if (tables == 0) continue;
+            const double again = (tables - kinds + 1) / (tables + 1);
+            for (std::size_t k = 0; k < phase.actions.size(); ++k) {
+                auto& g = guess[phase.actions[k]];
+                if (kinds == actions)
+                    g = liked[k] / tables;
+                else
+                    g = liked[k] > 0 ? again * liked[k] / tables : (1 - again) / (actions - kinds);
+            }
+        }
+        return guess;
     }
 
     double chance_in(const Candidate& c, double unseen, const Situation& s) const {
@@ -213,7 +272,7 @@ private:
     // yes more or less often than the heaviest set does: each over all their attributes, so
     // that the most specific rule (the compiler's) lets it decide there.
     void add_divided(RuleBase& base, std::size_t action, const Candidate& best, double best_unseen,
-                     std::vector<double> log_weights,
+                     double guess, std::vector<double> log_weights,
                      const std::unordered_map<std::uint32_t, std::size_t>& cell_rule) const {
         const Model& m = models_[action];
         normalise_log(log_weights);
@@ -245,7 +304,7 @@ private:
             together = more;
             for (const std::size_t x : c.attributes)
                 used[x] = true;
-            plausible.push_back({&c, w, unseen_chance(c)});
+            plausible.push_back({&c, w, unseen_chance(c, guess)});
             total += w;
         }
         if (plausible.size() < 2) return;

@@ -35,8 +35,9 @@ std::unique_ptr<Learner> make_robust_learner(const Schema& schema, const RuleBas
 // Thompson sampling (engine/explore.hpp): a mixture, over its candidate sets of attributes, of
 // one Beta distribution each, weighted by the set's posterior weight (the weights sum to 1).
 // A set's component is its cell's Beta(w/2 + yes, w/2 + no) where the situation's combination
-// was answered, else Beta(1 + l, 1 + c - l) over its c answered combinations of total chance
-// l: the mean the learner gives an unseen combination, with the weight of c + 2 answers. An
+// was answered, else Beta(2g + l, 2(1 - g) + c - l) over its c answered combinations of total
+// chance l, g the phase's guess for the action (1/2 before the phase has a liked combination):
+// the mean the learner gives an unseen combination, with the weight of c + 2 answers. An
 // action without feedback yet is Beta(1, 1). Sets under 1e-9 of the weight are left out.
 struct BetaComponent {
     double weight = 1, alpha = 1, beta = 1;

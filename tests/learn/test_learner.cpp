@@ -414,6 +414,52 @@ activity show { phase pick: draw | paint }
         CHECK(s.condition != Condition::any(schema));
 }
 
+TEST_CASE("robust: a phase's answers tell whether a new combination's liked action was liked "
+          "before") {
+    const Domain domain = read_domain(R"(
+profile { cell: c0 | c1 | c2 | c3 | c4 | c5 | c6 | c7  colour: red | blue }
+feedback { good = +1  bad = -1 }
+activity show { phase pick: draw | paint | sing | dance }
+)");
+    const Schema schema(domain, 0);
+    const auto draw = *schema.activity().action_index("draw");
+    const auto paint = *schema.activity().action_index("paint");
+    const auto sing = *schema.activity().action_index("sing");
+    const auto dance = *schema.activity().action_index("dance");
+    const Situation unseen = {7, 0};
+    {
+        // draw liked in four combinations, nothing else asked: a new combination's liked action
+        // is likelier draw than any never tried, which fall below an even chance.
+        auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+        for (const char* cell : {"c0", "c1", "c2", "c3"})
+            learner->consume(fr(schema, "draw", {cell, "red"}, +1));
+        const RuleBase learned = learner->rule_base();
+        INFO(grammar::print_rules(learned, domain));
+        for (const auto other : {paint, sing, dance}) {
+            CHECK(decided(learned, other, unseen) < 0);
+            CHECK(decided(learned, other, unseen) < decided(learned, draw, unseen));
+        }
+    }
+    {
+        // Each combination answered had another liked action: the answers say a new one's is
+        // likely one never liked yet, so dance, never asked, comes first there, ahead of sing,
+        // liked in the one combination it was asked in.
+        auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+        learner->consume(fr(schema, "draw", {"c0", "red"}, +1));
+        learner->consume(fr(schema, "paint", {"c0", "red"}, -1));
+        learner->consume(fr(schema, "draw", {"c1", "red"}, -1));
+        learner->consume(fr(schema, "paint", {"c1", "red"}, +1));
+        learner->consume(fr(schema, "draw", {"c2", "red"}, -1));
+        learner->consume(fr(schema, "paint", {"c2", "red"}, -1));
+        learner->consume(fr(schema, "sing", {"c2", "red"}, +1));
+        const RuleBase learned = learner->rule_base();
+        INFO(grammar::print_rules(learned, domain));
+        for (const auto other : {draw, paint, sing})
+            CHECK(decided(learned, dance, unseen) > decided(learned, other, unseen));
+        CHECK(decided(learned, dance, unseen) > 0);
+    }
+}
+
 TEST_CASE("robust: where the evidence is divided between sets, their average decides") {
     const Domain domain = read_domain(R"(
 profile { a: a0 | a1  b: b0 | b1  c: c0 | c1  d: d0 | d1 }
