@@ -156,6 +156,9 @@ int run_evaluate(const Options& o) {
                 activity.c_str(), printable(o.kb).c_str());
     std::printf("traces: %zu (and %zu of other activities, left out)\n", log.traces,
                 log.other_activities);
+    if (log.unknown_profiles > 0)
+        std::printf("left out: %zu trace%s with unknown profile values\n", log.unknown_profiles,
+                    log.unknown_profiles == 1 ? "" : "s");
     std::printf("first proposals of a phase: %zu answered (the samples), %zu unanswered (no "
                 "sample)\n",
                 log.proposals.size(), log.unanswered);

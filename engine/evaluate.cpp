@@ -25,8 +25,13 @@ EvaluationLog read_first_proposals(const std::vector<Trace>& traces, const Schem
             ++log.other_activities;
             continue;
         }
-        ++log.traces;
         const auto rewards = extract_feedback_rewards(trace, schema.domain());
+        if (std::any_of(rewards.begin(), rewards.end(),
+                        [](const FeedbackReward& r) { return has_unknown(r.situation); })) {
+            ++log.unknown_profiles;
+            continue;
+        }
+        ++log.traces;
         std::map<std::size_t, const FeedbackReward*> answer_of; // by robot obsel
         for (const auto& r : rewards)
             answer_of[r.action_obsel()] = &r;

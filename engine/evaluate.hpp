@@ -62,8 +62,11 @@ struct EvaluationLog {
     std::vector<std::size_t> reward_traces; // per reward, the index of its trace
     std::size_t traces = 0;                 // of the activity
     std::size_t other_activities = 0;       // traces of other activities, left out
-    std::size_t unanswered = 0;             // first proposals without an answer: no sample
-    std::size_t without_probability = 0;    // samples that only the direct method uses
+    // Traces of the activity whose profile is not fully known, left out: a first proposal's
+    // situation must be whole to say what the evaluated rules would have done.
+    std::size_t unknown_profiles = 0;
+    std::size_t unanswered = 0;                 // first proposals without an answer: no sample
+    std::size_t without_probability = 0;        // samples that only the direct method uses
     std::size_t traces_without_probability = 0; // traces with at least one such sample
 };
 

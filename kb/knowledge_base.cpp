@@ -495,10 +495,11 @@ void KnowledgeBase::for_each_feedback_reward(
     const std::function<void(const FeedbackReward&)>& visit) {
     const Schema schema(domain, activity);
     const Activity& act = schema.activity();
-    auto s =
-        db_.prepare("SELECT r.id, t.name, r.action, r.feedback, r.value, r.trace_id, r.obsel_seq, "
-                    "t.profile_id, r.action_seq FROM feedback_rewards r JOIN traces t ON t.id = "
-                    "r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY r.id");
+    auto s = db_.prepare(
+        "SELECT r.id, t.name, r.action, r.feedback, r.value, r.trace_id, r.obsel_seq, "
+        "t.profile_id, r.action_seq, t.user_id FROM feedback_rewards r JOIN traces t ON "
+        "t.id = r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY "
+        "r.id");
     s.bind_all(act.name, after, through);
     auto unknown = [&](const std::string& what, std::int64_t id) {
         throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(id) + " names " +
@@ -542,6 +543,16 @@ void KnowledgeBase::for_each_feedback_reward(
             seen.assign(schema.size(), false);
             for (const auto& [name, value] : profile_of(db_, s.integer(7)))
                 set(name, value, true);
+            // What the trace left unknown, as inferred, where it counts as known.
+            auto& inferred = db_.cached("SELECT attribute, value FROM inferred_values WHERE "
+                                        "user_id = ? AND probability >= ?");
+            inferred.bind_all(s.integer(9), known_probability);
+            while (inferred.step()) {
+                const auto i = schema.find(inferred.text(0));
+                if (i && schema.is_profile(*i) && !seen[*i])
+                    set(inferred.text(0), inferred.text(1), true);
+            }
+            inferred.reset();
             env = env_rows(db_, trace_id);
             next_env = 0;
         }
@@ -565,10 +576,13 @@ void KnowledgeBase::for_each_feedback_reward(
         }
         // The value it was stored with, as for any feedback value.
         r.value = s.real(4);
+        bool whole = true;
         for (std::size_t i = 0; i < schema.size(); ++i)
-            if (!seen[i])
+            if (!seen[i] && schema.is_profile(i))
+                whole = false; // a value the trace left unknown, not inferred enough
+            else if (!seen[i])
                 unknown("no value for attribute '" + schema.attribute(i).name + "'", r.id);
-        visit(r);
+        if (whole) visit(r);
     }
 }
 
@@ -698,6 +712,58 @@ std::size_t KnowledgeBase::add_contradictions(std::int64_t rule_file_id,
         }
     }
     return added;
+}
+
+std::vector<UserRecord> KnowledgeBase::users() {
+    std::vector<UserRecord> out;
+    auto s = db_.prepare("SELECT u.id, u.name, count(t.id), max(t.id) FROM users u LEFT JOIN "
+                         "traces t ON t.user_id = u.id GROUP BY u.id ORDER BY u.name");
+    auto& latest = db_.cached("SELECT profile_id FROM traces WHERE id = ?");
+    auto& inferred = db_.cached("SELECT attribute, value, probability FROM inferred_values "
+                                "WHERE user_id = ? ORDER BY seq");
+    while (s.step()) {
+        UserRecord u;
+        u.name = s.text(1);
+        u.traces = s.integer(2);
+        if (!s.is_null(3)) {
+            latest.bind(1, s.integer(3));
+            if (latest.step()) u.profile = profile_of(db_, latest.integer(0));
+            latest.reset();
+        }
+        inferred.bind(1, s.integer(0));
+        while (inferred.step())
+            u.inferred.push_back({inferred.text(0), inferred.text(1), inferred.real(2)});
+        inferred.reset();
+        out.push_back(std::move(u));
+    }
+    return out;
+}
+
+void KnowledgeBase::set_inferred(const std::string& user,
+                                 const std::vector<InferredValue>& inferred) {
+    auto& find = db_.cached("SELECT id FROM users WHERE name = ?");
+    find.bind(1, user);
+    const bool found = find.step();
+    const std::int64_t id = found ? find.integer(0) : 0;
+    find.reset();
+    if (!found) return;
+    db_.cached("DELETE FROM inferred_values WHERE user_id = ?").bind_all(id).run();
+    auto& insert = db_.cached("INSERT INTO inferred_values (user_id, attribute, value, "
+                              "probability, seq) VALUES (?, ?, ?, ?, ?)");
+    std::int64_t seq = 0;
+    for (const auto& v : inferred)
+        insert.bind_all(id, v.attribute, v.value, std::clamp(v.probability, 0.0, 1.0), seq++).run();
+}
+
+std::vector<InferredValue> KnowledgeBase::inferred(const std::string& user) {
+    std::vector<InferredValue> out;
+    auto& s = db_.cached("SELECT i.attribute, i.value, i.probability FROM inferred_values i JOIN "
+                         "users u ON u.id = i.user_id WHERE u.name = ? ORDER BY i.seq");
+    s.bind(1, user);
+    while (s.step())
+        out.push_back({s.text(0), s.text(1), s.real(2)});
+    s.reset();
+    return out;
 }
 
 Stats KnowledgeBase::stats() {

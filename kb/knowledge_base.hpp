@@ -41,6 +41,27 @@ struct Stats {
     std::vector<std::string> suggestions; // attributes experts found missing
 };
 
+// One value of a profile attribute a user's traces left unknown, with the probability that
+// profile completion (engine/profile_completion.hpp) gives it.
+struct InferredValue {
+    std::string attribute, value;
+    double probability = 0;
+    bool operator==(const InferredValue&) const = default;
+};
+
+// At least this probability and an inferred value counts as known (`kb users` shows it so, and
+// a feedback reward's unknown value is read as it).
+inline constexpr double known_probability = 0.95;
+
+// A user as `kb users` lists them: the profile of their latest trace (the attributes it left
+// unknown apart) and what was inferred of those.
+struct UserRecord {
+    std::string name;
+    std::int64_t traces = 0;
+    std::vector<std::pair<std::string, std::string>> profile; // known, in the trace's order
+    std::vector<InferredValue> inferred; // by attribute, then the likeliest value first
+};
+
 // What a rule file's learner has done so far.
 struct RuleFileState {
     std::int64_t id = 0;
@@ -185,7 +206,10 @@ public:
     std::optional<Trace> trace(const std::string& id);
 
     // The feedback rewards of an activity with id in (after, through], in order, mapped onto
-    // the domain. A stored name the domain does not know is a DatabaseError naming it.
+    // the domain. A stored name the domain does not know is a DatabaseError naming it. A profile
+    // value the trace left unknown is the user's inferred value when its probability is at least
+    // known_probability; a reward with a value still unknown is passed over (learners and the
+    // review see whole situations only).
     void for_each_feedback_reward(const Domain& domain, std::size_t activity, std::int64_t after,
                                   std::int64_t through,
                                   const std::function<void(const FeedbackReward&)>& visit);
@@ -235,6 +259,14 @@ public:
     std::vector<std::string> suggestions();
 
     Stats stats();
+
+    // Every user, by name.
+    std::vector<UserRecord> users();
+    // Replaces what was inferred of a user's unknown profile values (each attribute's values'
+    // probabilities summing to 1); nothing when the user is not known. Call inside a Transaction.
+    void set_inferred(const std::string& user, const std::vector<InferredValue>& inferred);
+    // What was inferred of a user (empty when nothing was).
+    std::vector<InferredValue> inferred(const std::string& user);
 
 private:
     ContradictionRecord record_of(Statement& row);

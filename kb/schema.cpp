@@ -22,7 +22,7 @@ struct Step {
     Sql finish = "";
 };
 
-constexpr std::array<Step, 7> migrations = {
+constexpr std::array<Step, 8> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -258,6 +258,22 @@ constexpr std::array<Step, 7> migrations = {
         FOREIGN KEY (open_trace_id, obsel_seq) REFERENCES open_obsels(open_trace_id, seq))
         WITHOUT ROWID;
     PRAGMA user_version = 7;
+    )sql"},
+
+    // 8: profiles that are not fully known (issue 21). A trace's profile already could leave an
+    // attribute out (it has no profile_attributes row then): nothing changes for traces. What
+    // profile completion inferred of a user's unknown values is kept, one row per value with
+    // its probability, replaced whole at each inference.
+    Step{R"sql(
+    CREATE TABLE inferred_values (
+        user_id INTEGER NOT NULL REFERENCES users(id),
+        attribute TEXT NOT NULL,
+        value TEXT NOT NULL,
+        probability REAL NOT NULL CHECK (typeof(probability) = 'real' AND probability >= 0 AND
+            probability <= 1),
+        seq INTEGER NOT NULL,
+        PRIMARY KEY (user_id, attribute, value)) WITHOUT ROWID;
+    PRAGMA user_version = 8;
     )sql"},
 };
 

@@ -238,7 +238,15 @@ std::variant<Trace, TraceError> parse_trace_line(std::string_view line) {
         t.id = string_of(member(j, "trace", ""), "trace");
         t.user = string_of(member(j, "user", ""), "user");
         t.activity = string_of(member(j, "activity", ""), "activity");
-        t.profile = pairs_of(member(j, "profile", ""), "profile");
+        // A profile attribute given as null is unknown (docs/formats.md#traces).
+        const json& profile = member(j, "profile", "");
+        if (!profile.is_object())
+            bad("profile", std::string("expected an object, found ") + profile.type_name());
+        for (const auto& [key, value] : profile.items())
+            if (value.is_null())
+                t.null_profile.push_back(key);
+            else
+                t.profile.emplace_back(key, string_of(value, "profile." + key));
         const json& obsels = member(j, "obsels", "");
         if (!obsels.is_array())
             bad("obsels", std::string("expected an array, found ") + obsels.type_name());
@@ -268,6 +276,8 @@ std::string to_json_line(const Trace& t) {
     j["profile"] = ordered::object();
     for (const auto& [k, v] : t.profile)
         j["profile"][k] = v;
+    for (const auto& k : t.null_profile)
+        j["profile"][k] = nullptr;
     j["obsels"] = ordered::array();
     for (const auto& o : t.obsels) {
         ordered x;
@@ -304,6 +314,7 @@ void canonicalize(Trace& trace, const Domain& domain) {
         });
     };
     by_declaration(trace.profile, domain.profile);
+    trace.null_profile.clear(); // says no more than leaving the attribute out
     if (const auto a = domain.activity_index(trace.activity))
         for (auto& o : trace.obsels)
             if (o.kind == ObselKind::env) by_declaration(o.attrs, domain.activities[*a].context);

@@ -21,8 +21,9 @@ std::variant<Trace, TraceError> parse_trace_line(std::string_view line);
 // One line of JSON, keys in the order of docs/formats.md#traces, no trailing newline.
 std::string to_json_line(const Trace& trace);
 
-// Orders profile and env attributes as the domain declares them, so that the same trace
-// written with keys in another order is recognised as the same.
+// Orders profile and env attributes as the domain declares them, and drops the profile's nulls
+// (an attribute left out is unknown too), so that the same trace written with keys in another
+// order, or with a null instead of nothing, is recognised as the same.
 void canonicalize(Trace& trace, const Domain& domain);
 
 } // namespace rapport::kb

@@ -23,6 +23,9 @@ Session::Session(const Schema& schema, std::unique_ptr<Learner> learner, Verdict
     , fed_(record_contradictions ? schema.activity().actions.size() : 0) {}
 
 std::pair<bool, const Verdict*> Session::verdict_of(const FeedbackReward& f) const {
+    // The learners' tables hold whole situations: a reward with a profile value still unknown
+    // (not inferred with kb::known_probability) is not fed (README, "Unknown profile values").
+    if (has_unknown(f.situation)) return {false, nullptr};
     if (verdicts_.empty()) return {true, nullptr};
     const auto v = verdicts_.find(f.id);
     if (v == verdicts_.end()) return {true, nullptr};

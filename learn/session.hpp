@@ -44,7 +44,7 @@ public:
 
     // A feedback reward the learner's starting rule base already reflects (restored, not
     // learned from again), and one that is new; either is skipped when a keep-rule verdict
-    // concerns it.
+    // concerns it, or when its situation has an unknown value.
     void restore(const FeedbackReward& feedback);
     void consume(const FeedbackReward& feedback);
     // The feedback rewards of a valid trace of the session's activity, in order.

@@ -199,7 +199,7 @@ public:
             return errors_;
         }
         const Schema schema(domain_, *activity);
-        profile(schema);
+        profile();
         obsels(schema);
         return errors_;
     }
@@ -230,20 +230,31 @@ private:
                                                                       attribute->values.end())));
     }
 
-    void profile(const Schema& schema) {
+    // Each profile attribute at most once; one left out, or given as null, is unknown.
+    void profile() {
         std::vector<bool> seen(domain_.profile.size(), false);
-        for (const auto& [name, value] : trace_.profile) {
-            pair_of("profile", name, value, domain_.profile, "profile");
+        auto once = [&](const std::string& name) {
             for (std::size_t i = 0; i < domain_.profile.size(); ++i)
                 if (domain_.profile[i].name == name) {
                     if (seen[i]) add("profile." + name, "attribute given twice");
                     seen[i] = true;
                 }
+        };
+        for (const auto& [name, value] : trace_.profile) {
+            pair_of("profile", name, value, domain_.profile, "profile");
+            once(name);
         }
-        for (std::size_t i = 0; i < domain_.profile.size(); ++i)
-            if (!seen[i])
-                add("profile", "missing profile attribute " + quoted(domain_.profile[i].name));
-        (void)schema;
+        for (const auto& name : trace_.null_profile) {
+            if (std::none_of(domain_.profile.begin(), domain_.profile.end(),
+                             [&](const Attribute& a) { return a.name == name; }))
+                add("profile",
+                    "unknown profile attribute " + quoted(name) +
+                        did_you_mean(name, names_of(domain_.profile,
+                                                    [](const Attribute& a) -> std::string_view {
+                                                        return a.name;
+                                                    })));
+            once(name);
+        }
     }
 
     void obsels(const Schema& schema) {
@@ -357,6 +368,10 @@ std::string obsel_kind_list() {
     return out;
 }
 
+bool has_unknown(const Situation& situation) {
+    return std::find(situation.begin(), situation.end(), unknown_value) != situation.end();
+}
+
 std::vector<TraceError> validate_trace(const Trace& trace, const Domain& domain) {
     return Validator(trace, domain).run();
 }
@@ -379,14 +394,17 @@ Decided decide(const Trace& trace, const Domain& domain, const FeedbackOptions& 
     const std::size_t n = trace.obsels.size();
     const Answers answers = assign_answers(trace);
 
-    // The situation at each robot obsel, and whether every context attribute was set by then.
+    // The situation at each robot obsel, and whether every context attribute was set by then. A
+    // profile value the trace does not give is unknown_value, not missing.
     Situation situation(schema.size(), 0);
     std::vector<bool> known(schema.size(), false);
+    for (std::size_t i = 0; i < schema.profile_size(); ++i) {
+        situation[i] = unknown_value;
+        known[i] = true;
+    }
     for (const auto& [name, value] : trace.profile)
-        if (const auto i = schema.find(name)) {
+        if (const auto i = schema.find(name))
             situation[*i] = static_cast<std::uint8_t>(*schema.attribute(*i).value_index(value));
-            known[*i] = true;
-        }
     std::vector<Situation> situation_at(n);
     std::vector<bool> known_at(n, false);
     for (std::size_t k = 0; k < n; ++k) {

@@ -42,7 +42,11 @@ struct Trace {
     std::string id;
     std::string user;
     std::string activity;
+    // The profile values known; an attribute left out is unknown (docs/formats.md#traces).
     std::vector<std::pair<std::string, std::string>> profile;
+    // Attributes a trace line gave as `null`: unknown, as if left out. Kept only so that their
+    // names are checked; kb::canonicalize empties it.
+    std::vector<std::string> null_profile;
     std::vector<Obsel> obsels;
     bool operator==(const Trace&) const = default;
 };
@@ -53,16 +57,25 @@ struct TraceError {
     std::string message;
 };
 
-// Checks a trace against the domain: known activity, profile attributes and values (all of
-// them), context attributes and values, actions, feedbacks; a feedback must come after some
-// robot action, `answers` must name an earlier robot obsel, and the context must be known at
-// the robot action an answer counts for (docs/formats.md#feedback-rewards).
+// Checks a trace against the domain: known activity, profile attributes and values (each at
+// most once; one left out, or given as null, is unknown), context attributes and values, actions,
+// feedbacks; a feedback must come after some robot action, `answers` must name an earlier robot
+// obsel, and the context must be known at the robot action an answer counts for
+// (docs/formats.md#feedback-rewards).
 std::vector<TraceError> validate_trace(const Trace& trace, const Domain& domain);
+
+// The value of a profile attribute a trace does not give, in a FeedbackReward's situation: no
+// attribute has that many values (a condition's mask has 64 bits).
+inline constexpr std::uint8_t unknown_value = 0xFF;
+// Whether a situation has an unknown value.
+bool has_unknown(const Situation& situation);
 
 // A user's reaction to one robot action in one situation.
 struct FeedbackReward {
     std::size_t activity = 0;
-    Situation situation; // profile values, then the context at that moment (Schema order)
+    // Profile values (unknown_value where the trace gave none), then the context at that moment
+    // (Schema order).
+    Situation situation;
     std::size_t action = 0;
     // Index into Domain::feedback, or FeedbackReward::silence: the action was left unanswered
     // for the answer window, and `value` is the domain's silence value.

@@ -127,8 +127,9 @@ TEST_CASE("trace validation names the field") {
                                  "YYYY-MM-DD[THH:MM[:SS[.fraction]]][Z|+HH:MM|-HH:MM]");
     CHECK(first_error(R"({"trace":"t","user":"u","activity":"wach","profile":{},"obsels":[]})",
                       domain) == "activity: unknown activity 'wach'; did you mean 'watch'?");
+    // A profile attribute left out is unknown, not an error (tests/kb/test_unknown_profile.cpp).
     CHECK(first_error(R"({"trace":"t","user":"u","activity":"watch","profile":{},"obsels":[]})",
-                      domain) == "profile: missing profile attribute 'age'");
+                      domain) == "");
     CHECK(first_error(
               R"({"trace":"t","user":"u","activity":"watch","profile":{"age":"old"},"obsels":[]})",
               domain) == "profile.age: unknown value 'old' for attribute 'age'");

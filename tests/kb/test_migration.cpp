@@ -435,8 +435,8 @@ TEST_CASE("a real schema-6 knowledge base is upgraded to 7 once, its traces read
     REQUIRE(ingested.size() == 12);
     {
         kb::KnowledgeBase kb(path, kb::OpenMode::read_write, notices);
-        CHECK(told == std::vector<std::pair<int, int>>{{6, 7}});
-        CHECK(kb::schema_version(kb.database()) == 7);
+        CHECK(told == std::vector<std::pair<int, int>>{{6, kb::current_schema_version()}});
+        CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
         auto check = kb.database().prepare("PRAGMA integrity_check");
         REQUIRE(check.step());
         CHECK(check.text(0) == "ok");

@@ -90,7 +90,7 @@ TEST_CASE("schema 7: an obsel's probability and answers round-trip, and are part
     REQUIRE(t.obsels.size() > 3);
     {
         kb::KnowledgeBase kb(scratch.file("kb.db"), kb::OpenMode::create);
-        CHECK(kb::schema_version(kb.database()) == 7);
+        CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
         kb::Transaction tx(kb.database());
         CHECK(kb.add_trace(t, extract_feedback_rewards(t, domain), domain) ==
               kb::AddOutcome::added);
