@@ -3,6 +3,7 @@
 // records what it consumed and the contradictions it found.
 #include "apps/cli.hpp"
 
+#include "engine/profile_completion.hpp"
 #include "kb/knowledge_base.hpp"
 #include "learn/session.hpp"
 #include "rules/printable.hpp"
@@ -60,10 +61,21 @@ int run_learn(const Options& o) {
                              learn::algorithm_names());
     }
     kb::KnowledgeBase kb(o.kb, kb::OpenMode::read_write, upgrade_notice(o.kb));
+    learn::KeptLearner kept; // holds the file as written: what profile completion reads
+    request.kept = &kept;
     const auto result = learn::learn_rule_file(kb, *domain, request, diagnostics);
     if (result.refusal != learn::Refusal::none) {
         print(diagnostics);
         return result.refusal == learn::Refusal::request ? usage_error : input_error;
+    }
+    // Profile completion under the rules just learned: the next learn reads a value inferred
+    // with known_probability as known (kb::KnowledgeBase::for_each_feedback_reward).
+    std::size_t incomplete = 0;
+    if (const RuleBase* learned = kept.written()) {
+        const Schema schema(*domain, learned->activity);
+        kb::Transaction transaction(kb.database());
+        incomplete = engine::infer_profiles(kb, schema, *learned);
+        transaction.commit();
     }
     const auto& r = result.report;
     if (o.format == "json") {
@@ -83,6 +95,10 @@ int run_learn(const Options& o) {
     if (r.new_contradictions > 0)
         std::printf("  %zu new contradiction%s found (rapport review lists them)\n",
                     r.new_contradictions, r.new_contradictions == 1 ? "" : "s");
+    if (incomplete > 0)
+        std::printf("  profile values inferred for %zu user%s with unknown ones (rapport kb "
+                    "users lists them)\n",
+                    incomplete, incomplete == 1 ? "" : "s");
     return success;
 }
 

@@ -7,8 +7,9 @@ rapport_library(rapport_engine
     explore.cpp
     mdp.cpp
     npy.cpp
+    profile_completion.cpp
     planner.cpp
     simulator.cpp
     solver.cpp
     state_space.cpp)
-target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen)
+target_link_libraries(rapport_engine PUBLIC rapport_rules rapport_learn Eigen3::Eigen PRIVATE rapport_kb)
