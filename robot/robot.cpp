@@ -2,6 +2,7 @@
 
 #include "engine/explore.hpp"
 #include "engine/planner.hpp"
+#include "engine/profile_completion.hpp"
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
@@ -161,6 +162,26 @@ struct Robot::Impl {
         }
         plans.emplace(std::move(key), made);
         return made;
+    }
+
+    // What the knowledge base holds of a user's unknown profile values (kb users), as beliefs.
+    std::vector<engine::AttributeBelief> beliefs_of(const std::string& user) {
+        std::vector<engine::AttributeBelief> out;
+        if (!kb) return out;
+        std::vector<kb::InferredValue> inferred;
+        {
+            const std::lock_guard lock(kb_mutex);
+            inferred = kb->inferred(user);
+        }
+        for (const auto& i : inferred) {
+            const auto x = schema->find(i.attribute);
+            const auto v = x ? schema->attribute(*x).value_index(i.value) : std::nullopt;
+            if (!v || !schema->is_profile(*x)) continue; // the domain changed since: uniform
+            if (out.empty() || out.back().attribute != *x)
+                out.push_back({*x, std::vector<double>(schema->cardinality(*x), 0.0)});
+            out.back().probability[*v] = i.probability;
+        }
+        return out;
     }
 
     // Interactions write through `kb`, one at a time; learning reads and writes through its
@@ -351,7 +372,12 @@ thread_local rapport::Diagnostics* Robot::Impl::notes = nullptr;
 struct Interaction::State {
     Robot::Impl* robot = nullptr;
     Trace trace;
-    Situation situation;       // profile values, then the current context (Schema order)
+    // Profile values (engine's unknown_value where the start left one out), then the current
+    // context (Schema order).
+    Situation situation;
+    // What profile completion inferred of the user's unknown values, read at the start from
+    // the knowledge base (none: each unknown value uniform).
+    std::vector<engine::AttributeBelief> beliefs;
     std::vector<bool> refused; // per action of the activity: its latest answer was negative
     // The robot obsels (indices into trace.obsels) no answer has counted for yet, oldest first:
     // an answer counts for the one it names, else for the latest (docs/formats.md).
@@ -428,14 +454,38 @@ struct Interaction::State {
         }
         // The phase in the context as it is now, not as plan_situation would predict it.
         const auto rules = robot->current_rules(); // kept alive: the plan points into it
-        const auto planned = robot->plan(rules, situation, *phase);
-        const engine::PhasePlan& plan = *planned;
+        // With unknown profile values, the plan of each completion weighed by its probability:
+        // an action's reward and value are their expectations, an action is open only when no
+        // completion forbids it, and its rule is the likeliest completion's.
+        const auto completions = engine::completions(schema(), situation, beliefs);
+        std::size_t likeliest = 0;
+        for (std::size_t c = 1; c < completions.size(); ++c)
+            if (completions[c].probability > completions[likeliest].probability) likeliest = c;
+        const Situation& decided_in = completions[likeliest].situation;
+        const auto planned = robot->plan(rules, decided_in, *phase);
+        engine::PhasePlan expected;
+        if (completions.size() > 1) {
+            expected = *planned;
+            for (std::size_t k = 0; k < expected.actions.size(); ++k) {
+                expected.q[k] = 0;
+                expected.actions[k].reward = 0;
+            }
+            for (const auto& c : completions) {
+                const auto one = robot->plan(rules, c.situation, *phase);
+                for (std::size_t k = 0; k < expected.actions.size(); ++k) {
+                    expected.q[k] += c.probability * one->q[k];
+                    expected.actions[k].reward += c.probability * one->actions[k].reward;
+                    expected.actions[k].valid = expected.actions[k].valid && one->actions[k].valid;
+                }
+            }
+        }
+        const engine::PhasePlan& plan = completions.size() > 1 ? expected : *planned;
         Decision decision;
         decision.phase = activity().phases[*phase].name;
         decided_phase = phase;
         decided.assign(activity().actions.size(), 0.0);
         std::vector<engine::OpenAction> open;
-        const auto choice = robot->choose(plan, excluded, situation, open);
+        const auto choice = robot->choose(plan, excluded, decided_in, open);
         if (open.empty()) {
             decision.probability = 0;
             return decision;
@@ -892,6 +942,8 @@ std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) 
                 auto state = std::make_unique<Interaction::State>();
                 state->robot = impl_.get();
                 state->situation.assign(schema.size(), 0);
+                std::fill_n(state->situation.begin(), schema.profile_size(), unknown_value);
+                state->beliefs = impl_->beliefs_of(trace.user);
                 state->refused.assign(schema.activity().actions.size(), false);
                 bool known = true;
                 for (const auto& [name, value] : trace.profile) {
@@ -966,8 +1018,12 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
         auto state = std::make_unique<Interaction::State>();
         state->robot = impl_.get();
         state->situation.assign(schema.size(), 0);
+        // A profile attribute left out is unknown: decisions weigh its possible values.
+        std::fill_n(state->situation.begin(), schema.profile_size(), unknown_value);
         state->refused.assign(activity.actions.size(), false);
         std::vector<bool> given(schema.size(), false);
+        for (std::size_t x = 0; x < schema.profile_size(); ++x)
+            given[x] = true;
         for (const auto& [name, value] : start.profile) {
             const auto x = schema.find(name);
             if (!x || !schema.is_profile(*x)) {
@@ -999,7 +1055,7 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
         for (std::size_t x = 0; x < schema.size(); ++x)
             if (!given[x]) missing += (missing.empty() ? "" : ", ") + schema.attribute(x).name;
         if (!missing.empty() && ok) {
-            add(d, "", "no value for " + missing + ": give every profile and context attribute");
+            add(d, "", "no value for " + missing + ": give every context attribute");
             ok = false;
         }
         if (!ok) return std::nullopt;
@@ -1012,8 +1068,16 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
         trace.user = start.user;
         trace.activity = activity.name;
         for (std::size_t x = 0; x < schema.profile_size(); ++x)
-            trace.profile.emplace_back(schema.attribute(x).name,
-                                       schema.attribute(x).values[state->situation[x]]);
+            if (state->situation[x] != unknown_value)
+                trace.profile.emplace_back(schema.attribute(x).name,
+                                           schema.attribute(x).values[state->situation[x]]);
+        state->beliefs = impl_->beliefs_of(trace.user);
+        try {
+            (void)engine::completions(schema, state->situation, state->beliefs);
+        } catch (const engine::CompletionLimitError& e) {
+            add(d, "", e.what());
+            return std::nullopt;
+        }
         rapport::Obsel env;
         env.kind = ObselKind::env;
         env.at = start.at.empty() ? now_iso8601() : start.at;

@@ -414,3 +414,53 @@ TEST_CASE("learning after each interaction, or on demand") {
         CHECK(d[0].line == 2);
     }
 }
+
+TEST_CASE("a profile value left out is unknown: decide weighs its values by what the knowledge "
+          "base inferred, uniformly when nothing was") {
+    World w;
+    // comedy suits children only; news is a little better for adults.
+    const std::string by_age = w.scratch.write("age.rules", R"(rules for watch
+reward comedy when age = child => +1
+reward comedy when age = adult => -1
+reward news when age = adult => +0.5
+reward news when age = child => -0.2
+)");
+    Setup setup = w.setup(Learning::on_demand);
+    setup.rules = {by_age};
+    Diagnostics d;
+    auto robot = Robot::load(setup, d);
+    REQUIRE(robot);
+    auto decide_for = [&](const Values& profile) {
+        auto talk = robot->start(start_of("cat", profile, {{"noise", "quiet"}}), d);
+        REQUIRE(talk);
+        const auto decision = talk->decide("film", d);
+        REQUIRE(decision);
+        REQUIRE(talk->end(d));
+        return *decision;
+    };
+    // Known: as before.
+    CHECK(decide_for({{"age", "child"}}).action == "comedy");
+    CHECK(decide_for({{"age", "adult"}}).action == "news");
+    // Unknown, nothing inferred: each age one half. comedy's expectation is 0, news' 0.15.
+    const Decision uniform = decide_for({});
+    CHECK(d.empty());
+    CHECK(uniform.action == "news");
+    CHECK(uniform.reward == doctest::Approx(0.5 * 0.5 + 0.5 * -0.2));
+    REQUIRE(!uniform.alternatives.empty());
+    CHECK(uniform.alternatives.front().action == "comedy");
+    CHECK(uniform.alternatives.front().reward == doctest::Approx(0));
+    // The trace keeps the profile as given: age unknown.
+    {
+        rapport::kb::KnowledgeBase kb(setup.knowledge_base, rapport::kb::OpenMode::read_write);
+        const auto users = kb.users();
+        REQUIRE(users.size() == 1);
+        CHECK(users[0].profile.empty()); // its latest trace left the age out
+        // What profile completion would store: a child, almost surely.
+        rapport::kb::Transaction tx(kb.database());
+        kb.set_inferred("cat", {{"age", "child", 0.96}, {"age", "adult", 0.04}});
+        tx.commit();
+    }
+    const Decision inferred = decide_for({});
+    CHECK(inferred.action == "comedy");
+    CHECK(inferred.reward == doctest::Approx(0.96 * 1 + 0.04 * -1));
+}

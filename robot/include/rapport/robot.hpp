@@ -153,7 +153,8 @@ struct Ask {
 // Who the robot interacts with, and where (the activity is the robot's: see Setup::activity).
 struct Start {
     std::string user;
-    Values profile;    // every profile attribute of the domain
+    Values profile;    // the profile attributes known; one left out is unknown (decisions weigh
+                       // its values, as the knowledge base inferred them: `rapport kb users`)
     Values context;    // every context attribute of the activity
     std::string trace; // the id to store the trace under; empty: the user and the start time
     std::string at;    // when it starts (ISO 8601), the time of its first obsel; empty: now
