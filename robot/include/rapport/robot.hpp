@@ -156,7 +156,8 @@ struct Start {
     // this interaction's decisions, and win over the group's where they match; a user no rule
     // is about is decided for by the group's rules.
     std::string user;
-    Values profile;    // every profile attribute of the domain
+    Values profile;    // the profile attributes known; one left out is unknown (decisions weigh
+                       // its values, as the knowledge base inferred them: `rapport kb users`)
     Values context;    // every context attribute of the activity
     std::string trace; // the id to store the trace under; empty: the user and the start time
     std::string at;    // when it starts (ISO 8601), the time of its first obsel; empty: now
