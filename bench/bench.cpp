@@ -337,8 +337,8 @@ void solve_acyclic(benchmark::State& state) {
     state.counters["checked_q_x_bare"] = q_s / bare_s;
 }
 
-// Bytes a value-iteration sweep reads in sequence: the transition rows (values, column indices,
-// row offsets), the rewards, the choice offsets.
+// Bytes a sweep over the MDP's own arrays reads in sequence: the transition rows (values,
+// column indices, row offsets), the rewards, the choice offsets.
 double sweep_bytes(const engine::Mdp& mdp) {
     const auto nnz = static_cast<double>(mdp.transitions.nonZeros());
     const auto choices = static_cast<double>(mdp.choices());
@@ -347,30 +347,137 @@ double sweep_bytes(const engine::Mdp& mdp) {
            static_cast<double>(mdp.states) * sizeof(std::int64_t);
 }
 
-const engine::Mdp& cyclic_mdp() {
-    static const engine::Mdp mdp = bench::make_random_mdp(quick ? 10'000 : 100'000, 20, 5, 3);
-    return mdp;
+// The same for a compact sweep (engine/solver.cpp): float probabilities, 32-bit columns and row
+// offsets, double rewards, the MDP's choice offsets.
+double compact_sweep_bytes(const engine::Mdp& mdp) {
+    const auto nnz = static_cast<double>(mdp.transitions.nonZeros());
+    const auto choices = static_cast<double>(mdp.choices());
+    return nnz * (sizeof(float) + sizeof(std::uint32_t)) +
+           choices * (sizeof(std::uint32_t) + sizeof(double)) +
+           static_cast<double>(mdp.states) * sizeof(std::int64_t);
+}
+
+// The cyclic workloads: 100,000 (10,000 with --quick) or 1,000,000 states x 20 actions x 5
+// successors, built once.
+const engine::Mdp& cyclic_mdp(bool large = false) {
+    static const engine::Mdp small = bench::make_random_mdp(quick ? 10'000 : 100'000, 20, 5, 3);
+    if (!large) return small;
+    static const engine::Mdp big = bench::make_random_mdp(quick ? 100'000 : 1'000'000, 20, 5, 3);
+    return big;
+}
+
+constexpr double cyclic_tolerance = 1e-6;
+
+// The bound for a cyclic solve: the plain value-iteration loop over the CSR arrays (Jacobi
+// sweeps from the previous sweep's values, double probabilities, one thread), stopping by the
+// same rule as the solvers (a sweep's largest change times g / (1 - g) within the tolerance),
+// so that both prove the same accuracy. Returns its sweeps.
+std::size_t plain_value_iteration(const engine::Mdp& mdp, double discount, double tolerance,
+                                  std::vector<double>& v) {
+    const std::int64_t* first = mdp.first_choice.data();
+    const auto* outer = mdp.transitions.outerIndexPtr();
+    const auto* inner = mdp.transitions.innerIndexPtr();
+    const double* p = mdp.transitions.valuePtr();
+    const double* reward = mdp.choice_reward.data();
+    v.assign(mdp.states, 0);
+    std::vector<double> next(mdp.states, 0);
+    for (std::size_t sweeps = 1;; ++sweeps) {
+        double change = 0;
+        for (std::uint64_t s = 0; s < mdp.states; ++s) {
+            double best = first[s] == first[s + 1] ? 0 : -inf;
+            for (std::int64_t c = first[s]; c < first[s + 1]; ++c) {
+                double future = 0;
+                for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                    future += p[k] * v[inner[k]];
+                best = std::max(best, reward[c] + discount * future);
+            }
+            next[s] = best;
+            change = std::max(change, std::abs(best - v[s]));
+        }
+        v.swap(next);
+        if (change * discount <= tolerance * (1 - discount)) return sweeps;
+    }
+}
+
+// Whether values are within `tolerance` of each other everywhere.
+bool within(const engine::Values& a, const std::vector<double>& b, double tolerance) {
+    for (std::size_t s = 0; s < b.size(); ++s)
+        if (std::abs(a[static_cast<Eigen::Index>(s)] - b[s]) > tolerance) return false;
+    return true;
+}
+
+void solve_cyclic_plain(benchmark::State& state) {
+    const engine::Mdp& mdp = cyclic_mdp();
+    std::vector<double> v;
+    double total = 0;
+    std::size_t sweeps = 0;
+    for (auto _ : state) {
+        const auto start = Clock::now();
+        sweeps = plain_value_iteration(mdp, default_discount, cyclic_tolerance, v);
+        total += seconds_since(start);
+        benchmark::DoNotOptimize(v.data());
+    }
+    // Both are within the tolerance of V*, so within twice it of each other.
+    engine::SolverOptions options;
+    options.tolerance = cyclic_tolerance;
+    if (!within(engine::solve(mdp, options).values, v, 2 * cyclic_tolerance))
+        state.SkipWithError("solve() and the plain loop differ by more than the tolerance");
+    figure["plain VI s"] = total / static_cast<double>(state.iterations());
+    figure["plain VI sweeps"] = static_cast<double>(sweeps);
+    state.counters["sweeps"] = static_cast<double>(sweeps);
+    state.counters["ms_per_sweep"] = figure["plain VI s"] / static_cast<double>(sweeps) * 1e3;
 }
 
 void solve_cyclic_vi(benchmark::State& state) {
     const engine::Mdp& mdp = cyclic_mdp();
     engine::SolverOptions options;
-    options.tolerance = 1e-6;
+    options.tolerance = cyclic_tolerance;
     double total = 0;
-    std::size_t sweeps = 0;
+    engine::Solution solution;
     for (auto _ : state) {
         const auto start = Clock::now();
-        auto solution = engine::value_iteration(mdp, options);
+        solution = engine::value_iteration(mdp, options);
         total += seconds_since(start);
-        sweeps = solution.sweeps;
         benchmark::DoNotOptimize(solution.values.data());
     }
+    if (!solution.converged) state.SkipWithError("value iteration did not converge");
     const double per_solve = total / static_cast<double>(state.iterations());
+    // What its sweeps read, compact ones and exact ones, over the whole solve's time (the copy
+    // into the compact layout included).
+    const double bytes =
+        compact_sweep_bytes(mdp) * static_cast<double>(solution.compact_sweeps) +
+        sweep_bytes(mdp) * static_cast<double>(solution.sweeps - solution.compact_sweeps);
     figure["VI s"] = per_solve;
-    figure["VI sweep GB/s"] = sweep_bytes(mdp) * static_cast<double>(sweeps) / per_solve / 1e9;
-    state.counters["sweeps"] = static_cast<double>(sweeps);
-    state.counters["ms_per_sweep"] = per_solve / static_cast<double>(sweeps) * 1e3;
+    figure["VI sweeps"] = static_cast<double>(solution.sweeps);
+    figure["VI compact sweeps"] = static_cast<double>(solution.compact_sweeps);
+    figure["VI sweep GB/s"] = bytes / per_solve / 1e9;
+    state.counters["sweeps"] = static_cast<double>(solution.sweeps);
+    state.counters["compact_sweeps"] = static_cast<double>(solution.compact_sweeps);
+    state.counters["ms_per_sweep"] = per_solve / static_cast<double>(solution.sweeps) * 1e3;
     state.counters["GB/s"] = figure["VI sweep GB/s"];
+}
+
+// engine::solve on the cyclic workloads, which picks its method (policy iteration).
+void solve_cyclic(benchmark::State& state) {
+    const bool large = state.range(0) == 1;
+    const engine::Mdp& mdp = cyclic_mdp(large);
+    engine::SolverOptions options;
+    options.tolerance = cyclic_tolerance;
+    options.keep_q = false;
+    double total = 0;
+    engine::Solution solution;
+    for (auto _ : state) {
+        const auto start = Clock::now();
+        engine::solve(mdp, options, solution);
+        total += seconds_since(start);
+        benchmark::DoNotOptimize(solution.values.data());
+    }
+    if (!solution.converged) state.SkipWithError("the solve did not converge");
+    const std::string at = large ? " @large" : " @small";
+    figure["cyclic solve s" + at] = total / static_cast<double>(state.iterations());
+    state.counters["states"] = static_cast<double>(mdp.states);
+    state.counters["sweeps"] = static_cast<double>(solution.sweeps);
+    state.counters["improvements"] = static_cast<double>(solution.iterations);
 }
 
 // Sums [begin, end) with eight independent accumulators: the adds are eight chains, not one,
@@ -424,15 +531,18 @@ void streaming_read(benchmark::State& state) {
 void solve_cyclic_pi(benchmark::State& state) {
     const engine::Mdp& mdp = cyclic_mdp();
     engine::SolverOptions options;
-    options.tolerance = 1e-6;
+    options.tolerance = cyclic_tolerance;
     double total = 0;
+    engine::Solution solution;
     for (auto _ : state) {
         const auto start = Clock::now();
-        auto solution = engine::policy_iteration(mdp, options);
+        solution = engine::policy_iteration(mdp, options);
         total += seconds_since(start);
-        state.counters["iterations"] = static_cast<double>(solution.iterations);
         benchmark::DoNotOptimize(solution.values.data());
     }
+    if (!solution.converged) state.SkipWithError("policy iteration did not converge");
+    state.counters["improvements"] = static_cast<double>(solution.iterations);
+    state.counters["sweeps"] = static_cast<double>(solution.sweeps);
     figure["PI s"] = total / static_cast<double>(state.iterations());
 }
 
@@ -863,14 +973,22 @@ void judge(const Collector& collector) {
         {"solve, cyclic VI",
          fmt("sweep %.2fx the faster read", vi_x_stream) + fmt(" (%.1f", figure["stream GB/s @1"]) +
              fmt(" / %.1f GB/s)", figure["stream GB/s @2"]),
-         "<= 1.5x (part 3)",
+         "<= 1.5x",
          vi_x_stream <= 1.5,
          {"solve_cyclic_vi", "streaming_read/2", "streaming_read/1"}},
-        {"solve, cyclic PI",
-         fmt("%.1fx faster than VI", figure["VI s"] / figure["PI s"]),
-         ">= 5x",
-         figure["VI s"] / figure["PI s"] >= 5,
-         {"solve_cyclic_vi", "solve_cyclic_pi"}},
+        {"solve, cyclic",
+         fmt("1/%.1f of plain VI", figure["plain VI s"] / figure["cyclic solve s @small"]) +
+             fmt(" (PI %.1fx", figure["VI s"] / figure["PI s"]) + " VI's speed)",
+         "<= 1/16, PI > VI",
+         figure["plain VI s"] / figure["cyclic solve s @small"] >= 16 &&
+             figure["PI s"] < figure["VI s"],
+         {"solve_cyclic_plain", "solve_cyclic/0", "solve_cyclic_vi", "solve_cyclic_pi"}},
+        {"solve, cyclic 10x",
+         fmt("%.2fx the time", figure["cyclic solve s @large"] / figure["cyclic solve s @small"]) +
+             fmt(" (%.2f s)", figure["cyclic solve s @large"]),
+         "<= 12x",
+         figure["cyclic solve s @large"] / figure["cyclic solve s @small"] <= 12,
+         {"solve_cyclic/0", "solve_cyclic/1"}},
         {"solve, large",
          fmt("%.2fx bare backward", figure["solve / bare @" + at]) +
              fmt(" (cold %.2fx)", figure["cold solve / bare @" + at]),
@@ -1003,8 +1121,11 @@ int main(int argc, char** argv) {
         ->Arg(1)
         ->Iterations(50)
         ->Unit(benchmark::kMillisecond);
-    RegisterBenchmark("solve_cyclic_vi", solve_cyclic_vi)
+    RegisterBenchmark("solve_cyclic_plain", solve_cyclic_plain)
         ->Iterations(1)
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("solve_cyclic_vi", solve_cyclic_vi)
+        ->Iterations(3)
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("streaming_read", streaming_read)
         ->Arg(1)
@@ -1013,7 +1134,13 @@ int main(int argc, char** argv) {
         ->UseRealTime()
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("solve_cyclic_pi", solve_cyclic_pi)
-        ->Iterations(1)
+        ->Iterations(3)
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("solve_cyclic", solve_cyclic)
+        ->Arg(0)
+        ->Arg(1)
+        ->Iterations(3)
+        ->UseRealTime()
         ->Unit(benchmark::kMillisecond);
     for (std::int64_t n = 10'000; n <= big; n *= 10)
         RegisterBenchmark("solve_large", solve_large)

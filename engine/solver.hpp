@@ -11,7 +11,11 @@ namespace rapport::engine {
 
 struct SolverOptions {
     double discount = default_discount;
-    double tolerance = 1e-9; // on the largest change of a value in a sweep
+    // A cyclic solve returns values within this of the true ones (max norm), proved by its last
+    // sweep (engine/solver.cpp): with discount g < 1 it stops once a sweep changed no value by
+    // more than tolerance * (1 - g) / g. With g >= 1 there is no such bound and it stops once
+    // no value changed by more than the tolerance.
+    double tolerance = 1e-9;
     std::size_t max_iterations = 100000;
     // Q per choice in Solution::q. Without it a solve writes V and the policy alone, and
     // choice_value() computes the Q of a choice from V where it is asked for.
@@ -23,6 +27,7 @@ struct Solution {
     ChoiceValues q;                   // Q per choice, with SolverOptions::keep_q; else empty
     std::vector<std::int64_t> policy; // the chosen choice per state; -1 where there is none
     std::size_t sweeps = 0;           // passes over all states (evaluation sweeps included)
+    std::size_t compact_sweeps = 0;   // of the full sweeps, those made with float probabilities
     std::size_t iterations = 0;       // improvement steps (policy iteration) or sweeps
     double residual = 0;
     bool converged = true;
@@ -40,7 +45,8 @@ void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, dou
 Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
 Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);
 
-// One backward pass when the MDP is acyclic, value iteration otherwise. An MDP whose builder
+// One backward pass when the MDP is acyclic, policy iteration otherwise (the faster of the two
+// cyclic solvers, to the same tolerance). An MDP whose builder
 // found its order (Mdp::order) is solved in that order, with no pass to find one.
 Solution solve(const Mdp& mdp, const SolverOptions& options);
 void solve(const Mdp& mdp, const SolverOptions& options, Solution& into);

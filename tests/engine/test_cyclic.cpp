@@ -1,0 +1,148 @@
+// The cyclic solvers (compact sweeps, in place, on two threads where the MDP is large) against
+// plain value iteration in double precision run far past the tolerance: values within the
+// tolerance, the policies the same up to ties.
+#include "engine/mdp.hpp"
+#include "engine/solver.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+
+using namespace rapport;
+using namespace rapport::engine;
+
+namespace {
+
+// Random successors and probabilities; about one state in `terminal_one_in` without choices.
+Mdp random_cyclic_mdp(std::uint64_t states, std::size_t actions, std::size_t successors,
+                      std::uint64_t terminal_one_in, std::mt19937_64& rng) {
+    MdpBuilder b(states, actions);
+    std::uniform_real_distribution<double> unit(0, 1);
+    std::vector<std::pair<std::uint64_t, double>> next(successors);
+    for (std::uint64_t s = 0; s < states; ++s) {
+        if (rng() % terminal_one_in == 0) continue;
+        for (std::size_t a = 0; a < actions; ++a) {
+            double total = 0;
+            for (auto& [j, p] : next) {
+                j = rng() % states;
+                p = 0.05 + unit(rng);
+                total += p;
+            }
+            for (auto& [j, p] : next)
+                p /= total;
+            b.add_choice(s, a, 2 * unit(rng) - 1, next);
+        }
+    }
+    return b.build();
+}
+
+// Jacobi value iteration as the solver made it before (double, from the previous sweep's
+// values), run until its values are provably within 1e-12 of the fixed point.
+std::vector<double> reference_values(const Mdp& m, double g) {
+    std::vector<double> v(m.states, 0), next(m.states, 0);
+    for (;;) {
+        double change = 0;
+        for (std::uint64_t s = 0; s < m.states; ++s) {
+            double best = m.first_choice[s] == m.first_choice[s + 1] ? 0 : -1e300;
+            for (auto c = m.first_choice[s]; c < m.first_choice[s + 1]; ++c) {
+                double expected = 0;
+                for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
+                    expected += it.value() * v[static_cast<std::size_t>(it.col())];
+                best = std::max(best, m.choice_reward[static_cast<std::size_t>(c)] + g * expected);
+            }
+            next[s] = best;
+            change = std::max(change, std::abs(best - v[s]));
+        }
+        v.swap(next);
+        if (change * g / (1 - g) <= 1e-12) return v;
+    }
+}
+
+} // namespace
+
+TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
+    struct Case {
+        std::uint64_t states;
+        std::size_t actions, successors;
+        double discount;
+    };
+    // The last is large enough (1.2 million transitions) for the sweeps to run on two threads.
+    const std::vector<Case> cases = {{40, 3, 2, 0.5},
+                                     {500, 5, 3, 0.9},
+                                     {3000, 10, 5, 0.95},
+                                     {2000, 4, 1, 0.99},
+                                     {30000, 8, 5, 0.9}};
+    for (std::uint64_t seed = 1; seed <= 3; ++seed)
+        for (const Case& k : cases) {
+            if (k.states > 10000 && seed > 1) continue; // one large MDP is enough
+            std::mt19937_64 rng(seed);
+            const Mdp m = random_cyclic_mdp(k.states, k.actions, k.successors, 7, rng);
+            REQUIRE_FALSE(topological_order(m));
+            const std::vector<double> ref = reference_values(m, k.discount);
+            for (const double tolerance : {1e-3, 1e-6, 1e-9}) {
+                SolverOptions o;
+                o.discount = k.discount;
+                o.tolerance = tolerance;
+                const Solution vi = value_iteration(m, o), pi = policy_iteration(m, o),
+                               chosen = solve(m, o);
+                for (const Solution* s : {&vi, &pi, &chosen}) {
+                    const std::string what = (s == &vi   ? "VI"
+                                              : s == &pi ? "PI"
+                                                         : "solve") +
+                                             std::string(" seed ") + std::to_string(seed) + ", " +
+                                             std::to_string(k.states) + " states, g " +
+                                             std::to_string(k.discount) + ", tolerance " +
+                                             std::to_string(tolerance);
+                    CAPTURE(what);
+                    REQUIRE(s->converged);
+                    double worst = 0;
+                    for (std::uint64_t st = 0; st < m.states; ++st)
+                        worst = std::max(
+                            worst, std::abs(s->values[static_cast<Eigen::Index>(st)] - ref[st]));
+                    CHECK(worst <= tolerance + 1e-12);
+                    // Q from values within the tolerance is within g * tolerance of the true
+                    // Q, so the chosen action is within twice that of the best: a tie at that
+                    // tolerance, or the reference's own best where it has a clear one.
+                    Solution reference = *s;
+                    for (std::uint64_t st = 0; st < m.states; ++st)
+                        reference.values[static_cast<Eigen::Index>(st)] = ref[st];
+                    reference.q.resize(0);
+                    std::size_t different = 0;
+                    for (std::uint64_t st = 0; st < m.states; ++st) {
+                        if (s->policy[st] < 0) {
+                            different += m.first_choice[st] != m.first_choice[st + 1];
+                            continue;
+                        }
+                        const auto tied = best_actions(m, reference, st, 2 * tolerance);
+                        const auto action =
+                            m.choice_action[static_cast<std::size_t>(s->policy[st])];
+                        different += std::find(tied.begin(), tied.end(), action) == tied.end();
+                    }
+                    CHECK(different == 0);
+                }
+                // Sweeps count what they say: value iteration's are its iterations; policy
+                // iteration's include the evaluation sweeps between its improvements.
+                CHECK(vi.sweeps == vi.iterations);
+                CHECK(vi.compact_sweeps < vi.sweeps); // the last sweep is exact
+                CHECK(pi.sweeps > pi.iterations);
+                CHECK(chosen.values == pi.values);
+            }
+        }
+}
+
+TEST_CASE("a cyclic solve stops at its sweep budget and says it did not converge") {
+    std::mt19937_64 rng(5);
+    const Mdp m = random_cyclic_mdp(200, 3, 3, 1000, rng);
+    SolverOptions o;
+    o.discount = 0.99;
+    o.tolerance = 1e-12;
+    o.max_iterations = 5;
+    for (const Solution& s : {value_iteration(m, o), policy_iteration(m, o)}) {
+        CHECK_FALSE(s.converged);
+        CHECK(s.sweeps <= 5);
+        CHECK(s.residual > 0);
+    }
+}
