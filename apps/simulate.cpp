@@ -24,7 +24,9 @@
 #include <functional>
 #include <limits>
 #include <malloc.h>
+#include <map>
 #include <memory>
+#include <set>
 #include <spawn.h>
 #include <string_view>
 #include <sys/mman.h>
@@ -46,7 +48,8 @@ constexpr std::uint64_t max_population = 1'000'000; // users of --population
 constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
-    std::string domain, users, algorithm = "all", csv, plot, plot_script, kb, rules_out, via;
+    std::string domain, users, algorithm = "all", csv, per_user_csv, plot, plot_script, kb,
+                               rules_out, via;
     std::string explore = "greedy";
     std::vector<std::string> follow; // rule files of a fixed rule base
     bool algorithm_given = false;
@@ -152,6 +155,44 @@ std::string csv_of(const std::vector<engine::SimulationResult>& results) {
         out += csv_rows(r.method, "", r.blocks);
     return out;
 }
+
+// --per-user-csv: one row per algorithm, user and trace, counted from the trace as the simulator
+// counts its blocks (an action is a robot obsel, a negative one is answered by the domain's
+// lowest feedback), so that nothing of the engine grows with the traces.
+class PerUserRows {
+public:
+    PerUserRows(const Domain& domain, const RuleBase& users, bool seed_column)
+        : text_(std::string("algorithm,") + (seed_column ? "seed," : "") +
+                "user,exceptional,user_trace,actions,negative_actions\n") {
+        std::size_t no = 0; // the first of the lowest, as the simulator picks it
+        for (std::size_t f = 0; f < domain.feedback.size(); ++f)
+            if (domain.feedback[f].value < domain.feedback[no].value) no = f;
+        if (!domain.feedback.empty()) no_ = domain.feedback[no].name;
+        for (const auto& s : users.statements)
+            if (s.kind == StatementKind::like && !s.user.empty()) exceptional_.insert(s.user);
+    }
+    // A run begins: each user's traces are counted from 1 again.
+    void start(learn::Method method, const std::string& seed) {
+        prefix_ = std::string(learn::method_name(method)) + "," + (seed.empty() ? "" : seed + ",");
+        seen_.clear();
+    }
+    void add(const Trace& trace) {
+        std::size_t actions = 0, negative = 0;
+        for (const auto& obsel : trace.obsels) {
+            actions += obsel.kind == ObselKind::robot;
+            negative += obsel.kind == ObselKind::user && obsel.feedback == no_;
+        }
+        text_ += prefix_ + trace.user + "," + (exceptional_.contains(trace.user) ? "1" : "0") +
+                 "," + std::to_string(++seen_[trace.user]) + "," + std::to_string(actions) + "," +
+                 std::to_string(negative) + "\n";
+    }
+    const std::string& text() const { return text_; }
+
+private:
+    std::string text_, prefix_, no_;
+    std::set<std::string, std::less<>> exceptional_;
+    std::map<std::string, std::size_t, std::less<>> seen_;
+};
 
 // A string in gnuplot's single quotes: a quote inside is written twice, and a line break, which
 // would end the command, becomes a space. Nothing else is special there.
@@ -532,7 +573,8 @@ std::string plot_title(const Options& o, const Schema& schema) {
 // --plot, --plot-script and --csv at the end of a run, and `also` (--rules-out). The plot is
 // drawn first: when gnuplot fails, nothing has been written yet; the image is written last.
 int write_outputs(const Options& o, const std::vector<Curve>& curves, const std::string& title,
-                  bool bands, const std::string& csv, const std::function<void()>& also = {}) {
+                  bool bands, const std::string& csv, const std::optional<PerUserRows>& per_user,
+                  const std::function<void()>& also = {}) {
     const std::size_t block = o.sim.block;
     std::optional<std::string> image;
     if (!o.plot.empty()) {
@@ -545,6 +587,7 @@ int write_outputs(const Options& o, const std::vector<Curve>& curves, const std:
         grammar::write_file_atomically(
             o.plot_script, plot_script(curves, o.plot.ends_with(".png"), title, block, bands));
     if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv);
+    if (per_user) grammar::write_file_atomically(o.per_user_csv, per_user->text());
     if (also) also();
     if (image) grammar::write_file_atomically(o.plot, *image);
     return success;
@@ -732,6 +775,7 @@ int run_simulate(const Options& o) {
         refuse(o.algorithm_given, "--algorithm");
         refuse(o.seeds > 1, "--seeds");
         refuse(!o.csv.empty(), "--csv");
+        refuse(!o.per_user_csv.empty(), "--per-user-csv");
         refuse(!o.plot.empty(), "--plot");
         refuse(!o.plot_script.empty(), "--plot-script");
         refuse(!o.rules_out.empty(), "--rules-out");
@@ -745,6 +789,10 @@ int run_simulate(const Options& o) {
                              domain->activities[follow->activity].name + "', --users for '" +
                              domain->activities[users->activity].name + "'");
     }
+    // Without a population each trace is a new user: there is no user to follow.
+    if (!o.per_user_csv.empty() && o.sim.population == 0)
+        throw UsageError("--per-user-csv writes one row per user of a population: give "
+                         "--population N");
     const Schema schema(*domain, users->activity);
     const bool has_likes =
         std::any_of(users->statements.begin(), users->statements.end(),
@@ -795,8 +843,10 @@ int run_simulate(const Options& o) {
     }
     if (!o.plot_script.empty()) check_output_file("--plot-script", o.plot_script);
     if (!o.csv.empty()) check_output_file("--csv", o.csv);
+    if (!o.per_user_csv.empty()) check_output_file("--per-user-csv", o.per_user_csv);
     if (!o.rules_out.empty()) check_output_folder("--rules-out", o.rules_out);
 
+    std::optional<PerUserRows> per_user; // --per-user-csv's rows, as the runs go
     // The server, reached and its settings checked before anything runs.
     std::unique_ptr<service::HttpRobot> remote;
     if (!o.via.empty()) {
@@ -858,6 +908,11 @@ int run_simulate(const Options& o) {
         const RuleBase truth = learn::true_important_attributes(*users, schema);
         // Every seed's blocks, per algorithm, when --csv or a plot needs them.
         const bool keep = !o.csv.empty() || !o.plot.empty() || !o.plot_script.empty();
+        std::function<void(const Trace&)> on_trace;
+        if (!o.per_user_csv.empty()) {
+            per_user.emplace(*domain, *users, true);
+            on_trace = [&](const Trace& t) { per_user->add(t); };
+        }
         std::vector<std::vector<std::vector<engine::BlockFigures>>> runs;
         for (const learn::Method a : algorithms) {
             if (keep) runs.emplace_back();
@@ -867,10 +922,12 @@ int run_simulate(const Options& o) {
                 engine::SimulationOptions sim = o.sim;
                 sim.seed = o.sim.seed + k;
                 std::size_t done = 0;
-                const auto r = engine::simulate(schema, *users, a, sim, {}, [&](std::size_t t) {
-                    progress.tick(t - done);
-                    done = t;
-                });
+                if (per_user) per_user->start(a, std::to_string(sim.seed));
+                const auto r =
+                    engine::simulate(schema, *users, a, sim, on_trace, [&](std::size_t t) {
+                        progress.tick(t - done);
+                        done = t;
+                    });
                 if (keep) runs.back().push_back(r.blocks);
                 const auto& b = r.blocks.front();
                 neg.push_back(percent(b.negative_actions, b.actions));
@@ -908,7 +965,7 @@ int run_simulate(const Options& o) {
         std::fprintf(
             stderr, "simulate: %zu runs in %.2f s\n", algorithms.size() * o.seeds,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
-        if (!keep) return success;
+        if (!keep && !per_user) return success;
         std::vector<Curve> curves;
         std::string csv = std::string("algorithm,seed,") + csv_columns;
         for (std::size_t i = 0; i < algorithms.size(); ++i) {
@@ -917,16 +974,26 @@ int run_simulate(const Options& o) {
                 for (std::size_t k = 0; k < o.seeds; ++k)
                     csv += csv_rows(algorithms[i], std::to_string(o.sim.seed + k), runs[i][k]);
         }
-        return write_outputs(o, curves, plot_title(o, schema), true, csv);
+        return write_outputs(o, curves, plot_title(o, schema), true, csv, per_user);
     }
 
     TraceStore store(o.kb, *domain);
+    // Each trace goes to the knowledge base (--kb) and to --per-user-csv's rows.
+    std::function<void(const Trace&)> on_trace = store.recorder();
+    if (!o.per_user_csv.empty()) {
+        per_user.emplace(*domain, *users, false);
+        on_trace = [&, record = on_trace](const Trace& t) {
+            if (record) record(t);
+            per_user->add(t);
+        };
+    }
     std::vector<engine::SimulationResult> results;
     std::size_t offset = 0;
     for (const learn::Method a : algorithms) {
         std::size_t done = 0;
+        if (per_user) per_user->start(a, "");
         results.push_back(engine::simulate(
-            schema, *users, a, o.sim, store.recorder(),
+            schema, *users, a, o.sim, on_trace,
             [&](std::size_t t) {
                 progress.tick(t - done);
                 done = t;
@@ -974,7 +1041,7 @@ int run_simulate(const Options& o) {
         }
     };
     return write_outputs(o, curves, plot_title(o, schema), false,
-                         o.csv.empty() ? "" : csv_of(results), write_rules);
+                         o.csv.empty() ? "" : csv_of(results), per_user, write_rules);
 }
 
 } // namespace
@@ -1011,6 +1078,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "one of them (default: each trace a new user)")
         ->check(whole_number(1, max_population));
     cmd->add_option("--csv", o->csv, "Write the figures per block and algorithm as CSV");
+    cmd->add_option("--per-user-csv", o->per_user_csv,
+                    "Write one row per algorithm, user and trace as CSV (with --population)");
     cmd->add_option("--plot", o->plot,
                     "Draw the two curves of the paper's Fig. 4 (FILE.svg or FILE.png)")
         ->check(CLI::Validator(
