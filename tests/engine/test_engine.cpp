@@ -343,8 +343,8 @@ TEST_CASE("a user's rules apply only for that user, and beat every group rule wh
             INFO("user '", std::string(user), "'");
             const auto compiled = compile_rewards(space, rules, combine, user);
             for (std::uint64_t sit = 0; sit < space.situations(); ++sit) {
-                const auto expected = evaluate_phase(schema, rules, space.situation(sit), 0,
-                                                     combine, user);
+                const auto expected =
+                    evaluate_phase(schema, rules, space.situation(sit), 0, combine, user);
                 for (const auto& a : expected) {
                     const auto row = static_cast<Eigen::Index>(space.state(sit, 0));
                     const auto column = static_cast<Eigen::Index>(a.action);
@@ -355,9 +355,8 @@ TEST_CASE("a user's rules apply only for that user, and beat every group rule wh
         }
     // Planning for u4 chooses by u4's rules: `stay` when calm, where the group would `go`.
     const Situation adult_calm{1, 0};
-    CHECK(plan_situation(schema, rules, adult_calm, Combine::most_specific, 0.95)
-              .phases[0]
-              .best == std::vector<std::size_t>{0});
+    CHECK(plan_situation(schema, rules, adult_calm, Combine::most_specific, 0.95).phases[0].best ==
+          std::vector<std::size_t>{0});
     CHECK(plan_situation(schema, rules, adult_calm, Combine::most_specific, 0.95, "u4")
               .phases[0]
               .best == std::vector<std::size_t>{1});
