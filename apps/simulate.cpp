@@ -14,7 +14,6 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <charconv>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -801,15 +800,7 @@ int run_simulate(const Options& o) {
     // A user's own likes apply to a user of the population only: said, not silently ignored.
     for (const auto& s : users->statements) {
         if (s.user.empty()) continue;
-        const bool in_population = [&] {
-            if (o.sim.population == 0 || s.user.size() < 2 || s.user[0] != 'u' || s.user[1] == '0')
-                return false;
-            std::size_t k = 0;
-            const auto end = s.user.data() + s.user.size();
-            const auto [ptr, ec] = std::from_chars(s.user.data() + 1, end, k);
-            return ec == std::errc() && ptr == end && k >= 1 && k <= o.sim.population;
-        }();
-        if (!in_population)
+        if (!engine::in_population(s.user, o.sim.population))
             std::fprintf(
                 stderr,
                 "rapport: warning: %s:%u: user '%s' is not simulated (%s): this like "

@@ -7,10 +7,23 @@
 #include "rules/learn_dynamics.hpp"
 
 #include <algorithm>
+#include <charconv>
 #include <ctime>
 #include <memory>
 
 namespace rapport::engine {
+
+std::string population_user(std::size_t k) {
+    return "u" + std::to_string(k + 1);
+}
+
+bool in_population(std::string_view user, std::size_t n) {
+    if (user.size() < 2 || user[0] != 'u' || user[1] == '0') return false;
+    std::size_t k = 0;
+    const auto end = user.data() + user.size();
+    const auto [ptr, ec] = std::from_chars(user.data() + 1, end, k);
+    return ec == std::errc() && ptr == end && k >= 1 && k <= n;
+}
 
 SimulatedUsers::SimulatedUsers(const Schema& schema, const RuleBase& likes)
     : schema_(schema)
@@ -281,7 +294,7 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         } else {
             const std::size_t k =
                 std::uniform_int_distribution<std::size_t>(0, population.size() - 1)(situations);
-            user = "u" + std::to_string(k + 1);
+            user = population_user(k);
             std::copy(population[k].begin(), population[k].end(), s.begin());
             for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
                 s[i] = draw(i, situations);

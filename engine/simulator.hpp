@@ -12,6 +12,7 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <string>
 #include <string_view>
 #include <vector>
 
@@ -43,6 +44,11 @@ struct SimulationOptions {
     // each with a random profile, and each trace is one of them, uniformly.
     std::size_t population = 0;
 };
+
+// The id of a population's k-th user, from 0: u1, u2, ...
+std::string population_user(std::size_t k);
+// Whether `user` is the id of one of a population of n users.
+bool in_population(std::string_view user, std::size_t n);
 
 struct BlockFigures {
     std::size_t block_end = 0; // traces done at the end of the block

@@ -204,6 +204,18 @@ struct Robot::Impl {
                 out.push_back({*x, std::vector<double>(schema->cardinality(*x), 0.0)});
             out.back().probability[*v] = i.probability;
         }
+        // Values the domain no longer has took their share with them: the rest renormalised, and
+        // a belief with nothing left is no belief (uniform), so that every completion of a
+        // decision cannot be of probability 0.
+        std::erase_if(out, [](engine::AttributeBelief& b) {
+            double total = 0;
+            for (const double p : b.probability)
+                total += p;
+            if (!(total > 0)) return true;
+            for (double& p : b.probability)
+                p /= total;
+            return false;
+        });
         return out;
     }
 
@@ -480,11 +492,15 @@ struct Interaction::State {
         // With unknown profile values, the plan of each completion weighed by its probability:
         // an action's reward and value are their expectations, an action is open only when no
         // completion forbids it, and its rule is the likeliest completion's.
-        const auto completions = engine::completions(schema(), situation, beliefs);
+        // A whole profile (the usual case) is its own, only completion: no copy on this path.
+        const auto completions = has_unknown(situation)
+                                     ? engine::completions(schema(), situation, beliefs)
+                                     : std::vector<engine::Completion>{};
         std::size_t likeliest = 0;
         for (std::size_t c = 1; c < completions.size(); ++c)
             if (completions[c].probability > completions[likeliest].probability) likeliest = c;
-        const Situation& decided_in = completions[likeliest].situation;
+        const Situation& decided_in =
+            completions.empty() ? situation : completions[likeliest].situation;
         const auto planned = robot->plan(rules, decided_in, *phase, trace.user);
         engine::PhasePlan expected;
         if (completions.size() > 1) {

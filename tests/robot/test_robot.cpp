@@ -494,4 +494,21 @@ reward news when age = child => -0.2
     const Decision inferred = decide_for({});
     CHECK(inferred.action == "comedy");
     CHECK(inferred.reward == doctest::Approx(0.96 * 1 + 0.04 * -1));
+    // Inferred under a domain that had a value this one lacks: the rest renormalised, and with
+    // nothing left, uniform (a decision is never of probability 0 everywhere).
+    auto infer = [&](const std::vector<rapport::kb::InferredValue>& values) {
+        rapport::kb::KnowledgeBase kb(setup.knowledge_base, rapport::kb::OpenMode::read_write);
+        rapport::kb::Transaction tx(kb.database());
+        kb.set_inferred("cat", values);
+        tx.commit();
+    };
+    infer({{"age", "teen", 0.5}, {"age", "child", 0.4}, {"age", "adult", 0.1}});
+    const Decision renormalised = decide_for({});
+    CHECK(renormalised.action == "comedy");
+    CHECK(renormalised.reward == doctest::Approx(0.8 * 1 + 0.2 * -1));
+    infer({{"age", "teen", 1.0}});
+    const Decision nothing_left = decide_for({});
+    CHECK(d.empty());
+    CHECK(nothing_left.action == "news");
+    CHECK(nothing_left.reward == doctest::Approx(0.5 * 0.5 + 0.5 * -0.2));
 }
