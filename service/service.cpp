@@ -52,8 +52,10 @@ std::string string_at(const json& object, const char* key, const std::string& pa
     return it->get<std::string>();
 }
 
-robot::Values values_at(const json& object, const char* key, const std::string& path,
-                        bool required) {
+// With `null_is_unknown` (a trace's profile, as in a trace file) a null value is the same as a
+// key left out.
+robot::Values values_at(const json& object, const char* key, const std::string& path, bool required,
+                        bool null_is_unknown = false) {
     const auto it = object.find(key);
     if (it == object.end()) {
         if (required) throw BadRequest{"missing", path_of(path, key)};
@@ -63,6 +65,7 @@ robot::Values values_at(const json& object, const char* key, const std::string& 
     expect_object(*it, here);
     robot::Values out;
     for (const auto& [name, value] : it->items()) {
+        if (null_is_unknown && value.is_null()) continue;
         if (!value.is_string())
             throw BadRequest{std::string("expected a string, found ") + type_name(value),
                              path_of(here, name)};
@@ -285,7 +288,7 @@ Reply Service::start(const json& request) {
         start.trace = string_at(body, "trace", "", false);
         start.at = string_at(body, "at", "", false);
         const std::string activity = string_at(body, "activity", "", false);
-        start.profile = values_at(body, "profile", "", true);
+        start.profile = values_at(body, "profile", "", true, true);
         start.context = values_at(body, "context", "", true);
         if (!activity.empty() && activity != robot_.activity())
             return error_reply(422,

@@ -194,6 +194,21 @@ class Endpoints(Base):
         self.assertEqual(cm.exception.status, 400)
         self.c.end(t)
 
+    def test_unknown_profile_value(self):
+        # As in a trace file, null is the same as a value left out: stored unknown, decided for.
+        s = self.c.start("ivy", {"age": "adult", "gender": None}, CONTEXT)
+        self.conforms(s, "/v1/traces", "post", 201)
+        d = self.c.decide(s["trace"])
+        self.conforms(d, "/v1/traces/{id}/decision", "post", 200)
+        self.assertIsNotNone(d["action"])
+        self.c.end(s["trace"], wait=True)
+        out = run([ARGS.rapport, "kb", "export", "--kb", self.server.kb])
+        stored = [json.loads(x) for x in out.stdout.splitlines() if '"user":"ivy"' in x]
+        self.assertEqual(stored[0]["profile"], {"age": "adult"})
+        e = self.error(400, self.c.start, "u", {"age": None, "gender": 1}, CONTEXT,
+                       spec=("/v1/traces", "post"))
+        self.assertEqual(e.path, "profile.gender")
+
     def test_404_413_422(self):
         self.error(404, self.c.show, "no-such-trace")
         self.error(404, self.c.decide, "no-such-trace", spec=("/v1/traces/{id}/decision", "post"))
