@@ -105,48 +105,67 @@ std::vector<Completion> completions(const Schema& schema, const Situation& situa
     return out;
 }
 
-std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules) {
-    struct User {
-        std::vector<std::size_t> unknown; // of the latest trace
-        std::vector<FeedbackReward> answers;
-    };
-    std::map<std::string, User> users;
-    kb.for_each_trace([&](const Trace& t) {
-        User& u = users[t.user];
-        u.unknown.clear();
+namespace {
+// What profile completion needs of a user: the attributes their latest trace leaves unknown and
+// their feedback rewards in the activity.
+struct UserAnswers {
+    std::vector<std::size_t> unknown;
+    std::vector<FeedbackReward> answers;
+
+    void add(const Trace& t, const Schema& schema) {
+        unknown.clear();
         for (std::size_t a = 0; a < schema.profile_size(); ++a)
             if (std::none_of(t.profile.begin(), t.profile.end(),
                              [&](const auto& p) { return p.first == schema.attribute(a).name; }))
-                u.unknown.push_back(a);
+                unknown.push_back(a);
         if (t.activity != schema.activity().name) return;
         for (auto& r : extract_feedback_rewards(t, schema.domain()))
-            u.answers.push_back(std::move(r));
-    });
+            answers.push_back(std::move(r));
+    }
+};
+
+// What is stored of the user: by attribute, the likeliest value first (equal ones in the
+// domain's order); nothing when the profile is whole or beyond max_completions.
+std::vector<kb::InferredValue> inferred_values(const Schema& schema, const RuleBase& rules,
+                                               const UserAnswers& u) {
+    std::vector<kb::InferredValue> inferred;
+    if (u.unknown.empty()) return inferred;
+    try {
+        for (const auto& b : complete_profile(schema, rules, u.unknown, u.answers)) {
+            const Attribute& attribute = schema.attribute(b.attribute);
+            std::vector<std::size_t> order(b.probability.size());
+            for (std::size_t v = 0; v < order.size(); ++v)
+                order[v] = v;
+            std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
+                return b.probability[x] > b.probability[y];
+            });
+            for (const std::size_t v : order)
+                inferred.push_back({attribute.name, attribute.values[v], b.probability[v]});
+        }
+    } catch (const CompletionLimitError&) {
+        inferred.clear();
+    }
+    return inferred;
+}
+} // namespace
+
+std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules) {
+    std::map<std::string, UserAnswers> users;
+    kb.for_each_trace([&](const Trace& t) { users[t.user].add(t, schema); });
     std::size_t count = 0;
     for (const auto& [name, u] : users) {
-        std::vector<kb::InferredValue> inferred;
-        if (!u.unknown.empty()) {
-            ++count;
-            try {
-                for (const auto& b : complete_profile(schema, rules, u.unknown, u.answers)) {
-                    const Attribute& attribute = schema.attribute(b.attribute);
-                    std::vector<std::size_t> order(b.probability.size());
-                    for (std::size_t v = 0; v < order.size(); ++v)
-                        order[v] = v;
-                    // The likeliest first; equal ones in the domain's order.
-                    std::stable_sort(order.begin(), order.end(), [&](std::size_t x, std::size_t y) {
-                        return b.probability[x] > b.probability[y];
-                    });
-                    for (const std::size_t v : order)
-                        inferred.push_back({attribute.name, attribute.values[v], b.probability[v]});
-                }
-            } catch (const CompletionLimitError&) {
-                inferred.clear();
-            }
-        }
-        kb.set_inferred(name, inferred);
+        if (!u.unknown.empty()) ++count;
+        kb.set_inferred(name, inferred_values(schema, rules, u));
     }
     return count;
+}
+
+bool infer_profile(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules,
+                   const std::string& user) {
+    UserAnswers u;
+    kb.for_each_trace_of(user, [&](const Trace& t) { u.add(t, schema); });
+    kb.set_inferred(user, inferred_values(schema, rules, u));
+    return !u.unknown.empty();
 }
 
 } // namespace rapport::engine

@@ -71,5 +71,10 @@ std::vector<Completion> completions(const Schema& schema, const Situation& situa
 // nothing inferred). Call inside a Transaction. Returns how many users have unknown values. A
 // user beyond max_completions keeps nothing inferred (their values stay unknown).
 std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules);
+// The same for one user, reading that user's traces only (the robot API after a learning step,
+// for the users whose interactions it learned from). Returns whether the user has unknown
+// values.
+bool infer_profile(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules,
+                   const std::string& user);
 
 } // namespace rapport::engine

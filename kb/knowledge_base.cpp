@@ -438,6 +438,14 @@ void KnowledgeBase::for_each_trace(const std::function<void(const Trace&)>& visi
         visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.integer(4)));
 }
 
+void KnowledgeBase::for_each_trace_of(const std::string& user,
+                                      const std::function<void(const Trace&)>& visit) {
+    auto s = db_.prepare(RAPPORT_TRACE_COLUMNS "WHERE u.name = ? ORDER BY t.id");
+    s.bind(1, user);
+    while (s.step())
+        visit(trace_from_rows(db_, s.integer(0), s.text(1), s.text(2), s.text(3), s.integer(4)));
+}
+
 std::optional<Trace> KnowledgeBase::trace(const std::string& id) {
     auto& s = db_.cached(RAPPORT_TRACE_COLUMNS "WHERE t.name = ?");
     s.bind(1, id);

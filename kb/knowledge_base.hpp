@@ -203,6 +203,8 @@ public:
 
     // Every trace, in the order they were added.
     void for_each_trace(const std::function<void(const Trace&)>& visit);
+    // A user's traces, in the order they were added (none when the user is not known).
+    void for_each_trace_of(const std::string& user, const std::function<void(const Trace&)>& visit);
     std::optional<Trace> trace(const std::string& id);
 
     // The feedback rewards of an activity with id in (after, through], in order, mapped onto

@@ -229,6 +229,10 @@ struct Robot::Impl {
     // The learner between steps: a step then feeds the new feedback only (guarded by
     // learn_mutex, for learn_kb).
     learn::KeptLearner kept_learner;
+    // The users whose interactions were stored since the last learning step: the step
+    // re-infers their unknown profile values under the rules it learned.
+    std::mutex to_infer_mutex;
+    std::unordered_set<std::string> to_infer;
 
     // How decisions are drawn (Setup::explore), from one generator for the whole robot.
     engine::Exploration exploration;
@@ -375,6 +379,27 @@ struct Robot::Impl {
         }
     }
 
+    // Profile completion (README, "Unknown profile values") for the users stored since, under
+    // the rules just learned: a user's next interaction decides by what their answers so far
+    // say. A user is dropped from the set only once their inference is committed.
+    void infer_profiles() {
+        const RuleBase* learned = kept_learner.written();
+        if (!learned) return;
+        std::vector<std::string> users;
+        {
+            const std::lock_guard lock(to_infer_mutex);
+            users.assign(to_infer.begin(), to_infer.end());
+        }
+        if (users.empty()) return;
+        kb::Transaction t(learn_kb->database());
+        for (const auto& user : users)
+            engine::infer_profile(*learn_kb, *schema, *learned, user);
+        t.commit();
+        const std::lock_guard lock(to_infer_mutex);
+        for (const auto& user : users)
+            to_infer.erase(user);
+    }
+
     std::optional<Learned> learn(rapport::Diagnostics& d) {
         if (!kb || setup.learned_rules.empty()) {
             add(d, "",
@@ -396,6 +421,7 @@ struct Robot::Impl {
         const auto result = learn::learn_rule_file(*learn_kb, *domain, request, d);
         if (result.refusal != learn::Refusal::none) return std::nullopt;
         if (!reload(d, kept_learner.written())) return std::nullopt;
+        infer_profiles();
         const auto& r = result.report;
         return Learned{learn::algorithm_name(r.algorithm), r.consumed, r.written, r.changes,
                        r.new_contradictions};
@@ -766,6 +792,8 @@ struct Interaction::State {
             }
             t.commit();
             ended_as.trace = trace.id;
+            const std::lock_guard infer_lock(robot->to_infer_mutex);
+            robot->to_infer.insert(trace.user);
         } else {
             ended_as.feedback_rewards =
                 extract_feedback_rewards(trace, domain, robot->feedback_options()).size();

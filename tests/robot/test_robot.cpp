@@ -512,3 +512,39 @@ reward news when age = child => -0.2
     CHECK(nothing_left.action == "news");
     CHECK(nothing_left.reward == doctest::Approx(0.5 * 0.5 + 0.5 * -0.2));
 }
+
+TEST_CASE("a learning step infers the unknown profile values of the users it learned from") {
+    World w;
+    Diagnostics d;
+    auto robot = Robot::load(w.setup(), d);
+    REQUIRE(robot);
+    auto refuse_comedy = [&](const Start& start) {
+        auto talk = robot->start(start, d);
+        REQUIRE(talk);
+        REQUIRE(talk->act("comedy", d));
+        REQUIRE(talk->answer("no", d));
+        REQUIRE(talk->end(d));
+    };
+    refuse_comedy(ann); // learned: reward comedy when age = adult and noise = quiet => -1
+    const Start cat = start_of("cat", {}, {{"noise", "quiet"}});
+    refuse_comedy(cat);
+    CHECK(d.empty());
+    // Under the learned rule an adult says no (weight 1 - flip), a child's answer is not
+    // predicted (1/2): adult 0.9 / (0.9 + 0.5).
+    rapport::kb::KnowledgeBase kb(w.setup().knowledge_base, rapport::kb::OpenMode::read_write);
+    const auto inferred = kb.inferred("cat");
+    REQUIRE(inferred.size() == 2);
+    CHECK(inferred[0].attribute == "age");
+    CHECK(inferred[0].value == "adult");
+    CHECK(inferred[0].probability == doctest::Approx(0.9 / 1.4));
+    CHECK(kb.inferred("ann").empty()); // a whole profile has nothing to infer
+    // The next interaction decides by it: comedy expects 0.643 * -1 in quiet, drama 0.
+    auto next = robot->start(cat, d);
+    REQUIRE(next);
+    const auto film = next->decide("film", d);
+    REQUIRE(film);
+    bool weighed = false;
+    for (const auto& o : film->alternatives)
+        if (o.action == "comedy") weighed = o.reward == doctest::Approx(-0.9 / 1.4 + 0.5 / 1.4);
+    CHECK(weighed);
+}
