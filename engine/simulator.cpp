@@ -3,6 +3,7 @@
 #include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
+#include "kb/knowledge_base.hpp"
 #include "learn/session.hpp"
 #include "rules/learn_dynamics.hpp"
 
@@ -10,6 +11,7 @@
 #include <charconv>
 #include <ctime>
 #include <memory>
+#include <set>
 
 namespace rapport::engine {
 
@@ -76,9 +78,11 @@ std::string simulated_time(std::uint64_t seconds) {
 // and only its rewards are refreshed.
 class Plan {
 public:
-    Plan(const StateSpace& space, const Dynamics& dynamics)
+    // `user`: whose rules about one user apply (empty: the group's only).
+    Plan(const StateSpace& space, const Dynamics& dynamics, std::string user = {})
         : space_(space)
-        , dynamics_(&dynamics) {}
+        , dynamics_(&dynamics)
+        , user_(std::move(user)) {}
 
     // Plans with other dynamics from the next re-plan on.
     void use(const Dynamics& dynamics) {
@@ -87,7 +91,7 @@ public:
     }
 
     void replan(const RuleBase& rules, double discount) {
-        auto compiled = compile_rewards(space_, rules, Combine::most_specific);
+        auto compiled = compile_rewards(space_, rules, Combine::most_specific, user_);
         if (!built_ || !(compiled.valid == valid_).all()) {
             mdp_ = build_phase_mdp(space_, compiled, dynamics_);
             built_ = true;
@@ -123,6 +127,7 @@ public:
 private:
     const StateSpace& space_;
     const Dynamics* dynamics_;
+    std::string user_;
     Mdp mdp_;
     ValidMask valid_;
     bool built_ = false;
@@ -135,11 +140,16 @@ class InProcessRobot final : public SimulatedRobot {
 public:
     InProcessRobot(const Schema& schema, const RuleBase& users, learn::Method method,
                    const SimulationOptions& options)
+        : InProcessRobot(schema, method, options, learn::make_contender(method, schema, users)) {}
+
+    InProcessRobot(const Schema& schema, learn::Method method, const SimulationOptions& options,
+                   std::unique_ptr<learn::Learner> learner)
         : schema_(schema)
         , options_(options)
         , space_(schema)
+        , learner_(learner.get())
         // Simulated contradictions go to no expert: the session keeps none.
-        , session_(schema, learn::make_contender(method, schema, users), {}, false)
+        , session_(schema, std::move(learner), {}, false)
         , decisions_(decision_stream(options.seed))
         , thompson_(options.explore.kind == Exploration::Kind::thompson)
         // In a simulation the domain's `after` statements are the world's truth, and the robot
@@ -154,22 +164,65 @@ public:
         // robust learner fed the same traces.
         if (thompson_ && method != learn::Method::robust)
             shadow_ = learn::make_robust_learner(schema, RuleBase{});
-        plan_.replan(options.follow ? *options.follow
-                                    : session_.learner().rule_base(learn::Learner::Order::any),
-                     options.discount);
+        replan(options.follow ? *options.follow
+                              : session_.learner().rule_base(learn::Learner::Order::any));
     }
 
-    void begin(const Trace&) override { posteriors_phase_ = npos; }
+    void begin(const Trace& trace) override {
+        posteriors_phase_ = npos;
+        user_ = trace.user;
+        // The profile values the trace leaves out, and what the user's answers so far say of
+        // them under the group rules the robot has now (as `rapport learn` infers them).
+        unknown_.clear();
+        for (std::size_t a = 0; a < schema_.profile_size(); ++a)
+            if (std::none_of(trace.profile.begin(), trace.profile.end(),
+                             [&](const auto& p) { return p.first == schema_.attribute(a).name; }))
+                unknown_.push_back(a);
+        beliefs_ = unknown_.empty() ? std::vector<AttributeBelief>{} : beliefs(user_, unknown_);
+    }
 
     std::optional<Decided> decide(std::size_t phase, const Situation& s,
                                   const std::vector<bool>& tried) override {
+        const Plan& plan = plan_of(user_);
+        std::vector<OpenAction> open;
         // The context stays during a phase, and the learner learns between traces: one
-        // posterior per phase.
-        if (thompson_ && posteriors_phase_ != phase) {
-            posteriors_ = *learn::robust_posteriors(shadow_ ? *shadow_ : session_.learner(), s);
+        // posterior per phase, in `in`.
+        const auto posteriors_in = [&](const Situation& in) {
+            if (!thompson_ || posteriors_phase_ == phase) return;
+            posteriors_ = *learn::robust_posteriors(shadow_ ? *shadow_ : session_.learner(), in);
             posteriors_phase_ = phase;
+        };
+        if (!has_unknown(s)) {
+            posteriors_in(s);
+            open = plan.untried(space_.state(space_.index(s), phase), tried);
+        } else {
+            // As the robot API decides: each completion's values weighed by its probability, an
+            // action open only where it is open in every completion; thompson's posterior is
+            // the likeliest completion's.
+            const auto completed = completions(schema_, s, beliefs_);
+            std::size_t likeliest = 0;
+            for (std::size_t c = 0; c < completed.size(); ++c) {
+                if (completed[c].probability > completed[likeliest].probability) likeliest = c;
+                const auto one =
+                    plan.untried(space_.state(space_.index(completed[c].situation), phase), tried);
+                if (c == 0) {
+                    open = one;
+                    for (auto& o : open)
+                        o.q = o.reward = 0;
+                }
+                std::erase_if(open, [&](const OpenAction& o) {
+                    return std::none_of(one.begin(), one.end(),
+                                        [&](const OpenAction& x) { return x.action == o.action; });
+                });
+                for (auto& o : open)
+                    for (const auto& x : one)
+                        if (x.action == o.action) {
+                            o.q += completed[c].probability * x.q;
+                            o.reward += completed[c].probability * x.reward;
+                        }
+            }
+            posteriors_in(completed[likeliest].situation);
         }
-        auto open = plan_.untried(space_.state(space_.index(s), phase), tried);
         if (open.empty()) return std::nullopt;
         for (auto& o : open)
             if (thompson_) o.posterior = posteriors_[o.action];
@@ -180,11 +233,26 @@ public:
     void observe(const Obsel&) override {}
 
     void end(const Trace& trace) override {
+        auto rewards = extract_feedback_rewards(trace, schema_.domain());
+        if (options_.hide_profile > 0) {
+            auto& mine = answers_[trace.user];
+            mine.insert(mine.end(), rewards.begin(), rewards.end());
+        }
         if (options_.follow) return; // a fixed rule base: nothing to learn, nothing to re-plan
-        session_.consume(trace);
-        if (shadow_)
-            for (const auto& fr : extract_feedback_rewards(trace, schema_.domain()))
-                shadow_->consume(fr);
+        // A hidden value inferred with known_probability before the trace counts as known, as
+        // the knowledge base reads it; a reward with one still unknown is not learned from.
+        for (const auto& b : beliefs_) {
+            const auto top = std::max_element(b.probability.begin(), b.probability.end());
+            if (*top < kb::known_probability) continue;
+            for (auto& fr : rewards)
+                fr.situation[b.attribute] = static_cast<std::uint8_t>(top - b.probability.begin());
+        }
+        learn::tell_user(*learner_, trace.user);
+        for (const auto& fr : rewards) {
+            if (fr.activity != schema_.activity_index()) continue;
+            session_.consume(fr);
+            if (shadow_ && !has_unknown(fr.situation)) shadow_->consume(fr);
+        }
         if (options_.learn_dynamics) observed_.add(trace);
         if (++traces_ % options_.replan_every != 0) return;
         if (options_.learn_dynamics) {
@@ -195,13 +263,49 @@ public:
                 plan_.use(*learned_);
             }
         }
-        plan_.replan(session_.learner().rule_base(learn::Learner::Order::any), options_.discount);
+        replan(session_.learner().rule_base(learn::Learner::Order::any));
     }
 
     RuleBase learned() const override { return session_.learner().rule_base(); }
 
+    std::vector<AttributeBelief> beliefs(const std::string& user,
+                                         const std::vector<std::size_t>& unknown) override {
+        const auto it = answers_.find(user);
+        static const std::vector<FeedbackReward> none;
+        return complete_profile(schema_, rules_, unknown, it == answers_.end() ? none : it->second);
+    }
+
 private:
     static constexpr std::size_t npos = static_cast<std::size_t>(-1);
+    void replan(RuleBase rules) {
+        rules_ = std::move(rules);
+        plan_.replan(rules_, options_.discount);
+        // The users' own plans are solved again when next needed.
+        ++version_;
+        owners_.clear();
+        for (const auto& s : rules_.statements)
+            if (!s.user.empty()) owners_.insert(s.user);
+    }
+
+    // The plan for `user`: the group's, or theirs when the rules have rules about them.
+    const Plan& plan_of(const std::string& user) {
+        if (!owners_.contains(user)) return plan_;
+        auto [it, fresh] =
+            own_plans_.try_emplace(user,
+                                   Plan(space_,
+                                        options_.ignore_dynamics || options_.learn_dynamics
+                                            ? none_
+                                            : (learned_ ? *learned_ : world_),
+                                        user),
+                                   0);
+        if (fresh || it->second.second != version_) {
+            if (options_.learn_dynamics && learned_) it->second.first.use(*learned_);
+            it->second.first.replan(rules_, options_.discount);
+            it->second.second = version_;
+        }
+        return it->second.first;
+    }
+
     static Domain without_dynamics(Domain d) {
         for (auto& a : d.activities)
             a.dynamics.clear();
@@ -211,6 +315,7 @@ private:
     const Schema& schema_;
     SimulationOptions options_;
     StateSpace space_;
+    learn::Learner* learner_; // the session's
     learn::Session session_;
     std::mt19937_64 decisions_;
     bool thompson_;
@@ -226,6 +331,18 @@ private:
     RuleBase learned_dynamics_;
     std::unique_ptr<Dynamics> learned_;
     std::size_t traces_ = 0;
+    RuleBase rules_;                            // those planned with
+    std::size_t version_ = 0;                   // of rules_
+    std::set<std::string, std::less<>> owners_; // the users rules_ has rules about
+    // Per user with rules of their own: their plan, and the version of rules_ it was solved for.
+    std::map<std::string, std::pair<Plan, std::size_t>, std::less<>> own_plans_;
+    // The current trace's user, the profile attributes it leaves unknown, and the beliefs about
+    // them it began with.
+    std::string user_;
+    std::vector<std::size_t> unknown_;
+    std::vector<AttributeBelief> beliefs_;
+    // With hidden profile values: every user's feedback rewards so far, as the robot saw them.
+    std::map<std::string, std::vector<FeedbackReward>, std::less<>> answers_;
 };
 
 } // namespace
@@ -282,15 +399,36 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         for (std::size_t i = 0; i < schema.profile_size(); ++i)
             profile[i] = draw(i, people);
     }
+    // The profile values hidden from the robot, from a stream of their own (nothing is drawn
+    // without --hide-profile, so that every other draw stays as it was): per user of a
+    // population once, else per trace.
+    std::mt19937_64 hiding(options.seed ^ 0xC2B2AE3D27D4EB4FULL);
+    std::bernoulli_distribution hide(options.hide_profile);
+    const auto draw_hidden = [&] {
+        std::vector<bool> hidden(schema.profile_size(), false);
+        if (options.hide_profile > 0)
+            for (std::size_t i = 0; i < schema.profile_size(); ++i)
+                hidden[i] = hide(hiding);
+        return hidden;
+    };
+    std::vector<std::vector<bool>> hidden_of(population.size());
+    for (auto& hidden : hidden_of)
+        hidden = draw_hidden();
+    std::map<std::string, std::size_t, std::less<>> user_traces; // for result.inferred
     for (std::size_t t = 1; t <= options.traces; ++t) {
         if (t > 1) clock += 60;
         Situation s(schema.size());
         std::string user = "sim";
+        std::vector<bool> hidden;
         if (population.empty()) {
             for (std::size_t i = 0; i < schema.size(); ++i)
                 s[i] = draw(i, situations);
             for (std::size_t i = 0; i < schema.profile_size(); ++i)
                 user += "-" + schema.attribute(i).values[s[i]];
+            hidden = draw_hidden();
+            // Its name would tell what is hidden: a user of its own.
+            if (std::find(hidden.begin(), hidden.end(), true) != hidden.end())
+                user = "sim-t" + std::to_string(t);
         } else {
             const std::size_t k =
                 std::uniform_int_distribution<std::size_t>(0, population.size() - 1)(situations);
@@ -298,12 +436,25 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
             std::copy(population[k].begin(), population[k].end(), s.begin());
             for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
                 s[i] = draw(i, situations);
+            hidden = hidden_of[k];
         }
+        std::vector<std::size_t> hidden_attributes;
+        for (std::size_t i = 0; i < schema.profile_size(); ++i)
+            if (hidden[i]) hidden_attributes.push_back(i);
+        // What the robot sees of the situation: the hidden values unknown.
+        const auto seen = [&](const Situation& truth) {
+            Situation out = truth;
+            for (const std::size_t i : hidden_attributes)
+                out[i] = unknown_value;
+            return out;
+        };
         Trace trace;
         trace.id = "t" + std::to_string(t);
         trace.activity = activity.name;
         for (std::size_t i = 0; i < schema.profile_size(); ++i)
-            trace.profile.emplace_back(schema.attribute(i).name, schema.attribute(i).values[s[i]]);
+            if (!hidden[i])
+                trace.profile.emplace_back(schema.attribute(i).name,
+                                           schema.attribute(i).values[s[i]]);
         trace.user = user;
         Obsel env;
         env.kind = ObselKind::env;
@@ -323,7 +474,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
             bool accepted = false, first = true;
             ++block.phases;
             while (!accepted) {
-                const auto choice = robot.decide(p, s, tried);
+                const auto choice = hidden_attributes.empty() ? robot.decide(p, s, tried)
+                                                              : robot.decide(p, seen(s), tried);
                 if (!choice) break;
                 const std::size_t a = choice->action;
                 tried[a] = true;
@@ -381,6 +533,16 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         block.positive_traces += positive_trace;
         ++block.traces;
         robot.end(trace);
+        const std::size_t n = options.record_inferred ? ++user_traces[trace.user] : 0;
+        if (options.record_inferred && !hidden_attributes.empty()) {
+            const auto beliefs = robot.beliefs(trace.user, hidden_attributes);
+            for (const auto& b : beliefs) {
+                const auto top = std::max_element(b.probability.begin(), b.probability.end());
+                result.inferred.push_back({trace.user, n, b.attribute, s[b.attribute],
+                                           static_cast<std::uint8_t>(top - b.probability.begin()),
+                                           *top});
+            }
+        }
         if (on_trace) on_trace(trace);
         if (block.traces == options.block || t == options.traces) {
             block.block_end = t;

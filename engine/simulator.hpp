@@ -4,6 +4,7 @@
 
 #include "engine/compiler.hpp"
 #include "engine/explore.hpp"
+#include "engine/profile_completion.hpp"
 #include "learn/baselines.hpp"
 #include "rules/limits.hpp"
 
@@ -43,6 +44,17 @@ struct SimulationOptions {
     // 0: each trace is a new user with a random profile. N: N users `u1`..`uN` are drawn once,
     // each with a random profile, and each trace is one of them, uniformly.
     std::size_t population = 0;
+    // The chance that each profile value of a user is hidden from the robot (drawn once per
+    // user of a population, else per trace, from a stream of its own): the trace the robot
+    // gets leaves it out, and the simulated user still answers by the true value. The
+    // in-process robot then does what the real one does (README, "Unknown profile values"):
+    // per user, profile completion from that user's answers so far under the group rules it
+    // has learned, decisions by expected value over the completions, and a feedback reward
+    // learned from only when its hidden values were inferred with kb::known_probability.
+    // Without a population, a trace with a hidden value is a user of its own (`sim-tN`).
+    double hide_profile = 0;
+    // Whether SimulationResult::inferred is filled in.
+    bool record_inferred = false;
 };
 
 // The id of a population's k-th user, from 0: u1, u2, ...
@@ -65,6 +77,16 @@ struct BlockFigures {
     double first_feedback = 0;
 };
 
+// What the robot inferred of one hidden profile value after one trace of its user.
+struct HiddenInference {
+    std::string user;
+    std::size_t user_trace = 0; // that user's traces so far, this one included
+    std::size_t attribute = 0;  // schema index
+    std::uint8_t truth = 0;     // the value the user has
+    std::uint8_t likeliest = 0; // the robot's likeliest value (the first of equals)
+    double probability = 0;     // of the likeliest
+};
+
 struct SimulationResult {
     learn::Method method = learn::Method::direct;
     std::vector<BlockFigures> blocks;
@@ -72,6 +94,9 @@ struct SimulationResult {
     // The end of the block after which no negative action happened again (0: none at all);
     // nullopt when the final block still had one.
     std::optional<std::size_t> converged_after;
+    // With SimulationOptions::record_inferred: after each trace with hidden values, in order,
+    // one entry per hidden value.
+    std::vector<HiddenInference> inferred;
 };
 
 // A simulated user: yes to an action exactly when one of its `like` rules matches. A user's own
@@ -115,10 +140,20 @@ public:
     virtual void end(const Trace& trace) = 0;
     // The rules learned so far, when this side holds them (empty otherwise).
     virtual RuleBase learned() const = 0;
+    // What the robot infers now of `user`'s `unknown` profile values (schema indices), from
+    // that user's answers so far; empty when this side keeps no beliefs.
+    virtual std::vector<AttributeBelief> beliefs(const std::string& user,
+                                                 const std::vector<std::size_t>& unknown) {
+        (void)user;
+        (void)unknown;
+        return {};
+    }
 };
 
 // Today's robot: plans on the whole phase MDP (solve), breaks greedy ties uniformly
-// from decision_stream(options.seed), and learns with `method` in process.
+// from decision_stream(options.seed), and learns with `method` in process. A user the learned
+// rules have rules about (`for user`) gets a plan of their own, solved when they next meet the
+// robot after a re-plan.
 std::unique_ptr<SimulatedRobot> in_process_robot(const Schema& schema, const RuleBase& users,
                                                  learn::Method method,
                                                  const SimulationOptions& options);

@@ -4,6 +4,9 @@
 #include "learn/cells.hpp"
 #include "learn/learners.hpp"
 
+#include <map>
+#include <string>
+
 namespace rapport::learn {
 
 namespace {
@@ -41,11 +44,95 @@ private:
     RuleBase rules_;
 };
 
+// The oracle, and per user with likes of their own an oracle of that user's answers in the
+// phases those likes are in, told the attributes the user's own likes test.
+class OracleExceptionsLearner final : public Learner {
+public:
+    OracleExceptionsLearner(const Schema& schema, const RuleBase& users)
+        : schema_(schema)
+        , group_(schema, true_important_attributes(users, schema)) {
+        const Activity& activity = schema.activity();
+        struct Own {
+            std::vector<bool> phases;
+            std::vector<std::vector<bool>> tested; // per action, per attribute
+        };
+        std::map<std::string, Own, std::less<>> own;
+        for (const auto& s : users.statements) {
+            if (s.kind != StatementKind::like || s.user.empty()) continue;
+            auto [it, fresh] = own.try_emplace(s.user);
+            if (fresh) {
+                it->second.phases.assign(activity.phases.size(), false);
+                it->second.tested.assign(activity.actions.size(),
+                                         std::vector<bool>(schema.size(), false));
+            }
+            it->second.phases[activity.actions[s.action].phase] = true;
+            for (std::size_t i = 0; i < schema.size(); ++i)
+                if (!s.condition.is_any(schema, i)) it->second.tested[s.action][i] = true;
+        }
+        for (const auto& [name, o] : own) {
+            RuleBase important_attributes;
+            important_attributes.activity = schema.activity_index();
+            for (std::size_t a = 0; a < o.tested.size(); ++a) {
+                std::vector<std::size_t> attributes;
+                for (std::size_t i = 0; i < schema.size(); ++i)
+                    if (o.tested[a][i]) attributes.push_back(i);
+                if (!attributes.empty())
+                    important_attributes.statements.push_back(important(a, std::move(attributes)));
+            }
+            users_.try_emplace(name, User{o.phases, OracleLearner(schema, important_attributes)});
+        }
+    }
+
+    void tell(std::string_view user) {
+        const auto it = users_.find(user);
+        current_ = it == users_.end() ? nullptr : &it->second;
+    }
+
+    void restore(const FeedbackReward& fr, const Verdict* verdict) override {
+        learner_of(fr).restore(fr, verdict);
+    }
+    void consume(const FeedbackReward& fr, const Verdict* verdict) override {
+        learner_of(fr).restore(fr, verdict);
+    }
+
+    RuleBase rule_base(Order order) const override {
+        RuleBase base = group_.rule_base(Order::any);
+        const Activity& activity = schema_.activity();
+        for (const auto& [name, u] : users_)
+            for (auto& s : u.learner.rule_base(Order::any).statements) {
+                // The user's important attributes are the oracle's knowledge, not a rule.
+                if (s.kind != StatementKind::reward || !u.phases[activity.actions[s.action].phase])
+                    continue;
+                s.user = name;
+                base.statements.push_back(std::move(s));
+            }
+        if (order == Order::canonical) base.normalize(schema_);
+        return base;
+    }
+
+private:
+    struct User {
+        std::vector<bool> phases; // those the user has likes of their own in
+        OracleLearner learner;
+    };
+    Learner& learner_of(const FeedbackReward& fr) {
+        if (current_ && current_->phases[schema_.activity().actions[fr.action].phase])
+            return current_->learner;
+        return group_;
+    }
+
+    const Schema& schema_;
+    OracleLearner group_;
+    std::map<std::string, User, std::less<>> users_;
+    User* current_ = nullptr; // the user told, when they have likes of their own
+};
+
 } // namespace
 
 std::optional<Method> method_named(std::string_view name) {
     if (name == "oracle") return Method::oracle;
     if (name == "omniscient") return Method::omniscient;
+    if (name == "oracle-exceptions") return Method::oracle_exceptions;
     if (const auto a = algorithm_named(name)) {
         switch (*a) {
         case Algorithm::direct:
@@ -69,6 +156,7 @@ std::optional<Algorithm> algorithm_of(Method method) {
         return Algorithm::robust;
     case Method::oracle:
     case Method::omniscient:
+    case Method::oracle_exceptions:
         return std::nullopt;
     }
     return std::nullopt;
@@ -76,7 +164,9 @@ std::optional<Algorithm> algorithm_of(Method method) {
 
 const char* method_name(Method method) {
     if (const auto a = algorithm_of(method)) return algorithm_name(*a);
-    return method == Method::oracle ? "oracle" : "omniscient";
+    return method == Method::oracle       ? "oracle"
+           : method == Method::omniscient ? "omniscient"
+                                          : "oracle-exceptions";
 }
 
 std::unique_ptr<Learner> make_oracle(const Schema& schema, const RuleBase& important) {
@@ -87,11 +177,20 @@ std::unique_ptr<Learner> make_omniscient(const Schema& schema, const RuleBase& u
     return std::make_unique<OmniscientLearner>(schema, users);
 }
 
+std::unique_ptr<Learner> make_oracle_exceptions(const Schema& schema, const RuleBase& users) {
+    return std::make_unique<OracleExceptionsLearner>(schema, users);
+}
+
+void tell_user(Learner& learner, std::string_view user) {
+    if (auto* oracle = dynamic_cast<OracleExceptionsLearner*>(&learner)) oracle->tell(user);
+}
+
 std::unique_ptr<Learner> make_contender(Method method, const Schema& schema,
                                         const RuleBase& users) {
     if (method == Method::oracle)
         return make_oracle(schema, true_important_attributes(users, schema));
     if (method == Method::omniscient) return make_omniscient(schema, users);
+    if (method == Method::oracle_exceptions) return make_oracle_exceptions(schema, users);
     return make_learner(*algorithm_of(method), schema, RuleBase{});
 }
 
