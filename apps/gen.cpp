@@ -81,6 +81,14 @@ void add_gen(CLI::App& app, int& exit_code) {
                          "In those phases, each situation likes 1 to this many actions")
             ->capture_default_str()
             ->check(whole_number(2, 12));
+    world
+        ->add_option("--exceptions", o->exceptions,
+                     "Give K of the users u1..uN of --population one or two likes of their own")
+        ->check(whole_number(0, 1'000'000));
+    world
+        ->add_option("--population", o->population,
+                     "The users u1..uN --exceptions draws from (simulate --population N)")
+        ->check(whole_number(1, 1'000'000));
     world->add_option("-o,--out", *out, "The folder to write world.domain and users.rules into")
         ->required();
     world->footer("Each phase's liked actions are decided by one to three attributes; unless "

@@ -3,6 +3,7 @@
 #include "rules/limits.hpp"
 
 #include <algorithm>
+#include <bit>
 #include <random>
 #include <stdexcept>
 
@@ -16,6 +17,60 @@ std::string num(std::size_t n) {
 
 std::size_t profile_of(const WorldOptions& o) {
     return o.profile.value_or((o.attributes + 1) / 2);
+}
+
+// WorldOptions::exceptions: per phase, the actions the group likes in the fewest situations
+// (a like's share of the situations is the product of its masks' shares: gen's likes of one
+// action never overlap), unless those are liked everywhere.
+void add_exceptions(const WorldOptions& o, const Schema& schema, RuleBase& users) {
+    const Activity& activity = schema.activity();
+    std::vector<double> share(activity.actions.size(), 0.0);
+    for (const auto& s : users.statements) {
+        double p = 1;
+        for (std::size_t i = 0; i < schema.size(); ++i)
+            p *= static_cast<double>(
+                     std::popcount(static_cast<std::uint64_t>(s.condition.mask(i)))) /
+                 static_cast<double>(schema.cardinality(i));
+        share[s.action] += p;
+    }
+    std::vector<std::vector<std::size_t>> rare(activity.phases.size());
+    std::vector<std::size_t> phases; // those with an exception to give
+    for (std::size_t p = 0; p < activity.phases.size(); ++p) {
+        const auto& actions = activity.phases[p].actions;
+        double least = 1;
+        for (const std::size_t a : actions)
+            least = std::min(least, share[a]);
+        if (least > 1 - 1e-9) continue;
+        for (const std::size_t a : actions)
+            if (share[a] < least + 1e-9) rare[p].push_back(a);
+        phases.push_back(p);
+    }
+    if (phases.empty())
+        throw std::invalid_argument("--exceptions: every action of every phase is liked in every "
+                                    "situation, so no user's taste can differ from the group's");
+    std::mt19937_64 rng(o.seed ^ 0x94D049BB133111EBULL);
+    auto uniform = [&](std::size_t lo, std::size_t hi) {
+        return std::uniform_int_distribution<std::size_t>(lo, hi)(rng);
+    };
+    std::vector<std::size_t> chosen(o.population);
+    for (std::size_t k = 0; k < chosen.size(); ++k)
+        chosen[k] = k + 1;
+    std::shuffle(chosen.begin(), chosen.end(), rng);
+    chosen.resize(o.exceptions);
+    std::sort(chosen.begin(), chosen.end());
+    for (const std::size_t user : chosen) {
+        std::vector<std::size_t> own = phases;
+        std::shuffle(own.begin(), own.end(), rng);
+        own.resize(uniform(1, std::min<std::size_t>(2, own.size())));
+        for (const std::size_t p : own) {
+            Statement like;
+            like.kind = StatementKind::like;
+            like.action = rare[p][uniform(0, rare[p].size() - 1)];
+            like.condition = Condition::any(schema);
+            like.user = "u" + std::to_string(user);
+            users.statements.push_back(std::move(like));
+        }
+    }
 }
 
 } // namespace
@@ -70,6 +125,12 @@ std::string world_options_error(const WorldOptions& o) {
         return "--multi-liked " + num(o.multi_liked) + " is more than the " + num(o.phases) +
                " phases";
     if (o.max_liked < 2) return "--max-liked is at least 2";
+    if (o.exceptions > 0 && o.population == 0)
+        return "--exceptions needs --population N: the users u1..uN the exceptions are drawn "
+               "from (those of rapport simulate --population N)";
+    if (o.exceptions > o.population)
+        return "--exceptions " + num(o.exceptions) + " is more than the " + num(o.population) +
+               " users of --population";
     if (o.multi_liked > 0 && o.max_liked > o.max_actions - o.unliked)
         return "--max-liked " + num(o.max_liked) + ": no phase has more than " +
                num(o.max_actions - o.unliked) + " actions that may be liked (--actions " +
@@ -185,6 +246,7 @@ World generate_world(const WorldOptions& o) {
             if (k == static_cast<std::size_t>(-1)) break;
         }
     }
+    if (o.exceptions > 0) add_exceptions(o, schema, w.users);
     w.users.normalize(schema);
     return w;
 }

@@ -34,6 +34,12 @@ struct WorldOptions {
     std::size_t favourite = 0; // percent of situations whose liked action is the phase's favourite
     std::size_t multi_liked = 0; // phases in which a situation may like more than one action,
     std::size_t max_liked = 2;   // 1 to max_liked of them
+    // Users of their own: `exceptions` of the users u1..u`population` (those of `rapport
+    // simulate --population`), drawn from a stream of their own, each get one or two likes `for
+    // user` in as many phases: an action of the phase that the group likes in the fewest
+    // situations (and not in all), so that the user's taste really differs from the group's.
+    std::size_t exceptions = 0;
+    std::size_t population = 0;
 };
 
 struct World {
