@@ -47,8 +47,8 @@ constexpr std::uint64_t max_population = 1'000'000; // users of --population
 constexpr std::uint64_t max_seeds = 10'000;
 
 struct Options {
-    std::string domain, users, algorithm = "all", csv, per_user_csv, plot, plot_script, kb,
-                               rules_out, via;
+    std::string domain, users, algorithm = "all", csv, per_user_csv, inferred_csv, plot,
+                               plot_script, kb, rules_out, via;
     std::string explore = "greedy";
     std::vector<std::string> follow; // rule files of a fixed rule base
     bool algorithm_given = false;
@@ -70,8 +70,8 @@ std::vector<learn::Method> algorithms_of(const std::string& names) {
         const auto a = learn::method_named(name);
         if (!a)
             throw UsageError(
-                "--algorithm: expected direct, generalised, oracle, robust, omniscient, a "
-                "comma-separated list of them, or all; found '" +
+                "--algorithm: expected direct, generalised, oracle, robust, omniscient, "
+                "oracle-exceptions, a comma-separated list of them, or all; found '" +
                 name + "'");
         out.push_back(*a);
         at = end + 1;
@@ -193,6 +193,25 @@ private:
     std::map<std::string, std::size_t, std::less<>> seen_;
 };
 
+// --inferred-csv: after each trace of a user with hidden profile values, one row per hidden
+// value: the true one, the robot's likeliest and its probability.
+const char* const inferred_columns = "user,user_trace,attribute,value,inferred,probability\n";
+
+std::string inferred_rows(learn::Method method, const std::string& seed,
+                          const std::vector<engine::HiddenInference>& inferred,
+                          const Schema& schema) {
+    std::string out;
+    for (const auto& i : inferred) {
+        const Attribute& a = schema.attribute(i.attribute);
+        char p[32];
+        std::snprintf(p, sizeof p, "%.4f", i.probability);
+        out += std::string(learn::method_name(method)) + "," + (seed.empty() ? "" : seed + ",") +
+               i.user + "," + std::to_string(i.user_trace) + "," + a.name + "," +
+               a.values[i.truth] + "," + a.values[i.likeliest] + "," + p + "\n";
+    }
+    return out;
+}
+
 // A string in gnuplot's single quotes: a quote inside is written twice, and a line break, which
 // would end the command, becomes a space. Nothing else is special there.
 std::string gnuplot_quoted(std::string_view text) {
@@ -275,6 +294,8 @@ const char* colour_of(learn::Method method) {
         return "#d55e00"; // vermilion
     case learn::Method::omniscient:
         return "#404040"; // dark grey
+    case learn::Method::oracle_exceptions:
+        return "#56b4e9"; // sky blue, beside the oracle's
     }
     return "#000000";
 }
@@ -573,7 +594,7 @@ std::string plot_title(const Options& o, const Schema& schema) {
 // drawn first: when gnuplot fails, nothing has been written yet; the image is written last.
 int write_outputs(const Options& o, const std::vector<Curve>& curves, const std::string& title,
                   bool bands, const std::string& csv, const std::optional<PerUserRows>& per_user,
-                  const std::function<void()>& also = {}) {
+                  const std::string& inferred, const std::function<void()>& also = {}) {
     const std::size_t block = o.sim.block;
     std::optional<std::string> image;
     if (!o.plot.empty()) {
@@ -587,6 +608,7 @@ int write_outputs(const Options& o, const std::vector<Curve>& curves, const std:
             o.plot_script, plot_script(curves, o.plot.ends_with(".png"), title, block, bands));
     if (!o.csv.empty()) grammar::write_file_atomically(o.csv, csv);
     if (per_user) grammar::write_file_atomically(o.per_user_csv, per_user->text());
+    if (!o.inferred_csv.empty()) grammar::write_file_atomically(o.inferred_csv, inferred);
     if (also) also();
     if (image) grammar::write_file_atomically(o.plot, *image);
     return success;
@@ -619,6 +641,9 @@ void refuse_for_via(const Options& o, const std::vector<learn::Method>& algorith
         refused("--learn-dynamics", "the server plans with the domain's dynamics");
     if (o.sim.ignore_dynamics)
         refused("--ignore-dynamics", "the server plans with the domain's dynamics");
+    if (o.sim.hide_profile > 0)
+        refused("--hide-profile", "the server infers unknown profile values only when `rapport "
+                                  "learn` runs, not as it learns between interactions");
 }
 
 // The server's settings against this simulation's: any difference would make its CSV differ
@@ -775,6 +800,7 @@ int run_simulate(const Options& o) {
         refuse(o.seeds > 1, "--seeds");
         refuse(!o.csv.empty(), "--csv");
         refuse(!o.per_user_csv.empty(), "--per-user-csv");
+        refuse(!o.inferred_csv.empty(), "--inferred-csv");
         refuse(!o.plot.empty(), "--plot");
         refuse(!o.plot_script.empty(), "--plot-script");
         refuse(!o.rules_out.empty(), "--rules-out");
@@ -792,7 +818,23 @@ int run_simulate(const Options& o) {
     if (!o.per_user_csv.empty() && o.sim.population == 0)
         throw UsageError("--per-user-csv writes one row per user of a population: give "
                          "--population N");
+    if (!o.inferred_csv.empty() && o.sim.population == 0)
+        throw UsageError("--inferred-csv follows each user of a population: give --population N");
+    if (!o.inferred_csv.empty() && o.sim.hide_profile == 0)
+        throw UsageError("--inferred-csv writes what the robot inferred of hidden profile values: "
+                         "give --hide-profile P above 0");
     const Schema schema(*domain, users->activity);
+    // A decision with hidden values weighs every completion of them: the same bound as the robot.
+    if (o.sim.hide_profile > 0) {
+        std::size_t combinations = 1;
+        for (std::size_t a = 0;
+             a < schema.profile_size() && combinations <= engine::max_completions; ++a)
+            combinations *= schema.cardinality(a);
+        if (combinations > engine::max_completions)
+            throw UsageError("--hide-profile: the profile's values have more than " +
+                             std::to_string(engine::max_completions) +
+                             " combinations, more than a decision weighs when they are hidden");
+    }
     const bool has_likes =
         std::any_of(users->statements.begin(), users->statements.end(),
                     [](const Statement& s) { return s.kind == StatementKind::like; });
@@ -835,6 +877,7 @@ int run_simulate(const Options& o) {
     if (!o.plot_script.empty()) check_output_file("--plot-script", o.plot_script);
     if (!o.csv.empty()) check_output_file("--csv", o.csv);
     if (!o.per_user_csv.empty()) check_output_file("--per-user-csv", o.per_user_csv);
+    if (!o.inferred_csv.empty()) check_output_file("--inferred-csv", o.inferred_csv);
     if (!o.rules_out.empty()) check_output_folder("--rules-out", o.rules_out);
 
     std::optional<PerUserRows> per_user; // --per-user-csv's rows, as the runs go
@@ -905,6 +948,7 @@ int run_simulate(const Options& o) {
             on_trace = [&](const Trace& t) { per_user->add(t); };
         }
         std::vector<std::vector<std::vector<engine::BlockFigures>>> runs;
+        std::string inferred = std::string("algorithm,seed,") + inferred_columns;
         for (const learn::Method a : algorithms) {
             if (keep) runs.emplace_back();
             std::vector<double> neg, pos, conv, later;
@@ -920,6 +964,7 @@ int run_simulate(const Options& o) {
                         done = t;
                     });
                 if (keep) runs.back().push_back(r.blocks);
+                inferred += inferred_rows(a, std::to_string(sim.seed), r.inferred, schema);
                 const auto& b = r.blocks.front();
                 neg.push_back(percent(b.negative_actions, b.actions));
                 std::size_t later_negative = 0, later_blocks = 0;
@@ -956,16 +1001,18 @@ int run_simulate(const Options& o) {
         std::fprintf(
             stderr, "simulate: %zu runs in %.2f s\n", algorithms.size() * o.seeds,
             std::chrono::duration<double>(std::chrono::steady_clock::now() - started).count());
-        if (!keep && !per_user) return success;
+        if (!keep && !per_user && o.inferred_csv.empty()) return success;
         std::vector<Curve> curves;
         std::string csv = std::string("algorithm,seed,") + csv_columns;
-        for (std::size_t i = 0; i < algorithms.size(); ++i) {
+        // Without --csv or a plot the blocks were not kept (--per-user-csv or --inferred-csv
+        // alone), and nothing needs them.
+        for (std::size_t i = 0; keep && i < algorithms.size(); ++i) {
             curves.push_back(median_curve(algorithms[i], runs[i]));
             if (!o.csv.empty())
                 for (std::size_t k = 0; k < o.seeds; ++k)
                     csv += csv_rows(algorithms[i], std::to_string(o.sim.seed + k), runs[i][k]);
         }
-        return write_outputs(o, curves, plot_title(o, schema), true, csv, per_user);
+        return write_outputs(o, curves, plot_title(o, schema), true, csv, per_user, inferred);
     }
 
     TraceStore store(o.kb, *domain);
@@ -1031,8 +1078,11 @@ int run_simulate(const Options& o) {
                 grammar::print_rules(learned, *domain));
         }
     };
+    std::string inferred = std::string("algorithm,") + inferred_columns;
+    for (const auto& r : results)
+        inferred += inferred_rows(r.method, "", r.inferred, schema);
     return write_outputs(o, curves, plot_title(o, schema), false,
-                         o.csv.empty() ? "" : csv_of(results), per_user, write_rules);
+                         o.csv.empty() ? "" : csv_of(results), per_user, inferred, write_rules);
 }
 
 } // namespace
@@ -1044,8 +1094,8 @@ void add_simulate(CLI::App& app, int& exit_code) {
     cmd->add_option("--users", o->users, "The simulated users: a rule file of like statements")
         ->required();
     cmd->add_option("--algorithm", o->algorithm,
-                    "direct, generalised, oracle, robust, omniscient, a comma-separated list, or "
-                    "all (direct, generalised, oracle)")
+                    "direct, generalised, oracle, robust, omniscient, oracle-exceptions, a "
+                    "comma-separated list, or all (direct, generalised, oracle)")
         ->capture_default_str();
     cmd->add_option("--traces", o->sim.traces, "Traces per algorithm")
         ->capture_default_str()
@@ -1068,6 +1118,14 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "Draw N users u1..uN once, with random profiles from the seed; each trace is "
                     "one of them (default: each trace a new user)")
         ->check(whole_number(1, max_population));
+    cmd->add_option("--hide-profile", o->sim.hide_profile,
+                    "Hide each profile value from the robot with chance P (once per user of "
+                    "--population, else per trace); the robot infers them from the answers")
+        ->check(real_number(0, 1));
+    cmd->add_option(
+        "--inferred-csv", o->inferred_csv,
+        "Write, after each trace of a user with hidden values, the robot's likeliest "
+        "value of each beside the true one, as CSV (with --population, --hide-profile)");
     cmd->add_option("--csv", o->csv, "Write the figures per block and algorithm as CSV");
     cmd->add_option("--per-user-csv", o->per_user_csv,
                     "Write one row per algorithm, user and trace as CSV (with --population)");
@@ -1126,6 +1184,7 @@ void add_simulate(CLI::App& app, int& exit_code) {
         o->block_given = cmd->count("--block") > 0;
         o->algorithm_given = cmd->count("--algorithm") > 0;
         o->sim.explore = engine::parse_exploration(o->explore); // checked above
+        o->sim.record_inferred = !o->inferred_csv.empty();
         exit_code = run_simulate(*o);
     });
 }
