@@ -1,0 +1,197 @@
+// Issue 21's simulator: profile values hidden from the robot (--hide-profile) and inferred from
+// the answers, users with likes of their own (gen world --exceptions), and the oracle told
+// those exceptions.
+#include "engine/simulator.hpp"
+#include "engine/state_space.hpp"
+#include "grammar/printer.hpp"
+#include "grammar/reader.hpp"
+#include "rules/generate.hpp"
+#include "tests/support/video_world.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <map>
+#include <set>
+
+using namespace rapport;
+using namespace rapport::engine;
+
+namespace {
+
+using testing::VideoWorld;
+
+std::vector<std::string> traces_of(const Schema& schema, const RuleBase& users,
+                                   learn::Method method, const SimulationOptions& o) {
+    std::vector<std::string> out;
+    simulate(schema, users, method, o, [&](const Trace& t) {
+        std::string s = t.id + " " + t.user;
+        for (const auto& [k, v] : t.profile)
+            s += " " + k + "=" + v;
+        for (const auto& obsel : t.obsels)
+            s += " " + obsel.action + obsel.feedback;
+        out.push_back(std::move(s));
+    });
+    return out;
+}
+
+} // namespace
+
+TEST_CASE("hide-profile 0 is the run without it; a seed gives the same hidden run") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 150;
+    o.population = 8;
+    const auto plain = traces_of(schema, w.users, learn::Method::generalised, o);
+    o.hide_profile = 0;
+    o.record_inferred = true;
+    CHECK(traces_of(schema, w.users, learn::Method::generalised, o) == plain);
+    o.hide_profile = 0.5;
+    const auto hidden = traces_of(schema, w.users, learn::Method::generalised, o);
+    CHECK(hidden != plain);
+    CHECK(traces_of(schema, w.users, learn::Method::generalised, o) == hidden);
+    // Hidden values are left out of the robot's traces, once per user: a user's traces all give
+    // the same attributes.
+    std::map<std::string, std::size_t> given;
+    std::size_t shorter = 0;
+    simulate(schema, w.users, learn::Method::generalised, o, [&](const Trace& t) {
+        const auto [it, fresh] = given.try_emplace(t.user, t.profile.size());
+        CHECK(it->second == t.profile.size());
+        shorter += t.profile.size() < schema.profile_size();
+    });
+    CHECK(shorter > 0);
+    // Without a population, per trace; a trace that hides a value is a user of its own.
+    o.population = 0;
+    std::size_t partial = 0, whole = 0;
+    simulate(schema, w.users, learn::Method::direct, o, [&](const Trace& t) {
+        if (t.profile.size() < schema.profile_size()) {
+            ++partial;
+            CHECK(t.user == "sim-" + t.id);
+        } else {
+            ++whole;
+            CHECK(t.user.starts_with("sim-"));
+        }
+    });
+    CHECK(partial > 20);
+    CHECK(whole > 20);
+}
+
+TEST_CASE("hidden profile values are inferred from the user's answers") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 600;
+    o.population = 30;
+    // About half the users have a value hidden; the others' answers teach the group rules
+    // (with every value hidden nothing is ever learned: no reward's situation is whole).
+    o.hide_profile = 0.3;
+    o.record_inferred = true;
+    const auto r = simulate(schema, w.users, learn::Method::oracle, o);
+    // After each user's 10th trace, the likeliest value of each attribute is the true one for
+    // most users (uniform beliefs would pick the first value: right for 1 in 2 or 3).
+    std::map<std::string, bool> right;
+    std::size_t entries = 0;
+    for (const auto& i : r.inferred) {
+        ++entries;
+        CHECK(i.probability > 0);
+        CHECK(i.probability <= 1 + 1e-12);
+        if (i.user_trace != 10) continue;
+        auto [it, fresh] = right.try_emplace(i.user, true);
+        it->second = it->second && i.likeliest == i.truth;
+    }
+    CHECK(entries > o.traces / 4);
+    REQUIRE(right.size() >= 10);
+    const auto n =
+        std::count_if(right.begin(), right.end(), [](const auto& p) { return p.second; });
+    CHECK(static_cast<double>(n) >= 0.9 * static_cast<double>(right.size()));
+    // And the robot decides by them: once they are inferred, no negative action at all.
+    CHECK(r.blocks.back().negative_actions == 0);
+}
+
+TEST_CASE("gen world --exceptions: K users of N with one or two likes of their own") {
+    WorldOptions o;
+    o.seed = 4;
+    const World plain = generate_world(o);
+    o.population = 20;
+    // --population alone changes nothing.
+    CHECK(grammar::print_rules(generate_world(o).users, plain.domain) ==
+          grammar::print_rules(plain.users, plain.domain));
+    o.exceptions = 6;
+    const World w = generate_world(o);
+    const Schema schema(w.domain, 0);
+    const SimulatedUsers group(schema, plain.users), users(schema, w.users);
+    std::map<std::string, std::set<std::size_t>> phases;
+    std::vector<Statement> group_likes;
+    for (const auto& s : w.users.statements) {
+        if (s.user.empty()) {
+            group_likes.push_back(s);
+            continue;
+        }
+        CHECK(s.kind == StatementKind::like);
+        CHECK(s.condition == Condition::any(schema));
+        CHECK(in_population(s.user, 20));
+        CHECK(phases[s.user].insert(schema.activity().actions[s.action].phase).second);
+    }
+    // The group's likes are the world's without exceptions.
+    CHECK(group_likes == plain.users.statements);
+    CHECK(phases.size() == 6);
+    for (const auto& [user, own] : phases) {
+        CHECK(own.size() >= 1);
+        CHECK(own.size() <= 2);
+        // In some situation the user's answer differs from the group's: a real exception.
+        std::size_t differs = 0;
+        const StateSpace space(schema);
+        for (std::uint64_t k = 0; k < space.situations(); ++k)
+            for (std::size_t a = 0; a < schema.activity().actions.size(); ++a)
+                differs += users.likes(a, space.situation(k), user) !=
+                           group.likes(a, space.situation(k), user);
+        CHECK(differs > 0);
+    }
+    CHECK(grammar::print_rules(generate_world(o).users, w.domain) ==
+          grammar::print_rules(w.users, w.domain));
+    o.exceptions = 21;
+    CHECK_THROWS_AS(generate_world(o), std::invalid_argument);
+    o.population = 0;
+    o.exceptions = 1;
+    CHECK_THROWS_AS(generate_world(o), std::invalid_argument);
+}
+
+TEST_CASE("the oracle told the exceptions beats the plain oracle for an exceptional user") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    Diagnostics d;
+    const auto users = grammar::read_rules({"own.rules", grammar::print_rules(w.users, w.domain) +
+                                                             "like propose_historic for user u2\n"
+                                                             "like set_light_high for user u2\n"},
+                                           w.domain, d);
+    REQUIRE(users);
+    SimulationOptions o;
+    o.traces = 600;
+    o.population = 6;
+    // Negative actions of u2 and of the others, over each one's traces after their 20th.
+    const auto negatives = [&](learn::Method method) {
+        std::map<std::string, std::size_t> seen;
+        std::pair<std::size_t, std::size_t> out{0, 0};
+        const auto r = simulate(schema, *users, method, o, [&](const Trace& t) {
+            if (++seen[t.user] <= 20) return;
+            std::size_t no = 0;
+            for (const auto& obsel : t.obsels)
+                no += obsel.feedback == "no";
+            (t.user == "u2" ? out.first : out.second) += no;
+        });
+        // Its rules about u2 are the user's own.
+        const bool about_u2 = std::any_of(r.learned.statements.begin(), r.learned.statements.end(),
+                                          [](const Statement& s) { return s.user == "u2"; });
+        CHECK(about_u2 == (method == learn::Method::oracle_exceptions));
+        return out;
+    };
+    const auto plain = negatives(learn::Method::oracle);
+    const auto told = negatives(learn::Method::oracle_exceptions);
+    // The plain oracle averages u2 into the group's cells and keeps proposing the group's
+    // genre and light to u2; the one told learns u2's own.
+    CHECK(told.first < plain.first);
+    CHECK(told.first <= 2);
+    // The others lose nothing by it (u2's answers no longer muddle the group's cells).
+    CHECK(told.second <= plain.second);
+}
