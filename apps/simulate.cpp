@@ -642,8 +642,8 @@ void refuse_for_via(const Options& o, const std::vector<learn::Method>& algorith
     if (o.sim.ignore_dynamics)
         refused("--ignore-dynamics", "the server plans with the domain's dynamics");
     if (o.sim.hide_profile > 0)
-        refused("--hide-profile", "the server infers unknown profile values only when `rapport "
-                                  "learn` runs, not as it learns between interactions");
+        refused("--hide-profile", "values are hidden from the in-process robot only (the "
+                                  "beliefs --inferred-csv reports are not the server's)");
 }
 
 // The server's settings against this simulation's: any difference would make its CSV differ
