@@ -1,7 +1,6 @@
 #include "engine/solver.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <barrier>
 #include <cmath>
 #include <limits>
@@ -169,28 +168,99 @@ namespace {
 
 // ---- the cyclic solvers ---------------------------------------------------------------------
 //
-// Both sweep in place (Gauss-Seidel: a state's backup reads the values already updated in the
-// same sweep). A Gauss-Seidel sweep F is a g-contraction in the max norm with V* as its fixed
-// point, as a Jacobi sweep is, so for V' = F(V):
-//   |V' - V*| <= g |V - V*| <= g (|V' - V| + |V' - V*|),  so  |V' - V*| <= g / (1 - g) |V' - V|.
-// A solve stops when that bound is within the tolerance, after a sweep in exact arithmetic on
-// the MDP's own double probabilities (below): SolverOptions::tolerance bounds the distance of
-// the values returned to the true ones. (With two threads each reads the other's half as of
-// the previous sweep; every value read is one of V or of V', so the same bound holds.)
+// Both sweep from the previous sweep's values (Jacobi: V' = L V, L the Bellman operator of the
+// MDP or of one policy) and stop by the bounds of MacQueen and Porteus (Puterman, Markov
+// Decision Processes, 6.6.3) on the distance of V' to the fixed point V*.
+//
+// Proof. L is monotone (V <= W gives LV <= LW), and if every choice's probabilities sum to a
+// mass in [m0, m1] then for a constant c >= 0
+//   LV + b0 c <= L(V + c) <= LV + b1 c,   b0 = g m0, b1 = g m1,
+// and for c < 0 the same with b0 and b1 exchanged (b0 = 0 if a state has no choice: its value
+// stays 0; b1 < 1 is required). Let d and D be the least and the largest of V' - V over the
+// states with a choice. If d >= 0 then V' >= V + d, so LV' >= L(V + d) >= V' + b0 d, and by
+// induction L^n V' >= V' + (b0 + ... + b0^n) d: in the limit V* >= V' + b0 / (1 - b0) d. If
+// d < 0 the same holds with b1. Likewise V* <= V' + b1 / (1 - b1) D if D >= 0, else with b0.
+// So V* - V' lies in one interval [lo, hi] at every state with a choice, V' + (lo + hi) / 2 is
+// within (hi - lo) / 2 of V*, and a solve stops and returns that once (hi - lo) / 2 is within
+// the tolerance. Where the rows are stochastic (b0 = b1 = g), hi - lo = g / (1 - g) (D - d):
+// the span of the change, which falls at g times the rate at which the chain mixes, not at g;
+// it is never more than the max-norm bound g / (1 - g) max |V' - V| taken twice, so the rule
+// never stops later than that one would.
+//
+// In place (Gauss-Seidel) sweeps would not keep this: a constant c added to V moves a state's
+// new value by g c only if its successors are swept after it, and by as little as g^k c where
+// it reads k states swept before it, so b0 falls towards 0 with the order and the interval
+// keeps a width of the order of the change itself even when the change is the same everywhere.
+// For them the bound is the max-norm one, and on the benchmark's MDPs Jacobi sweeps with the
+// span reach it in a tenth of the sweeps.
 //
 // Most sweeps are made first in a compact copy of the transitions: 32-bit offsets and columns,
 // float probabilities, accumulated in double (8 bytes an entry against 16). Rounding a
 // probability to float moves it by at most 2^-24 of itself, so such a sweep is the exact one
 // of an MDP a little off; it only brings V close to V* faster. The exact sweeps that follow
 // start from there and the stopping rule is only ever applied to them, so the result is within
-// the tolerance whatever the float sweeps did.
+// the tolerance whatever the float sweeps did. (The rounding of the sweeps' own double sums,
+// some 1e-16 of V, is not accounted for.)
 
-// Whether a sweep's largest change proves the values within the tolerance of V*. With no
-// discount below 1 there is no contraction and so no bound: then the change itself, as before.
-bool within_tolerance(double change, const SolverOptions& o) {
-    if (o.discount < 1) return change * o.discount <= o.tolerance * (1 - o.discount);
-    return change <= o.tolerance;
-}
+// The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
+struct Contraction {
+    double b0 = 0, b1 = 0;
+    bool bounded = false; // b1 < 1: the bounds hold
+
+    Contraction(const Mdp& m, double discount) {
+        const double* p = m.transitions.valuePtr();
+        const auto* outer = m.transitions.outerIndexPtr();
+        double lowest = std::numeric_limits<double>::infinity(), highest = 0;
+        for (Index c = 0; c < m.choices(); ++c) {
+            double mass = 0;
+            for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                mass += p[k];
+            lowest = std::min(lowest, mass);
+            highest = std::max(highest, mass);
+        }
+        for (std::uint64_t st = 0; st < m.states; ++st)
+            if (m.first_choice[st] == m.first_choice[st + 1]) lowest = 0;
+        b0 = discount * std::min(lowest, highest);
+        b1 = discount * highest;
+        bounded = b1 < 1 && b0 >= 0;
+    }
+};
+
+struct Change {
+    double least = std::numeric_limits<double>::infinity();    // of V' - V over the states swept
+    double largest = -std::numeric_limits<double>::infinity(); // with a choice
+    std::uint64_t changed = 0; // states whose chosen choice changed, where one is chosen
+
+    void add(double delta) {
+        least = std::min(least, delta);
+        largest = std::max(largest, delta);
+    }
+    Change merged(const Change& other) const {
+        return {std::min(least, other.least), std::max(largest, other.largest),
+                changed + other.changed};
+    }
+    double size() const { return largest < least ? 0 : std::max(-least, largest); }
+};
+
+// What a sweep's change proves: V* - V' within [low, high] at every state with a choice, so
+// that V' + shift is within `distance` of V*. With no contraction (a discount of 1, or rows
+// summing past 1 / g) nothing: the distance is then the change itself, and the shift 0.
+struct Bound {
+    double distance = 0, shift = 0;
+
+    Bound(const Change& c, const Contraction& k) {
+        if (c.largest < c.least) return; // no state with a choice
+        if (!k.bounded) {
+            distance = c.size();
+            return;
+        }
+        const auto factor = [](double b) { return b / (1 - b); };
+        const double low = c.least * factor(c.least >= 0 ? k.b0 : k.b1);
+        const double high = c.largest * factor(c.largest >= 0 ? k.b1 : k.b0);
+        distance = (high - low) / 2;
+        shift = (high + low) / 2;
+    }
+};
 
 // The transitions as the compact sweeps read them; empty if 32 bits do not hold them.
 struct Compact {
@@ -233,29 +303,12 @@ Layout<std::uint32_t, std::uint32_t, float> compact_layout(const Mdp& m, const C
             m.choice_reward.data()};
 }
 
-// V as the sweeps read and write it: two threads sweep one V at once, each its own states but
-// reading the other's as they come (relaxed atomic accesses, a plain load or store on x86-64),
-// so that both read values updated in the same sweep as one thread would.
-template <typename I>
-double read(double* v, I at) {
-    return std::atomic_ref<double>(v[at]).load(std::memory_order_relaxed);
-}
-template <typename I>
-void write(double* v, I at, double value) {
-    std::atomic_ref<double>(v[at]).store(value, std::memory_order_relaxed);
-}
-
-struct Change {
-    double largest = 0;        // of a value in the sweep
-    std::uint64_t changed = 0; // states whose chosen choice changed, where one is chosen
-};
-
-// A Bellman sweep of states [lo, hi) in place; with `policy`, the first best choice of each.
-// States without a choice keep V = 0. The Q expression is Rows::q's (in the exact layout the
-// same bits).
+// A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
+// choice of each. States without a choice keep V = 0. The Q expression is Rows::q's (in the
+// exact layout the same bits).
 template <typename L>
-Change bellman_sweep(const L& l, double* v, std::uint64_t lo, std::uint64_t hi, double discount,
-                     std::int64_t* policy) {
+Change bellman_sweep(const L& l, const double* v, double* next, std::uint64_t lo, std::uint64_t hi,
+                     double discount, std::int64_t* policy) {
     Change out;
     for (std::uint64_t st = lo; st < hi; ++st) {
         const Index c0 = l.first_choice[st], c1 = l.first_choice[st + 1];
@@ -265,7 +318,7 @@ Change bellman_sweep(const L& l, double* v, std::uint64_t lo, std::uint64_t hi, 
         for (Index c = c0; c < c1; ++c) {
             double expected = 0;
             for (auto k = l.outer[c]; k < l.outer[c + 1]; ++k)
-                expected += static_cast<double>(l.probability[k]) * read(v, l.inner[k]);
+                expected += static_cast<double>(l.probability[k]) * v[l.inner[k]];
             const double q = l.reward[c] + discount * expected;
             if (policy) {
                 if (q > best) {
@@ -280,8 +333,8 @@ Change bellman_sweep(const L& l, double* v, std::uint64_t lo, std::uint64_t hi, 
             out.changed += policy[st] != chosen;
             policy[st] = chosen;
         }
-        out.largest = std::max(out.largest, std::abs(best - read(v, st)));
-        write(v, st, best);
+        out.add(best - v[st]);
+        next[st] = best;
     }
     return out;
 }
@@ -305,37 +358,42 @@ std::uint64_t split_at(std::uint64_t states, std::int64_t entries, Offsets first
     return lo;
 }
 
+// V and the buffer the next sweep writes: after each sweep they change places.
+struct Values2 {
+    double* v;
+    double* next;
+};
+
 // Runs sweeps over `n` states, on one thread or on two (each its half, [0, mid) and [mid, n),
 // split so that both have as many of the `entries` transitions to read), until `stop` says so
-// or `budget` sweeps were made; returns how many were. `sweep(v, lo, hi)` sweeps states
-// [lo, hi) of V in place and returns its Change; `stop` is given the Change of the whole sweep.
-// With two threads both sweep the one V, so that, as on one, a backup reads the values
-// already updated in its sweep wherever they are; a value read is then either the previous
-// sweep's or this one's, which is all the stopping rule needs, but which of the two can
-// depend on timing: the last bits of V may differ from run to run (never by more than the
-// tolerance allows).
+// or `budget` sweeps were made; returns how many were, `at.v` then holding the last sweep's
+// values. `sweep(v, next, lo, hi)` sweeps states [lo, hi) from v into next and returns its
+// Change; `stop` is given the Change of the whole sweep. Each sweep reads only the values of
+// the one before, so two threads give the same bits as one.
 template <typename Sweep, typename Stop>
-std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid, double* v,
+std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid, Values2& at,
                        std::size_t budget, Sweep sweep, Stop stop) {
     if (budget == 0) return 0;
     if (entries < two_thread_entries || std::thread::hardware_concurrency() < 2) {
-        for (std::size_t k = 1;; ++k)
-            if (stop(sweep(v, 0, n)) || k == budget) return k;
+        for (std::size_t k = 1;; ++k) {
+            const Change c = sweep(at.v, at.next, 0, n);
+            std::swap(at.v, at.next);
+            if (stop(c) || k == budget) return k;
+        }
     }
     Change changes[2];
     std::size_t made = 0;
     bool done = false;
     const auto decide = [&]() noexcept {
         ++made;
-        done = stop(Change{std::max(changes[0].largest, changes[1].largest),
-                           changes[0].changed + changes[1].changed}) ||
-               made == budget;
+        std::swap(at.v, at.next);
+        done = stop(changes[0].merged(changes[1])) || made == budget;
     };
     std::barrier swept(2, decide);
     const auto work = [&](int t) {
         const std::uint64_t lo = t == 0 ? 0 : mid, hi = t == 0 ? mid : n;
         do {
-            changes[t] = sweep(v, lo, hi);
+            changes[t] = sweep(at.v, at.next, lo, hi);
             swept.arrive_and_wait();
         } while (!done);
     };
@@ -351,17 +409,17 @@ std::uint64_t full_split(const Mdp& m) {
                     [&](std::uint64_t st) { return outer[m.first_choice[st]]; });
 }
 
-// Whether compact sweeps are of no more use: the change is within the tolerance, or it has not
-// reached a new low in 10 sweeps (float probabilities, 2^-24 of themselves off, may be what it
-// measures then; an in-place sweep's change falls unevenly, so one sweep's rise says nothing).
+// Whether compact sweeps are of no more use: the bound is within the tolerance, or it has not
+// reached a new low in two sweeps (exact Jacobi sweeps never widen it; float probabilities,
+// 2^-24 of themselves off, are then what it measures).
 class CompactProgress {
 public:
-    bool done(double change, const SolverOptions& o) {
-        if (change < lowest_) {
-            lowest_ = change;
+    bool done(double distance, const SolverOptions& o) {
+        if (distance < lowest_) {
+            lowest_ = distance;
             since_ = 0;
         }
-        return within_tolerance(change, o) || ++since_ > 10;
+        return distance <= o.tolerance || ++since_ > 2;
     }
 
 private:
@@ -369,12 +427,37 @@ private:
     int since_ = 0;
 };
 
-// Sweeps in the compact layout while they bring V closer (they stop being of use once the
-// change is within the tolerance, or when float rounding keeps it from falling), then exact
-// ones until the stopping rule holds on one. `sweep_with(layout, v, lo, hi)` is one sweep.
-template <typename SweepWith>
-void sweep_to_tolerance(const Mdp& m, const SolverOptions& o, const Compact& compact,
-                        SweepWith sweep_with, Solution& s) {
+// The state of a cyclic solve: V and a second buffer, the factors of the bound.
+struct Cyclic {
+    std::vector<double> other;
+    Values2 at;
+    Contraction contraction;
+
+    Cyclic(const Mdp& m, const SolverOptions& o, Solution& s)
+        : other(m.states, 0)
+        , contraction(m, o.discount) {
+        s = Solution{};
+        s.values = Values::Zero(static_cast<Index>(m.states));
+        s.converged = false;
+        at = {s.values.data(), other.data()};
+    }
+
+    // Moves the last values into the solution, shifted to the middle of the last bound.
+    void hand_over(const Mdp& m, double shift, Solution& s) {
+        if (at.v != s.values.data()) std::copy(at.v, at.v + m.states, s.values.data());
+        if (shift != 0)
+            for (std::uint64_t st = 0; st < m.states; ++st)
+                if (m.first_choice[st] != m.first_choice[st + 1])
+                    s.values[static_cast<Index>(st)] += shift;
+    }
+};
+
+} // namespace
+
+Solution value_iteration(const Mdp& m, const SolverOptions& o) {
+    Solution s;
+    Cyclic run(m, o, s);
+    const Compact compact(m);
     const std::int64_t entries = m.transitions.nonZeros();
     const std::uint64_t mid = full_split(m);
     std::size_t left = o.max_iterations;
@@ -382,48 +465,32 @@ void sweep_to_tolerance(const Mdp& m, const SolverOptions& o, const Compact& com
         const auto layout = compact_layout(m, compact);
         CompactProgress progress;
         s.compact_sweeps = run_sweeps(
-            m.states, entries, mid, s.values.data(), left,
-            [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-                return sweep_with(layout, v, lo, hi);
+            m.states, entries, mid, run.at, left,
+            [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+                return bellman_sweep(layout, v, next, lo, hi, o.discount, nullptr);
             },
-            [&](Change c) {
-                s.residual = c.largest;
-                return progress.done(c.largest, o);
+            [&](const Change& c) {
+                s.residual = c.size();
+                return progress.done(Bound(c, run.contraction).distance, o);
             });
         left -= s.compact_sweeps;
     }
     const auto layout = exact_layout(m);
+    double shift = 0;
     const std::size_t exact = run_sweeps(
-        m.states, entries, mid, s.values.data(), left,
-        [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-            return sweep_with(layout, v, lo, hi);
+        m.states, entries, mid, run.at, left,
+        [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+            return bellman_sweep(layout, v, next, lo, hi, o.discount, nullptr);
         },
-        [&](Change c) {
-            s.residual = c.largest;
-            return s.converged = within_tolerance(c.largest, o);
+        [&](const Change& c) {
+            s.residual = c.size();
+            const Bound bound(c, run.contraction);
+            shift = bound.shift;
+            return s.converged = bound.distance <= o.tolerance;
         });
     s.sweeps = s.iterations = s.compact_sweeps + exact;
-}
-
-void start_cyclic(const Mdp& m, Solution& s) {
-    s = Solution{};
-    s.values = Values::Zero(static_cast<Index>(m.states));
-    s.converged = false;
-}
-
-} // namespace
-
-Solution value_iteration(const Mdp& m, const SolverOptions& o) {
-    Solution s;
-    start_cyclic(m, s);
-    const Compact compact(m);
-    sweep_to_tolerance(
-        m, o, compact,
-        [&](const auto& layout, double* v, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep(layout, v, lo, hi, o.discount, nullptr);
-        },
-        s);
     if (m.states == 0) s.converged = true;
+    run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
     return s;
 }
@@ -436,7 +503,7 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
 Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Solution s;
-    start_cyclic(m, s);
+    Cyclic run(m, o, s);
     if (m.states == 0) {
         s.converged = true;
         finish(m, o, s);
@@ -449,15 +516,15 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     std::vector<std::uint64_t> start(m.states + 1);
     std::vector<std::int64_t> column;
     std::vector<double> probability, reward(m.states, 0);
-    const auto evaluate = [&](double* v, std::uint64_t lo, std::uint64_t hi) {
+    const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
         Change out;
         for (std::uint64_t st = lo; st < hi; ++st) {
             double expected = 0;
             for (auto k = start[st]; k < start[st + 1]; ++k)
-                expected += probability[k] * read(v, column[k]);
+                expected += probability[k] * v[column[k]];
             const double value = reward[st] + o.discount * expected;
-            out.largest = std::max(out.largest, std::abs(value - read(v, st)));
-            write(v, st, value);
+            out.add(value - v[st]);
+            next[st] = value;
         }
         return out;
     };
@@ -477,34 +544,41 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     };
     const std::int64_t entries = m.transitions.nonZeros();
     const std::uint64_t mid = full_split(m);
+    double shift = 0;
     const auto improve = [&](const auto& layout, std::size_t budget, bool exact) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
         Change full;
+        double distance = 0;
         const std::size_t made = run_sweeps(
-            m.states, entries, mid, s.values.data(), 1,
-            [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(layout, v, lo, hi, o.discount, policy.data());
+            m.states, entries, mid, run.at, 1,
+            [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+                return bellman_sweep(layout, v, next, lo, hi, o.discount, policy.data());
             },
-            [&](Change c) {
+            [&](const Change& c) {
                 full = c;
-                s.residual = c.largest;
-                s.converged = exact && within_tolerance(c.largest, o);
+                s.residual = c.size();
+                const Bound bound(c, run.contraction);
+                distance = bound.distance;
+                shift = bound.shift;
+                s.converged = exact && distance <= o.tolerance;
                 return true;
             });
         s.sweeps += made;
         ++s.iterations;
-        if (s.converged || budget <= 1) return full;
+        if (s.converged || budget <= 1) return std::pair(full, distance);
         gather();
         // On two threads where the policy's rows are many, split by them.
         const auto rows = static_cast<std::int64_t>(column.size());
         s.sweeps += run_sweeps(
             m.states, rows, split_at(m.states, rows, [&](std::uint64_t st) { return start[st]; }),
-            s.values.data(), std::min(evaluation_sweeps, budget - 1), evaluate, [&](Change c) {
-                // Evaluating a policy far closer than the improvement moved
-                // V buys little: the next improvement moves it again.
-                return within_tolerance(c.largest, o) || c.largest <= 0.01 * full.largest;
+            run.at, std::min(evaluation_sweeps, budget - 1), evaluate, [&](const Change& c) {
+                // The bound holds for the policy's own values as well; evaluating it far
+                // closer than the improvement moved V buys little: the next improvement
+                // moves it again.
+                const double d = Bound(c, run.contraction).distance;
+                return d <= o.tolerance || d <= 0.01 * distance;
             });
-        return full;
+        return std::pair(full, distance);
     };
     std::size_t left = o.max_iterations;
     if (compact.usable()) {
@@ -512,13 +586,13 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         CompactProgress progress;
         while (left > 0) {
             const std::size_t before = s.sweeps;
-            const Change change = improve(layout, left, false);
+            const auto [change, distance] = improve(layout, left, false);
             left -= std::min(left, s.sweeps - before);
             s.compact_sweeps += 1;
             // A policy the compact sweep no longer changes is left to the exact sweeps to
             // finish: its evaluation is exact, so the compact sweeps' rounding would be all the
             // later changes measured.
-            if (progress.done(change.largest, o) || change.changed == 0) break;
+            if (progress.done(distance, o) || change.changed == 0) break;
         }
     }
     const auto layout = exact_layout(m);
@@ -527,6 +601,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         improve(layout, left, true);
         left -= std::min(left, s.sweeps - before);
     }
+    run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
     return s;
 }

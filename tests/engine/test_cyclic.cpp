@@ -17,17 +17,24 @@ using namespace rapport::engine;
 namespace {
 
 // Random successors and probabilities; about one state in `terminal_one_in` without choices.
+// With `clusters` > 1 the states fall into that many blocks and a successor leaves its state's
+// block only with probability `leave`: a chain that mixes slowly, so that the span of a
+// sweep's change falls hardly faster than the discount.
 Mdp random_cyclic_mdp(std::uint64_t states, std::size_t actions, std::size_t successors,
-                      std::uint64_t terminal_one_in, std::mt19937_64& rng) {
+                      std::uint64_t terminal_one_in, std::mt19937_64& rng,
+                      std::uint64_t clusters = 1, double leave = 1) {
     MdpBuilder b(states, actions);
     std::uniform_real_distribution<double> unit(0, 1);
     std::vector<std::pair<std::uint64_t, double>> next(successors);
+    const std::uint64_t block = states / clusters;
     for (std::uint64_t s = 0; s < states; ++s) {
         if (rng() % terminal_one_in == 0) continue;
+        const std::uint64_t first = std::min(s / block, clusters - 1) * block;
+        const std::uint64_t size = s / block >= clusters - 1 ? states - first : block;
         for (std::size_t a = 0; a < actions; ++a) {
             double total = 0;
             for (auto& [j, p] : next) {
-                j = rng() % states;
+                j = unit(rng) < leave ? rng() % states : first + rng() % size;
                 p = 0.05 + unit(rng);
                 total += p;
             }
@@ -68,18 +75,31 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
         std::uint64_t states;
         std::size_t actions, successors;
         double discount;
+        std::uint64_t terminal_one_in = 7; // no terminal states: the bounds' factors are both g
+        std::uint64_t clusters = 1;
+        double leave = 1;
     };
-    // The last is large enough (1.2 million transitions) for the sweeps to run on two threads.
+    // The 30,000-state MDPs are large enough (1.2 million transitions) for the sweeps to run
+    // on two threads; the clustered ones mix slowly (the span falls at about g (1 - leave)).
     const std::vector<Case> cases = {{40, 3, 2, 0.5},
                                      {500, 5, 3, 0.9},
                                      {3000, 10, 5, 0.95},
                                      {2000, 4, 1, 0.99},
-                                     {30000, 8, 5, 0.9}};
+                                     {30000, 8, 5, 0.9},
+                                     {500, 5, 3, 0.9, 1u << 30},
+                                     {3000, 10, 5, 0.95, 1u << 30},
+                                     {30000, 8, 5, 0.95, 1u << 30},
+                                     {300, 3, 3, 0.999, 1u << 30},
+                                     {600, 4, 3, 0.99, 1u << 30, 4, 0.002},
+                                     {600, 4, 3, 0.999, 1u << 30, 6, 0.0005},
+                                     {600, 4, 3, 0.99, 9, 4, 0.002},
+                                     {400, 3, 2, 0.999, 1u << 30, 400, 0}};
     for (std::uint64_t seed = 1; seed <= 3; ++seed)
         for (const Case& k : cases) {
             if (k.states > 10000 && seed > 1) continue; // one large MDP is enough
             std::mt19937_64 rng(seed);
-            const Mdp m = random_cyclic_mdp(k.states, k.actions, k.successors, 7, rng);
+            const Mdp m = random_cyclic_mdp(k.states, k.actions, k.successors, k.terminal_one_in,
+                                            rng, k.clusters, k.leave);
             REQUIRE_FALSE(topological_order(m));
             const std::vector<double> ref = reference_values(m, k.discount);
             for (const double tolerance : {1e-3, 1e-6, 1e-9}) {
@@ -94,7 +114,8 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
                                                          : "solve") +
                                              std::string(" seed ") + std::to_string(seed) + ", " +
                                              std::to_string(k.states) + " states, g " +
-                                             std::to_string(k.discount) + ", tolerance " +
+                                             std::to_string(k.discount) + ", clusters " +
+                                             std::to_string(k.clusters) + ", tolerance " +
                                              std::to_string(tolerance);
                     CAPTURE(what);
                     REQUIRE(s->converged);
