@@ -347,16 +347,6 @@ double sweep_bytes(const engine::Mdp& mdp) {
            static_cast<double>(mdp.states) * sizeof(std::int64_t);
 }
 
-// The same for a compact sweep (engine/solver.cpp): float probabilities, 32-bit columns and row
-// offsets, double rewards, the MDP's choice offsets.
-double compact_sweep_bytes(const engine::Mdp& mdp) {
-    const auto nnz = static_cast<double>(mdp.transitions.nonZeros());
-    const auto choices = static_cast<double>(mdp.choices());
-    return nnz * (sizeof(float) + sizeof(std::uint32_t)) +
-           choices * (sizeof(std::uint32_t) + sizeof(double)) +
-           static_cast<double>(mdp.states) * sizeof(std::int64_t);
-}
-
 // The cyclic workloads: 100,000 (10,000 with --quick) or 1,000,000 states x 20 actions x 5
 // successors, built once.
 const engine::Mdp& cyclic_mdp(bool large = false) {
@@ -442,17 +432,13 @@ void solve_cyclic_vi(benchmark::State& state) {
     }
     if (!solution.converged) state.SkipWithError("value iteration did not converge");
     const double per_solve = total / static_cast<double>(state.iterations());
-    // What its sweeps read, compact ones and exact ones, over the whole solve's time (the copy
-    // into the compact layout included).
-    const double bytes =
-        compact_sweep_bytes(mdp) * static_cast<double>(solution.compact_sweeps) +
-        sweep_bytes(mdp) * static_cast<double>(solution.sweeps - solution.compact_sweeps);
+    // What its sweeps read, over the whole solve's time (the greedy policy's pass at the end
+    // included, its bytes not).
+    const double bytes = sweep_bytes(mdp) * static_cast<double>(solution.sweeps);
     figure["VI s"] = per_solve;
     figure["VI sweeps"] = static_cast<double>(solution.sweeps);
-    figure["VI compact sweeps"] = static_cast<double>(solution.compact_sweeps);
     figure["VI sweep GB/s"] = bytes / per_solve / 1e9;
     state.counters["sweeps"] = static_cast<double>(solution.sweeps);
-    state.counters["compact_sweeps"] = static_cast<double>(solution.compact_sweeps);
     state.counters["ms_per_sweep"] = per_solve / static_cast<double>(solution.sweeps) * 1e3;
     state.counters["GB/s"] = figure["VI sweep GB/s"];
 }

@@ -69,34 +69,41 @@ void size_for(const Mdp& m, bool keep_q, double discount, Solution& s) {
     s.discount = discount;
 }
 
-// The greedy policy (and Q, if kept) from V.
-void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
-    size_for(m, o.keep_q, o.discount, s);
-    const Rows rows(m);
-    for (std::uint64_t st = 0; st < m.states; ++st)
-        o.keep_q ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
-                 : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
-}
-
 } // namespace
 
+// Depth first, so that a cyclic MDP is told by the first cycle met, after a few states, and not
+// after a pass over every transition (solve() asks this of every MDP of unknown order): the
+// reverse of the order in which the states are finished is a topological one.
 std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& m) {
-    std::vector<std::uint32_t> incoming(m.states, 0);
-    for (Index c = 0; c < m.choices(); ++c)
-        for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
-            ++incoming[static_cast<std::size_t>(it.col())];
+    const auto* outer = m.transitions.outerIndexPtr();
+    const auto* inner = m.transitions.innerIndexPtr();
+    enum : std::uint8_t { unseen, on_path, finished };
+    std::vector<std::uint8_t> mark(m.states, unseen);
+    std::vector<std::pair<std::uint64_t, std::int64_t>> path; // a state, its next transition
     std::vector<std::uint64_t> order;
     order.reserve(m.states);
-    for (std::uint64_t s = 0; s < m.states; ++s)
-        if (incoming[s] == 0) order.push_back(s);
-    for (std::size_t k = 0; k < order.size(); ++k) {
-        const std::uint64_t s = order[k];
-        for (Index c = m.first_choice[s]; c < m.first_choice[s + 1]; ++c)
-            for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
-                if (--incoming[static_cast<std::size_t>(it.col())] == 0)
-                    order.push_back(static_cast<std::uint64_t>(it.col()));
+    const auto enter = [&](std::uint64_t st) {
+        mark[st] = on_path;
+        path.emplace_back(st, outer[m.first_choice[st]]);
+    };
+    for (std::uint64_t root = 0; root < m.states; ++root) {
+        if (mark[root] != unseen) continue;
+        enter(root);
+        while (!path.empty()) {
+            const auto [st, k] = path.back();
+            if (k == outer[m.first_choice[st + 1]]) {
+                mark[st] = finished;
+                order.push_back(st);
+                path.pop_back();
+                continue;
+            }
+            ++path.back().second;
+            const auto next = static_cast<std::uint64_t>(inner[k]);
+            if (mark[next] == on_path) return std::nullopt;
+            if (mark[next] == unseen) enter(next);
+        }
     }
-    if (order.size() != m.states) return std::nullopt;
+    std::reverse(order.begin(), order.end());
     return order;
 }
 
@@ -194,13 +201,12 @@ namespace {
 // For them the bound is the max-norm one, and on the benchmark's MDPs Jacobi sweeps with the
 // span reach it in a tenth of the sweeps.
 //
-// Most sweeps are made first in a compact copy of the transitions: 32-bit offsets and columns,
-// float probabilities, accumulated in double (8 bytes an entry against 16). Rounding a
-// probability to float moves it by at most 2^-24 of itself, so such a sweep is the exact one
-// of an MDP a little off; it only brings V close to V* faster. The exact sweeps that follow
-// start from there and the stopping rule is only ever applied to them, so the result is within
-// the tolerance whatever the float sweeps did. (The rounding of the sweeps' own double sums,
-// some 1e-16 of V, is not accounted for.)
+// A compact copy of the transitions (32-bit columns, float probabilities: 8 bytes an entry
+// against 16) made the first sweeps cheaper, but with this rule a solve makes some 20-40
+// sweeps, and copying 10^7 entries into fresh memory (page faults included) cost more than the
+// float sweeps saved; they also left V where rounding, not convergence, bounded their change,
+// and 5 exact sweeps had to follow (docs/performance.md). The sweeps read the MDP's own arrays.
+// (The rounding of the sweeps' own double sums, some 1e-16 of V, is not accounted for.)
 
 // The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
 struct Contraction {
@@ -262,64 +268,18 @@ struct Bound {
     }
 };
 
-// The transitions as the compact sweeps read them; empty if 32 bits do not hold them.
-struct Compact {
-    std::vector<std::uint32_t> outer; // choices + 1 offsets into inner and probability
-    std::vector<std::uint32_t> inner;
-    std::vector<float> probability;
-
-    explicit Compact(const Mdp& m) {
-        const auto nnz = static_cast<std::uint64_t>(m.transitions.nonZeros());
-        constexpr std::uint64_t limit = std::numeric_limits<std::uint32_t>::max();
-        if (m.states > limit || nnz > limit || static_cast<std::uint64_t>(m.choices()) > limit)
-            return;
-        const auto* o = m.transitions.outerIndexPtr();
-        const auto* in = m.transitions.innerIndexPtr();
-        const double* p = m.transitions.valuePtr();
-        outer.assign(o, o + m.choices() + 1);
-        inner.assign(in, in + nnz);
-        probability.assign(p, p + nnz);
-    }
-    bool usable() const { return !outer.empty(); }
-};
-
-// One view of a layout's arrays: the MDP's own (exact) or the compact one.
-template <typename Offset, typename Column, typename Probability>
-struct Layout {
-    const std::int64_t* first_choice;
-    const Offset* outer;
-    const Column* inner;
-    const Probability* probability;
-    const double* reward;
-};
-
-Layout<std::int64_t, std::int64_t, double> exact_layout(const Mdp& m) {
-    return {m.first_choice.data(), m.transitions.outerIndexPtr(), m.transitions.innerIndexPtr(),
-            m.transitions.valuePtr(), m.choice_reward.data()};
-}
-
-Layout<std::uint32_t, std::uint32_t, float> compact_layout(const Mdp& m, const Compact& c) {
-    return {m.first_choice.data(), c.outer.data(), c.inner.data(), c.probability.data(),
-            m.choice_reward.data()};
-}
-
 // A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
-// choice of each. States without a choice keep V = 0. The Q expression is Rows::q's (in the
-// exact layout the same bits).
-template <typename L>
-Change bellman_sweep(const L& l, const double* v, double* next, std::uint64_t lo, std::uint64_t hi,
-                     double discount, std::int64_t* policy) {
+// choice of each. States without a choice keep V = 0.
+Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
+                     std::uint64_t hi, double discount, std::int64_t* policy) {
     Change out;
     for (std::uint64_t st = lo; st < hi; ++st) {
-        const Index c0 = l.first_choice[st], c1 = l.first_choice[st + 1];
+        const Index c0 = rows.first_choice[st], c1 = rows.first_choice[st + 1];
         if (c0 == c1) continue;
         double best = -std::numeric_limits<double>::infinity();
         Index chosen = c0;
         for (Index c = c0; c < c1; ++c) {
-            double expected = 0;
-            for (auto k = l.outer[c]; k < l.outer[c + 1]; ++k)
-                expected += static_cast<double>(l.probability[k]) * v[l.inner[k]];
-            const double q = l.reward[c] + discount * expected;
+            const double q = rows.q(c, v, discount);
             if (policy) {
                 if (q > best) {
                     best = q;
@@ -409,23 +369,24 @@ std::uint64_t full_split(const Mdp& m) {
                     [&](std::uint64_t st) { return outer[m.first_choice[st]]; });
 }
 
-// Whether compact sweeps are of no more use: the bound is within the tolerance, or it has not
-// reached a new low in two sweeps (exact Jacobi sweeps never widen it; float probabilities,
-// 2^-24 of themselves off, are then what it measures).
-class CompactProgress {
-public:
-    bool done(double distance, const SolverOptions& o) {
-        if (distance < lowest_) {
-            lowest_ = distance;
-            since_ = 0;
-        }
-        return distance <= o.tolerance || ++since_ > 2;
-    }
-
-private:
-    double lowest_ = std::numeric_limits<double>::infinity();
-    int since_ = 0;
-};
+// The greedy policy (and Q, if kept) from V; on two threads, each its half of the states,
+// where the sweeps are (its pass reads all the transitions, as a sweep does).
+void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
+    size_for(m, o.keep_q, o.discount, s);
+    const Rows rows(m);
+    const auto part = [&](std::uint64_t lo, std::uint64_t hi) {
+        for (std::uint64_t st = lo; st < hi; ++st)
+            o.keep_q
+                ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
+                : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
+    };
+    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
+        return part(0, m.states);
+    const std::uint64_t mid = full_split(m);
+    std::thread second(part, mid, m.states);
+    part(0, mid);
+    second.join();
+}
 
 // The state of a cyclic solve: V and a second buffer, the factors of the bound.
 struct Cyclic {
@@ -457,30 +418,12 @@ struct Cyclic {
 Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     Solution s;
     Cyclic run(m, o, s);
-    const Compact compact(m);
-    const std::int64_t entries = m.transitions.nonZeros();
-    const std::uint64_t mid = full_split(m);
-    std::size_t left = o.max_iterations;
-    if (compact.usable()) {
-        const auto layout = compact_layout(m, compact);
-        CompactProgress progress;
-        s.compact_sweeps = run_sweeps(
-            m.states, entries, mid, run.at, left,
-            [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(layout, v, next, lo, hi, o.discount, nullptr);
-            },
-            [&](const Change& c) {
-                s.residual = c.size();
-                return progress.done(Bound(c, run.contraction).distance, o);
-            });
-        left -= s.compact_sweeps;
-    }
-    const auto layout = exact_layout(m);
+    const Rows rows(m);
     double shift = 0;
-    const std::size_t exact = run_sweeps(
-        m.states, entries, mid, run.at, left,
+    s.sweeps = s.iterations = run_sweeps(
+        m.states, m.transitions.nonZeros(), full_split(m), run.at, o.max_iterations,
         [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep(layout, v, next, lo, hi, o.discount, nullptr);
+            return bellman_sweep(rows, v, next, lo, hi, o.discount, nullptr);
         },
         [&](const Change& c) {
             s.residual = c.size();
@@ -488,7 +431,6 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
             shift = bound.shift;
             return s.converged = bound.distance <= o.tolerance;
         });
-    s.sweeps = s.iterations = s.compact_sweeps + exact;
     if (m.states == 0) s.converged = true;
     run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
@@ -497,9 +439,8 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
 
 // Modified policy iteration: each improvement is a full Bellman sweep that also picks the
 // greedy policy, followed by up to 50 cheap sweeps evaluating that policy alone (one choice per
-// state instead of all, its rows gathered in state order with their double probabilities). It
-// stops, as value iteration does, when a full exact sweep proves V within the tolerance; the
-// full sweeps are compact ones first, as in value iteration.
+// state instead of all, its rows gathered in state order). It stops, as value iteration does,
+// when a full sweep proves V within the tolerance.
 Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Solution s;
@@ -509,7 +450,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         finish(m, o, s);
         return s;
     }
-    const Compact compact(m);
+    const Rows rows(m);
     std::vector<std::int64_t> policy(m.states, -1);
     // The policy's rows: per state, an offset into column and probability (its choice's
     // successors) and its reward (0 and no successors where it has no choice: V stays 0).
@@ -529,77 +470,61 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         return out;
     };
     const auto gather = [&] {
-        column.clear();
-        probability.clear();
+        std::uint64_t entries = 0;
         for (std::uint64_t st = 0; st < m.states; ++st) {
-            start[st] = column.size();
-            if (policy[st] < 0) continue;
-            reward[st] = m.choice_reward[static_cast<std::size_t>(policy[st])];
-            for (Transitions::InnerIterator it(m.transitions, policy[st]); it; ++it) {
-                column.push_back(it.col());
-                probability.push_back(it.value());
-            }
+            start[st] = entries;
+            if (policy[st] >= 0) entries += rows.outer[policy[st] + 1] - rows.outer[policy[st]];
         }
-        start[m.states] = column.size();
+        start[m.states] = entries;
+        column.resize(entries);
+        probability.resize(entries);
+        for (std::uint64_t st = 0; st < m.states; ++st) {
+            if (policy[st] < 0) continue;
+            reward[st] = rows.reward[policy[st]];
+            const auto first = rows.outer[policy[st]], last = rows.outer[policy[st] + 1];
+            std::copy(rows.inner + first, rows.inner + last, column.begin() + start[st]);
+            std::copy(rows.probability + first, rows.probability + last,
+                      probability.begin() + start[st]);
+        }
     };
     const std::int64_t entries = m.transitions.nonZeros();
     const std::uint64_t mid = full_split(m);
     double shift = 0;
-    const auto improve = [&](const auto& layout, std::size_t budget, bool exact) {
+    std::size_t left = o.max_iterations;
+    while (left > 0 && !s.converged) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
-        Change full;
         double distance = 0;
-        const std::size_t made = run_sweeps(
+        s.sweeps += run_sweeps(
             m.states, entries, mid, run.at, 1,
             [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(layout, v, next, lo, hi, o.discount, policy.data());
+                return bellman_sweep(rows, v, next, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
-                full = c;
                 s.residual = c.size();
                 const Bound bound(c, run.contraction);
                 distance = bound.distance;
                 shift = bound.shift;
-                s.converged = exact && distance <= o.tolerance;
+                s.converged = distance <= o.tolerance;
                 return true;
             });
-        s.sweeps += made;
         ++s.iterations;
-        if (s.converged || budget <= 1) return std::pair(full, distance);
+        --left;
+        if (s.converged || left == 0) break;
         gather();
         // On two threads where the policy's rows are many, split by them.
-        const auto rows = static_cast<std::int64_t>(column.size());
-        s.sweeps += run_sweeps(
-            m.states, rows, split_at(m.states, rows, [&](std::uint64_t st) { return start[st]; }),
-            run.at, std::min(evaluation_sweeps, budget - 1), evaluate, [&](const Change& c) {
-                // The bound holds for the policy's own values as well; evaluating it far
-                // closer than the improvement moved V buys little: the next improvement
-                // moves it again.
-                const double d = Bound(c, run.contraction).distance;
-                return d <= o.tolerance || d <= 0.01 * distance;
-            });
-        return std::pair(full, distance);
-    };
-    std::size_t left = o.max_iterations;
-    if (compact.usable()) {
-        const auto layout = compact_layout(m, compact);
-        CompactProgress progress;
-        while (left > 0) {
-            const std::size_t before = s.sweeps;
-            const auto [change, distance] = improve(layout, left, false);
-            left -= std::min(left, s.sweeps - before);
-            s.compact_sweeps += 1;
-            // A policy the compact sweep no longer changes is left to the exact sweeps to
-            // finish: its evaluation is exact, so the compact sweeps' rounding would be all the
-            // later changes measured.
-            if (progress.done(distance, o) || change.changed == 0) break;
-        }
-    }
-    const auto layout = exact_layout(m);
-    while (left > 0 && !s.converged) {
-        const std::size_t before = s.sweeps;
-        improve(layout, left, true);
-        left -= std::min(left, s.sweeps - before);
+        const auto gathered = static_cast<std::int64_t>(column.size());
+        const std::size_t made =
+            run_sweeps(m.states, gathered,
+                       split_at(m.states, gathered, [&](std::uint64_t st) { return start[st]; }),
+                       run.at, std::min(evaluation_sweeps, left), evaluate, [&](const Change& c) {
+                           // The bound holds for the policy's own values as well; evaluating it far
+                           // closer than the improvement moved V buys little: the next improvement
+                           // moves it again.
+                           const double d = Bound(c, run.contraction).distance;
+                           return d <= o.tolerance || d <= 0.01 * distance;
+                       });
+        s.sweeps += made;
+        left -= made;
     }
     run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);

@@ -12,9 +12,10 @@ namespace rapport::engine {
 struct SolverOptions {
     double discount = default_discount;
     // A cyclic solve returns values within this of the true ones (max norm), proved by its last
-    // sweep (engine/solver.cpp): with discount g < 1 it stops once a sweep changed no value by
-    // more than tolerance * (1 - g) / g. With g >= 1 there is no such bound and it stops once
-    // no value changed by more than the tolerance.
+    // sweep V' = L V (engine/solver.cpp): with discount g < 1 and stochastic rows it stops once
+    // g / (1 - g) (max(V' - V) - min(V' - V)) / 2 is within it, and returns V' shifted by
+    // g / (1 - g) (max(V' - V) + min(V' - V)) / 2. With g >= 1 there is no such bound and it
+    // stops once no value changed by more than the tolerance.
     double tolerance = 1e-9;
     std::size_t max_iterations = 100000;
     // Q per choice in Solution::q. Without it a solve writes V and the policy alone, and
@@ -27,7 +28,6 @@ struct Solution {
     ChoiceValues q;                   // Q per choice, with SolverOptions::keep_q; else empty
     std::vector<std::int64_t> policy; // the chosen choice per state; -1 where there is none
     std::size_t sweeps = 0;           // passes over all states (evaluation sweeps included)
-    std::size_t compact_sweeps = 0;   // of the full sweeps, those made with float probabilities
     std::size_t iterations = 0;       // improvement steps (policy iteration) or sweeps
     double residual = 0;
     bool converged = true;

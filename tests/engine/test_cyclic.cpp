@@ -1,6 +1,6 @@
-// The cyclic solvers (compact sweeps, in place, on two threads where the MDP is large) against
-// plain value iteration in double precision run far past the tolerance: values within the
-// tolerance, the policies the same up to ties.
+// The cyclic solvers (Jacobi sweeps stopped by a span bound, on two threads where the MDP is
+// large) against plain value iteration in double precision run far past the tolerance: values
+// within the tolerance, the policies the same up to ties.
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
 
@@ -147,7 +147,6 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
                 // Sweeps count what they say: value iteration's are its iterations; policy
                 // iteration's include the evaluation sweeps between its improvements.
                 CHECK(vi.sweeps == vi.iterations);
-                CHECK(vi.compact_sweeps < vi.sweeps); // the last sweep is exact
                 CHECK(pi.sweeps > pi.iterations);
                 CHECK(chosen.values == pi.values);
             }
