@@ -1,7 +1,6 @@
 #include "engine/solver.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <barrier>
 #include <cmath>
 #include <limits>
@@ -70,34 +69,41 @@ void size_for(const Mdp& m, bool keep_q, double discount, Solution& s) {
     s.discount = discount;
 }
 
-// The greedy policy (and Q, if kept) from V.
-void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
-    size_for(m, o.keep_q, o.discount, s);
-    const Rows rows(m);
-    for (std::uint64_t st = 0; st < m.states; ++st)
-        o.keep_q ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
-                 : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
-}
-
 } // namespace
 
+// Depth first, so that a cyclic MDP is told by the first cycle met, after a few states, and not
+// after a pass over every transition (solve() asks this of every MDP of unknown order): the
+// reverse of the order in which the states are finished is a topological one.
 std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& m) {
-    std::vector<std::uint32_t> incoming(m.states, 0);
-    for (Index c = 0; c < m.choices(); ++c)
-        for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
-            ++incoming[static_cast<std::size_t>(it.col())];
+    const auto* outer = m.transitions.outerIndexPtr();
+    const auto* inner = m.transitions.innerIndexPtr();
+    enum : std::uint8_t { unseen, on_path, finished };
+    std::vector<std::uint8_t> mark(m.states, unseen);
+    std::vector<std::pair<std::uint64_t, std::int64_t>> path; // a state, its next transition
     std::vector<std::uint64_t> order;
     order.reserve(m.states);
-    for (std::uint64_t s = 0; s < m.states; ++s)
-        if (incoming[s] == 0) order.push_back(s);
-    for (std::size_t k = 0; k < order.size(); ++k) {
-        const std::uint64_t s = order[k];
-        for (Index c = m.first_choice[s]; c < m.first_choice[s + 1]; ++c)
-            for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
-                if (--incoming[static_cast<std::size_t>(it.col())] == 0)
-                    order.push_back(static_cast<std::uint64_t>(it.col()));
+    const auto enter = [&](std::uint64_t st) {
+        mark[st] = on_path;
+        path.emplace_back(st, outer[m.first_choice[st]]);
+    };
+    for (std::uint64_t root = 0; root < m.states; ++root) {
+        if (mark[root] != unseen) continue;
+        enter(root);
+        while (!path.empty()) {
+            const auto [st, k] = path.back();
+            if (k == outer[m.first_choice[st + 1]]) {
+                mark[st] = finished;
+                order.push_back(st);
+                path.pop_back();
+                continue;
+            }
+            ++path.back().second;
+            const auto next = static_cast<std::uint64_t>(inner[k]);
+            if (mark[next] == on_path) return std::nullopt;
+            if (mark[next] == unseen) enter(next);
+        }
     }
-    if (order.size() != m.states) return std::nullopt;
+    std::reverse(order.begin(), order.end());
     return order;
 }
 
@@ -169,104 +175,111 @@ namespace {
 
 // ---- the cyclic solvers ---------------------------------------------------------------------
 //
-// Both sweep in place (Gauss-Seidel: a state's backup reads the values already updated in the
-// same sweep). A Gauss-Seidel sweep F is a g-contraction in the max norm with V* as its fixed
-// point, as a Jacobi sweep is, so for V' = F(V):
-//   |V' - V*| <= g |V - V*| <= g (|V' - V| + |V' - V*|),  so  |V' - V*| <= g / (1 - g) |V' - V|.
-// A solve stops when that bound is within the tolerance, after a sweep in exact arithmetic on
-// the MDP's own double probabilities (below): SolverOptions::tolerance bounds the distance of
-// the values returned to the true ones. (With two threads each reads the other's half as of
-// the previous sweep; every value read is one of V or of V', so the same bound holds.)
+// Both sweep from the previous sweep's values (Jacobi: V' = L V, L the Bellman operator of the
+// MDP or of one policy) and stop by the bounds of MacQueen and Porteus (Puterman, Markov
+// Decision Processes, 6.6.3) on the distance of V' to the fixed point V*.
 //
-// Most sweeps are made first in a compact copy of the transitions: 32-bit offsets and columns,
-// float probabilities, accumulated in double (8 bytes an entry against 16). Rounding a
-// probability to float moves it by at most 2^-24 of itself, so such a sweep is the exact one
-// of an MDP a little off; it only brings V close to V* faster. The exact sweeps that follow
-// start from there and the stopping rule is only ever applied to them, so the result is within
-// the tolerance whatever the float sweeps did.
+// Proof. L is monotone (V <= W gives LV <= LW), and if every choice's probabilities sum to a
+// mass in [m0, m1] then for a constant c >= 0
+//   LV + b0 c <= L(V + c) <= LV + b1 c,   b0 = g m0, b1 = g m1,
+// and for c < 0 the same with b0 and b1 exchanged (b0 = 0 if a state has no choice: its value
+// stays 0; b1 < 1 is required). Let d and D be the least and the largest of V' - V over the
+// states with a choice. If d >= 0 then V' >= V + d, so LV' >= L(V + d) >= V' + b0 d, and by
+// induction L^n V' >= V' + (b0 + ... + b0^n) d: in the limit V* >= V' + b0 / (1 - b0) d. If
+// d < 0 the same holds with b1. Likewise V* <= V' + b1 / (1 - b1) D if D >= 0, else with b0.
+// So V* - V' lies in one interval [lo, hi] at every state with a choice, V' + (lo + hi) / 2 is
+// within (hi - lo) / 2 of V*, and a solve stops and returns that once (hi - lo) / 2 is within
+// the tolerance. Where the rows are stochastic (b0 = b1 = g), hi - lo = g / (1 - g) (D - d):
+// the span of the change, which falls at g times the rate at which the chain mixes, not at g;
+// it is never more than the max-norm bound g / (1 - g) max |V' - V| taken twice, so the rule
+// never stops later than that one would.
+//
+// In place (Gauss-Seidel) sweeps would not keep this: a constant c added to V moves a state's
+// new value by g c only if its successors are swept after it, and by as little as g^k c where
+// it reads k states swept before it, so b0 falls towards 0 with the order and the interval
+// keeps a width of the order of the change itself even when the change is the same everywhere.
+// For them the bound is the max-norm one, and on the benchmark's MDPs Jacobi sweeps with the
+// span reach it in a tenth of the sweeps.
+//
+// A compact copy of the transitions (32-bit columns, float probabilities: 8 bytes an entry
+// against 16) made the first sweeps cheaper, but with this rule a solve makes some 20-40
+// sweeps, and copying 10^7 entries into fresh memory (page faults included) cost more than the
+// float sweeps saved; they also left V where rounding, not convergence, bounded their change,
+// and 5 exact sweeps had to follow (docs/performance.md). The sweeps read the MDP's own arrays.
+// (The rounding of the sweeps' own double sums, some 1e-16 of V, is not accounted for.)
 
-// Whether a sweep's largest change proves the values within the tolerance of V*. With no
-// discount below 1 there is no contraction and so no bound: then the change itself, as before.
-bool within_tolerance(double change, const SolverOptions& o) {
-    if (o.discount < 1) return change * o.discount <= o.tolerance * (1 - o.discount);
-    return change <= o.tolerance;
-}
+// The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
+struct Contraction {
+    double b0 = 0, b1 = 0;
+    bool bounded = false; // b1 < 1: the bounds hold
 
-// The transitions as the compact sweeps read them; empty if 32 bits do not hold them.
-struct Compact {
-    std::vector<std::uint32_t> outer; // choices + 1 offsets into inner and probability
-    std::vector<std::uint32_t> inner;
-    std::vector<float> probability;
-
-    explicit Compact(const Mdp& m) {
-        const auto nnz = static_cast<std::uint64_t>(m.transitions.nonZeros());
-        constexpr std::uint64_t limit = std::numeric_limits<std::uint32_t>::max();
-        if (m.states > limit || nnz > limit || static_cast<std::uint64_t>(m.choices()) > limit)
-            return;
-        const auto* o = m.transitions.outerIndexPtr();
-        const auto* in = m.transitions.innerIndexPtr();
+    Contraction(const Mdp& m, double discount) {
         const double* p = m.transitions.valuePtr();
-        outer.assign(o, o + m.choices() + 1);
-        inner.assign(in, in + nnz);
-        probability.assign(p, p + nnz);
+        const auto* outer = m.transitions.outerIndexPtr();
+        double lowest = std::numeric_limits<double>::infinity(), highest = 0;
+        for (Index c = 0; c < m.choices(); ++c) {
+            double mass = 0;
+            for (auto k = outer[c]; k < outer[c + 1]; ++k)
+                mass += p[k];
+            lowest = std::min(lowest, mass);
+            highest = std::max(highest, mass);
+        }
+        for (std::uint64_t st = 0; st < m.states; ++st)
+            if (m.first_choice[st] == m.first_choice[st + 1]) lowest = 0;
+        b0 = discount * std::min(lowest, highest);
+        b1 = discount * highest;
+        bounded = b1 < 1 && b0 >= 0;
     }
-    bool usable() const { return !outer.empty(); }
 };
-
-// One view of a layout's arrays: the MDP's own (exact) or the compact one.
-template <typename Offset, typename Column, typename Probability>
-struct Layout {
-    const std::int64_t* first_choice;
-    const Offset* outer;
-    const Column* inner;
-    const Probability* probability;
-    const double* reward;
-};
-
-Layout<std::int64_t, std::int64_t, double> exact_layout(const Mdp& m) {
-    return {m.first_choice.data(), m.transitions.outerIndexPtr(), m.transitions.innerIndexPtr(),
-            m.transitions.valuePtr(), m.choice_reward.data()};
-}
-
-Layout<std::uint32_t, std::uint32_t, float> compact_layout(const Mdp& m, const Compact& c) {
-    return {m.first_choice.data(), c.outer.data(), c.inner.data(), c.probability.data(),
-            m.choice_reward.data()};
-}
-
-// V as the sweeps read and write it: two threads sweep one V at once, each its own states but
-// reading the other's as they come (relaxed atomic accesses, a plain load or store on x86-64),
-// so that both read values updated in the same sweep as one thread would.
-template <typename I>
-double read(double* v, I at) {
-    return std::atomic_ref<double>(v[at]).load(std::memory_order_relaxed);
-}
-template <typename I>
-void write(double* v, I at, double value) {
-    std::atomic_ref<double>(v[at]).store(value, std::memory_order_relaxed);
-}
 
 struct Change {
-    double largest = 0;        // of a value in the sweep
+    double least = std::numeric_limits<double>::infinity();    // of V' - V over the states swept
+    double largest = -std::numeric_limits<double>::infinity(); // with a choice
     std::uint64_t changed = 0; // states whose chosen choice changed, where one is chosen
+
+    void add(double delta) {
+        least = std::min(least, delta);
+        largest = std::max(largest, delta);
+    }
+    Change merged(const Change& other) const {
+        return {std::min(least, other.least), std::max(largest, other.largest),
+                changed + other.changed};
+    }
+    double size() const { return largest < least ? 0 : std::max(-least, largest); }
 };
 
-// A Bellman sweep of states [lo, hi) in place; with `policy`, the first best choice of each.
-// States without a choice keep V = 0. The Q expression is Rows::q's (in the exact layout the
-// same bits).
-template <typename L>
-Change bellman_sweep(const L& l, double* v, std::uint64_t lo, std::uint64_t hi, double discount,
-                     std::int64_t* policy) {
+// What a sweep's change proves: V* - V' within [low, high] at every state with a choice, so
+// that V' + shift is within `distance` of V*. With no contraction (a discount of 1, or rows
+// summing past 1 / g) nothing: the distance is then the change itself, and the shift 0.
+struct Bound {
+    double distance = 0, shift = 0;
+
+    Bound(const Change& c, const Contraction& k) {
+        if (c.largest < c.least) return; // no state with a choice
+        if (!k.bounded) {
+            distance = c.size();
+            return;
+        }
+        const auto factor = [](double b) { return b / (1 - b); };
+        const double low = c.least * factor(c.least >= 0 ? k.b0 : k.b1);
+        const double high = c.largest * factor(c.largest >= 0 ? k.b1 : k.b0);
+        distance = (high - low) / 2;
+        shift = (high + low) / 2;
+    }
+};
+
+// A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
+// choice of each. States without a choice keep V = 0.
+Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
+                     std::uint64_t hi, double discount, std::int64_t* policy) {
     Change out;
     for (std::uint64_t st = lo; st < hi; ++st) {
-        const Index c0 = l.first_choice[st], c1 = l.first_choice[st + 1];
+        const Index c0 = rows.first_choice[st], c1 = rows.first_choice[st + 1];
         if (c0 == c1) continue;
         double best = -std::numeric_limits<double>::infinity();
         Index chosen = c0;
         for (Index c = c0; c < c1; ++c) {
-            double expected = 0;
-            for (auto k = l.outer[c]; k < l.outer[c + 1]; ++k)
-                expected += static_cast<double>(l.probability[k]) * read(v, l.inner[k]);
-            const double q = l.reward[c] + discount * expected;
+            const double q = rows.q(c, v, discount);
             if (policy) {
                 if (q > best) {
                     best = q;
@@ -280,8 +293,8 @@ Change bellman_sweep(const L& l, double* v, std::uint64_t lo, std::uint64_t hi, 
             out.changed += policy[st] != chosen;
             policy[st] = chosen;
         }
-        out.largest = std::max(out.largest, std::abs(best - read(v, st)));
-        write(v, st, best);
+        out.add(best - v[st]);
+        next[st] = best;
     }
     return out;
 }
@@ -305,37 +318,42 @@ std::uint64_t split_at(std::uint64_t states, std::int64_t entries, Offsets first
     return lo;
 }
 
+// V and the buffer the next sweep writes: after each sweep they change places.
+struct Values2 {
+    double* v;
+    double* next;
+};
+
 // Runs sweeps over `n` states, on one thread or on two (each its half, [0, mid) and [mid, n),
 // split so that both have as many of the `entries` transitions to read), until `stop` says so
-// or `budget` sweeps were made; returns how many were. `sweep(v, lo, hi)` sweeps states
-// [lo, hi) of V in place and returns its Change; `stop` is given the Change of the whole sweep.
-// With two threads both sweep the one V, so that, as on one, a backup reads the values
-// already updated in its sweep wherever they are; a value read is then either the previous
-// sweep's or this one's, which is all the stopping rule needs, but which of the two can
-// depend on timing: the last bits of V may differ from run to run (never by more than the
-// tolerance allows).
+// or `budget` sweeps were made; returns how many were, `at.v` then holding the last sweep's
+// values. `sweep(v, next, lo, hi)` sweeps states [lo, hi) from v into next and returns its
+// Change; `stop` is given the Change of the whole sweep. Each sweep reads only the values of
+// the one before, so two threads give the same bits as one.
 template <typename Sweep, typename Stop>
-std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid, double* v,
+std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid, Values2& at,
                        std::size_t budget, Sweep sweep, Stop stop) {
     if (budget == 0) return 0;
     if (entries < two_thread_entries || std::thread::hardware_concurrency() < 2) {
-        for (std::size_t k = 1;; ++k)
-            if (stop(sweep(v, 0, n)) || k == budget) return k;
+        for (std::size_t k = 1;; ++k) {
+            const Change c = sweep(at.v, at.next, 0, n);
+            std::swap(at.v, at.next);
+            if (stop(c) || k == budget) return k;
+        }
     }
     Change changes[2];
     std::size_t made = 0;
     bool done = false;
     const auto decide = [&]() noexcept {
         ++made;
-        done = stop(Change{std::max(changes[0].largest, changes[1].largest),
-                           changes[0].changed + changes[1].changed}) ||
-               made == budget;
+        std::swap(at.v, at.next);
+        done = stop(changes[0].merged(changes[1])) || made == budget;
     };
     std::barrier swept(2, decide);
     const auto work = [&](int t) {
         const std::uint64_t lo = t == 0 ? 0 : mid, hi = t == 0 ? mid : n;
         do {
-            changes[t] = sweep(v, lo, hi);
+            changes[t] = sweep(at.v, at.next, lo, hi);
             swept.arrive_and_wait();
         } while (!done);
     };
@@ -351,182 +369,164 @@ std::uint64_t full_split(const Mdp& m) {
                     [&](std::uint64_t st) { return outer[m.first_choice[st]]; });
 }
 
-// Whether compact sweeps are of no more use: the change is within the tolerance, or it has not
-// reached a new low in 10 sweeps (float probabilities, 2^-24 of themselves off, may be what it
-// measures then; an in-place sweep's change falls unevenly, so one sweep's rise says nothing).
-class CompactProgress {
-public:
-    bool done(double change, const SolverOptions& o) {
-        if (change < lowest_) {
-            lowest_ = change;
-            since_ = 0;
-        }
-        return within_tolerance(change, o) || ++since_ > 10;
-    }
-
-private:
-    double lowest_ = std::numeric_limits<double>::infinity();
-    int since_ = 0;
-};
-
-// Sweeps in the compact layout while they bring V closer (they stop being of use once the
-// change is within the tolerance, or when float rounding keeps it from falling), then exact
-// ones until the stopping rule holds on one. `sweep_with(layout, v, lo, hi)` is one sweep.
-template <typename SweepWith>
-void sweep_to_tolerance(const Mdp& m, const SolverOptions& o, const Compact& compact,
-                        SweepWith sweep_with, Solution& s) {
-    const std::int64_t entries = m.transitions.nonZeros();
+// The greedy policy (and Q, if kept) from V; on two threads, each its half of the states,
+// where the sweeps are (its pass reads all the transitions, as a sweep does).
+void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
+    size_for(m, o.keep_q, o.discount, s);
+    const Rows rows(m);
+    const auto part = [&](std::uint64_t lo, std::uint64_t hi) {
+        for (std::uint64_t st = lo; st < hi; ++st)
+            o.keep_q
+                ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
+                : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
+    };
+    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
+        return part(0, m.states);
     const std::uint64_t mid = full_split(m);
-    std::size_t left = o.max_iterations;
-    if (compact.usable()) {
-        const auto layout = compact_layout(m, compact);
-        CompactProgress progress;
-        s.compact_sweeps = run_sweeps(
-            m.states, entries, mid, s.values.data(), left,
-            [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-                return sweep_with(layout, v, lo, hi);
-            },
-            [&](Change c) {
-                s.residual = c.largest;
-                return progress.done(c.largest, o);
-            });
-        left -= s.compact_sweeps;
-    }
-    const auto layout = exact_layout(m);
-    const std::size_t exact = run_sweeps(
-        m.states, entries, mid, s.values.data(), left,
-        [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-            return sweep_with(layout, v, lo, hi);
-        },
-        [&](Change c) {
-            s.residual = c.largest;
-            return s.converged = within_tolerance(c.largest, o);
-        });
-    s.sweeps = s.iterations = s.compact_sweeps + exact;
+    std::thread second(part, mid, m.states);
+    part(0, mid);
+    second.join();
 }
 
-void start_cyclic(const Mdp& m, Solution& s) {
-    s = Solution{};
-    s.values = Values::Zero(static_cast<Index>(m.states));
-    s.converged = false;
-}
+// The state of a cyclic solve: V and a second buffer, the factors of the bound.
+struct Cyclic {
+    std::vector<double> other;
+    Values2 at;
+    Contraction contraction;
+
+    Cyclic(const Mdp& m, const SolverOptions& o, Solution& s)
+        : other(m.states, 0)
+        , contraction(m, o.discount) {
+        s = Solution{};
+        s.values = Values::Zero(static_cast<Index>(m.states));
+        s.converged = false;
+        at = {s.values.data(), other.data()};
+    }
+
+    // Moves the last values into the solution, shifted to the middle of the last bound.
+    void hand_over(const Mdp& m, double shift, Solution& s) {
+        if (at.v != s.values.data()) std::copy(at.v, at.v + m.states, s.values.data());
+        if (shift != 0)
+            for (std::uint64_t st = 0; st < m.states; ++st)
+                if (m.first_choice[st] != m.first_choice[st + 1])
+                    s.values[static_cast<Index>(st)] += shift;
+    }
+};
 
 } // namespace
 
 Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     Solution s;
-    start_cyclic(m, s);
-    const Compact compact(m);
-    sweep_to_tolerance(
-        m, o, compact,
-        [&](const auto& layout, double* v, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep(layout, v, lo, hi, o.discount, nullptr);
+    Cyclic run(m, o, s);
+    const Rows rows(m);
+    double shift = 0;
+    s.sweeps = s.iterations = run_sweeps(
+        m.states, m.transitions.nonZeros(), full_split(m), run.at, o.max_iterations,
+        [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+            return bellman_sweep(rows, v, next, lo, hi, o.discount, nullptr);
         },
-        s);
+        [&](const Change& c) {
+            s.residual = c.size();
+            const Bound bound(c, run.contraction);
+            shift = bound.shift;
+            return s.converged = bound.distance <= o.tolerance;
+        });
     if (m.states == 0) s.converged = true;
+    run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
     return s;
 }
 
 // Modified policy iteration: each improvement is a full Bellman sweep that also picks the
 // greedy policy, followed by up to 50 cheap sweeps evaluating that policy alone (one choice per
-// state instead of all, its rows gathered in state order with their double probabilities). It
-// stops, as value iteration does, when a full exact sweep proves V within the tolerance; the
-// full sweeps are compact ones first, as in value iteration.
+// state instead of all, its rows gathered in state order). It stops, as value iteration does,
+// when a full sweep proves V within the tolerance.
 Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Solution s;
-    start_cyclic(m, s);
+    Cyclic run(m, o, s);
     if (m.states == 0) {
         s.converged = true;
         finish(m, o, s);
         return s;
     }
-    const Compact compact(m);
+    const Rows rows(m);
     std::vector<std::int64_t> policy(m.states, -1);
     // The policy's rows: per state, an offset into column and probability (its choice's
     // successors) and its reward (0 and no successors where it has no choice: V stays 0).
     std::vector<std::uint64_t> start(m.states + 1);
     std::vector<std::int64_t> column;
     std::vector<double> probability, reward(m.states, 0);
-    const auto evaluate = [&](double* v, std::uint64_t lo, std::uint64_t hi) {
+    const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
         Change out;
         for (std::uint64_t st = lo; st < hi; ++st) {
             double expected = 0;
             for (auto k = start[st]; k < start[st + 1]; ++k)
-                expected += probability[k] * read(v, column[k]);
+                expected += probability[k] * v[column[k]];
             const double value = reward[st] + o.discount * expected;
-            out.largest = std::max(out.largest, std::abs(value - read(v, st)));
-            write(v, st, value);
+            out.add(value - v[st]);
+            next[st] = value;
         }
         return out;
     };
     const auto gather = [&] {
-        column.clear();
-        probability.clear();
+        std::uint64_t entries = 0;
         for (std::uint64_t st = 0; st < m.states; ++st) {
-            start[st] = column.size();
-            if (policy[st] < 0) continue;
-            reward[st] = m.choice_reward[static_cast<std::size_t>(policy[st])];
-            for (Transitions::InnerIterator it(m.transitions, policy[st]); it; ++it) {
-                column.push_back(it.col());
-                probability.push_back(it.value());
-            }
+            start[st] = entries;
+            if (policy[st] >= 0) entries += rows.outer[policy[st] + 1] - rows.outer[policy[st]];
         }
-        start[m.states] = column.size();
+        start[m.states] = entries;
+        column.resize(entries);
+        probability.resize(entries);
+        for (std::uint64_t st = 0; st < m.states; ++st) {
+            if (policy[st] < 0) continue;
+            reward[st] = rows.reward[policy[st]];
+            const auto first = rows.outer[policy[st]], last = rows.outer[policy[st] + 1];
+            std::copy(rows.inner + first, rows.inner + last, column.begin() + start[st]);
+            std::copy(rows.probability + first, rows.probability + last,
+                      probability.begin() + start[st]);
+        }
     };
     const std::int64_t entries = m.transitions.nonZeros();
     const std::uint64_t mid = full_split(m);
-    const auto improve = [&](const auto& layout, std::size_t budget, bool exact) {
+    double shift = 0;
+    std::size_t left = o.max_iterations;
+    while (left > 0 && !s.converged) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
-        Change full;
-        const std::size_t made = run_sweeps(
-            m.states, entries, mid, s.values.data(), 1,
-            [&](double* v, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(layout, v, lo, hi, o.discount, policy.data());
+        double distance = 0;
+        s.sweeps += run_sweeps(
+            m.states, entries, mid, run.at, 1,
+            [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+                return bellman_sweep(rows, v, next, lo, hi, o.discount, policy.data());
             },
-            [&](Change c) {
-                full = c;
-                s.residual = c.largest;
-                s.converged = exact && within_tolerance(c.largest, o);
+            [&](const Change& c) {
+                s.residual = c.size();
+                const Bound bound(c, run.contraction);
+                distance = bound.distance;
+                shift = bound.shift;
+                s.converged = distance <= o.tolerance;
                 return true;
             });
-        s.sweeps += made;
         ++s.iterations;
-        if (s.converged || budget <= 1) return full;
+        --left;
+        if (s.converged || left == 0) break;
         gather();
         // On two threads where the policy's rows are many, split by them.
-        const auto rows = static_cast<std::int64_t>(column.size());
-        s.sweeps += run_sweeps(
-            m.states, rows, split_at(m.states, rows, [&](std::uint64_t st) { return start[st]; }),
-            s.values.data(), std::min(evaluation_sweeps, budget - 1), evaluate, [&](Change c) {
-                // Evaluating a policy far closer than the improvement moved
-                // V buys little: the next improvement moves it again.
-                return within_tolerance(c.largest, o) || c.largest <= 0.01 * full.largest;
-            });
-        return full;
-    };
-    std::size_t left = o.max_iterations;
-    if (compact.usable()) {
-        const auto layout = compact_layout(m, compact);
-        CompactProgress progress;
-        while (left > 0) {
-            const std::size_t before = s.sweeps;
-            const Change change = improve(layout, left, false);
-            left -= std::min(left, s.sweeps - before);
-            s.compact_sweeps += 1;
-            // A policy the compact sweep no longer changes is left to the exact sweeps to
-            // finish: its evaluation is exact, so the compact sweeps' rounding would be all the
-            // later changes measured.
-            if (progress.done(change.largest, o) || change.changed == 0) break;
-        }
+        const auto gathered = static_cast<std::int64_t>(column.size());
+        const std::size_t made =
+            run_sweeps(m.states, gathered,
+                       split_at(m.states, gathered, [&](std::uint64_t st) { return start[st]; }),
+                       run.at, std::min(evaluation_sweeps, left), evaluate, [&](const Change& c) {
+                           // The bound holds for the policy's own values as well; evaluating it far
+                           // closer than the improvement moved V buys little: the next improvement
+                           // moves it again.
+                           const double d = Bound(c, run.contraction).distance;
+                           return d <= o.tolerance || d <= 0.01 * distance;
+                       });
+        s.sweeps += made;
+        left -= made;
     }
-    const auto layout = exact_layout(m);
-    while (left > 0 && !s.converged) {
-        const std::size_t before = s.sweeps;
-        improve(layout, left, true);
-        left -= std::min(left, s.sweeps - before);
-    }
+    run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
     return s;
 }
