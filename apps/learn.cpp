@@ -20,6 +20,7 @@ struct Options {
     std::string kb, domain, rules, algorithm, activity;
     std::string format = "text";
     bool rebuild = false;
+    bool exceptions = false, no_exceptions = false;
     bool verbose = false; // every change, not the first 40
 };
 
@@ -51,6 +52,9 @@ int run_learn(const Options& o) {
     request.rules = o.rules;
     request.activity = o.activity;
     request.rebuild = o.rebuild;
+    if (o.exceptions && o.no_exceptions)
+        throw UsageError("--exceptions and --no-exceptions: give one of them");
+    if (o.exceptions || o.no_exceptions) request.exceptions = o.exceptions;
     request.notice = [](const std::string& text) {
         std::fprintf(stderr, "learn: %s\n", printable(text).c_str());
     };
@@ -119,6 +123,11 @@ void add_learn(CLI::App& app, int& exit_code) {
                     "The activity of a new rule file (when the domain has several)");
     cmd->add_flag("--rebuild", o->rebuild,
                   "Start from an empty rule base and replay every feedback reward");
+    cmd->add_flag("--exceptions", o->exceptions,
+                  "Also learn each user's exceptions to the group's rules (`for user` rewards); "
+                  "the file's `learned by` line keeps it");
+    cmd->add_flag("--no-exceptions", o->no_exceptions,
+                  "Stop learning each user's exceptions (relearns the file)");
     cmd->add_flag("--verbose", o->verbose, "List every change (by default the first 40)");
     cmd->add_option("--format", o->format,
                     "text, or json: the whole report as one object (docs/formats.md)")

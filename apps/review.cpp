@@ -27,8 +27,9 @@ namespace rapport::cli {
 namespace {
 
 const std::vector<std::string> commands = {
-    "help",          "list",  "divided",           "show", "next", "traces",  "keep-rule",
-    "keep-feedback", "split", "missing-attribute", "skip", "undo", "history", "quit"};
+    "help",      "list",      "divided",       "show",    "next",
+    "traces",    "keep-rule", "keep-feedback", "split",   "missing-attribute",
+    "exception", "skip",      "undo",          "history", "quit"};
 
 std::string default_reviewer() {
     if (const char* u = std::getenv("USER"); u && *u) return u;
@@ -176,6 +177,23 @@ bool differs(const Schema& schema, std::size_t i, const std::vector<FeedbackRewa
     return !seen.empty() && (seen.size() > 1 || *seen.begin() != feedback_value);
 }
 
+// The users whose answers contradict the rule of `c`: the users of the traces of every
+// contradiction of the same rule (action and condition) of its rule file, open or resolved.
+std::set<std::string> contradicting_users(kb::KnowledgeBase& kb, const kb::ContradictionRecord& c) {
+    std::set<std::string> users;
+    for (const auto& other : kb.contradictions(c.rule_file))
+        if (other.rule.action == c.rule.action && other.rule.condition == c.rule.condition)
+            if (const auto t = kb.trace(other.trace)) users.insert(t->user);
+    return users;
+}
+
+// The one user whose answers make every contradiction of the rule of `c`, if there is one.
+std::optional<std::string> only_user(kb::KnowledgeBase& kb, const kb::ContradictionRecord& c) {
+    const auto users = contradicting_users(kb, c);
+    if (users.size() != 1 || users.begin()->empty()) return std::nullopt;
+    return *users.begin();
+}
+
 // Why a resolution of contradiction `c` must not be recorded, or nullopt when it may be. The
 // console and `review --resolve` both ask this, so they accept and refuse the same resolutions
 // in the same words. A split must name an attribute of the contradiction's activity (profile or
@@ -193,6 +211,18 @@ std::optional<std::string> refusal(kb::KnowledgeBase& kb, const Domain& domain,
         if (argument.find_first_not_of(" \t") == std::string::npos)
             return "missing-attribute needs a description of what the domain lacks";
         return std::nullopt;
+    }
+    if (resolution == kb::Resolution::exception) {
+        // One user's answers against a rule the others' support: that user's own rule. When
+        // others contradict it too, the rule itself is in question.
+        const auto users = contradicting_users(kb, c);
+        if (users.size() == 1 && !users.begin()->empty()) return std::nullopt;
+        std::string names;
+        for (const auto& u : users)
+            names += (names.empty() ? "" : ", ") + (u.empty() ? "(no user)" : printable(u));
+        return "exception: the answers that contradict this rule come from " +
+               std::to_string(users.size()) + " users (" + names +
+               "), not one; it is no single user's exception";
     }
     if (resolution != kb::Resolution::split) return std::nullopt;
     if (argument.empty()) return "split needs an attribute: split ATTRIBUTE [NOTE]";
@@ -316,6 +346,8 @@ public:
             split(rest);
         else if (command == "missing-attribute")
             resolve(kb::Resolution::missing_attribute, rest, "");
+        else if (command == "exception")
+            exception(rest);
         else if (command == "undo")
             undo();
         else if (command == "history")
@@ -376,6 +408,9 @@ private:
             "counts\n"
             "split ATTRIBUTE [NOTE] the attribute explains the difference: it becomes important\n"
             "missing-attribute TEXT the domain lacks an attribute: kept as a suggestion\n"
+            "exception [NOTE]       only one user's answers contradict the rule: they become\n"
+            "                       that user's own rule, and the group does not learn from\n"
+            "                       them (every open contradiction of the rule by that user)\n"
             "skip [NOTE]            reviewed, nothing to change\n"
             "undo                   take back the last resolution of this session\n"
             "history                the resolutions so far\n"
@@ -444,6 +479,15 @@ private:
         std::printf("  %-12s %-26s %-18s\n", "trace", "", printable(c->trace).c_str());
         std::printf("(! marks attributes where the supporting feedback differs from the "
                     "contradicting one)\n");
+        if (const auto user = only_user(kb_, *c)) {
+            std::size_t n = 0;
+            for (const auto& other : all())
+                n += other.rule.action == c->rule.action &&
+                     other.rule.condition == c->rule.condition;
+            std::printf("only %s's answers contradict this rule (%zu contradiction%s): "
+                        "'exception' keeps them as %s's own rule\n",
+                        printable(*user).c_str(), n, n == 1 ? "" : "s", printable(*user).c_str());
+        }
     }
 
     // The oldest open contradiction not shown yet in this session (whatever `show N` jumped
@@ -548,6 +592,32 @@ private:
         }
     }
 
+    // The shown contradiction and every other open one of its rule by the same user: each
+    // kept as that user's exception.
+    void exception(const std::string& note) {
+        if (!current_) {
+            std::printf("show a contradiction first (show N, next)\n");
+            return;
+        }
+        const auto shown = kb_.contradiction(*current_);
+        if (!shown) {
+            std::printf("no contradiction #%lld\n", static_cast<long long>(*current_));
+            return;
+        }
+        const auto user = only_user(kb_, *shown);
+        resolve(kb::Resolution::exception, user.value_or(""), note);
+        if (!user) return;
+        const std::int64_t first = *current_;
+        for (const auto& other : all())
+            if (other.id != first && other.status == kb::Status::open &&
+                other.rule.action == shown->rule.action &&
+                other.rule.condition == shown->rule.condition) {
+                current_ = other.id;
+                resolve(kb::Resolution::exception, *user, note);
+            }
+        current_ = first;
+    }
+
     void split(const std::string& rest) {
         std::istringstream in(rest);
         std::string attribute, note;
@@ -632,7 +702,7 @@ struct Options {
     std::string kb, domain, rules, reviewer = default_reviewer(), format = "text", note;
     bool list = false, divided = false;
     std::int64_t resolve = 0;
-    bool keep_rule = false, keep_feedback = false;
+    bool keep_rule = false, keep_feedback = false, exception = false;
     std::string split, missing;
 };
 
@@ -644,15 +714,17 @@ std::string rule_file_of(const kb::KnowledgeBase& kb, const Options& o) {
 
 // `review --resolve N ...`: the console's validation, then one resolution.
 int resolve_one(const Options& o) {
-    const int chosen = o.keep_rule + o.keep_feedback + !o.split.empty() + !o.missing.empty();
+    const int chosen =
+        o.keep_rule + o.keep_feedback + o.exception + !o.split.empty() + !o.missing.empty();
     if (chosen != 1)
-        throw UsageError("--resolve takes one of --keep-rule, --keep-feedback, --split ATTR, "
-                         "--missing-attribute TEXT");
+        throw UsageError("--resolve takes one of --keep-rule, --keep-feedback, --exception, "
+                         "--split ATTR, --missing-attribute TEXT");
     const kb::Resolution resolution = o.keep_rule        ? kb::Resolution::keep_rule
                                       : o.keep_feedback  ? kb::Resolution::keep_feedback
+                                      : o.exception      ? kb::Resolution::exception
                                       : !o.split.empty() ? kb::Resolution::split
                                                          : kb::Resolution::missing_attribute;
-    const std::string argument = o.split.empty() ? o.missing : o.split;
+    std::string argument = o.split.empty() ? o.missing : o.split;
     // Whether ATTR can explain the difference depends on the domain and the learned rule, so
     // a split is checked as the console checks it, never recorded unchecked.
     if (resolution == kb::Resolution::split && (o.domain.empty() || o.rules.empty()))
@@ -683,6 +755,7 @@ int resolve_one(const Options& o) {
         std::fprintf(stderr, "review: %s\n", why->c_str());
         return input_error;
     }
+    if (resolution == kb::Resolution::exception) argument = *only_user(kb, *c);
     const auto outcome = kb.resolve(o.resolve, resolution, argument, o.reviewer, o.note);
     if (outcome == kb::ResolveOutcome::already_resolved) {
         const auto now = kb.contradiction(o.resolve);
@@ -779,6 +852,9 @@ void add_review(CLI::App& app, int& exit_code) {
     cmd->add_flag("--keep-rule", o->keep_rule, "With --resolve: the feedback is noise");
     cmd->add_flag("--keep-feedback", o->keep_feedback,
                   "With --resolve: the learned rule was wrong");
+    cmd->add_flag("--exception", o->exception,
+                  "With --resolve: the contradicting answers, all one user's, are that user's "
+                  "own rule");
     cmd->add_option("--split", o->split,
                     "With --resolve, --domain and --rules: this attribute explains the difference "
                     "(checked as the console checks it)");

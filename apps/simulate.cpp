@@ -619,6 +619,9 @@ void refuse_for_via(const Options& o, const std::vector<learn::Method>& algorith
         refused("--learn-dynamics", "the server plans with the domain's dynamics");
     if (o.sim.ignore_dynamics)
         refused("--ignore-dynamics", "the server plans with the domain's dynamics");
+    if (o.sim.exceptions)
+        refused("--exceptions", "the server's rule file says whether it learns exceptions (its "
+                                "`learned by` line)");
 }
 
 // The server's settings against this simulation's: any difference would make its CSV differ
@@ -779,6 +782,7 @@ int run_simulate(const Options& o) {
         refuse(!o.plot_script.empty(), "--plot-script");
         refuse(!o.rules_out.empty(), "--rules-out");
         refuse(o.sim.learn_dynamics, "--learn-dynamics");
+        refuse(o.sim.exceptions, "--exceptions");
         refuse(!o.via.empty(), "--via");
         follow = load_rule_base(o.follow, *domain, diagnostics);
         print(diagnostics);
@@ -1023,8 +1027,10 @@ int run_simulate(const Options& o) {
         grammar::ensure_folder(o.rules_out);
         for (const auto& r : results) {
             RuleBase learned = r.learned;
-            if (const auto a = learn::algorithm_of(r.method))
+            if (const auto a = learn::algorithm_of(r.method)) {
                 learned.learned_by.learner = learn::algorithm_name(*a);
+                learned.learned_by.exceptions = o.sim.exceptions;
+            }
             grammar::write_file_atomically(
                 (fs::path(o.rules_out) / (std::string(learn::method_name(r.method)) + ".rules"))
                     .string(),
@@ -1068,6 +1074,9 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "Draw N users u1..uN once, with random profiles from the seed; each trace is "
                     "one of them (default: each trace a new user)")
         ->check(whole_number(1, max_population));
+    cmd->add_flag("--exceptions", o->sim.exceptions,
+                  "direct, generalised and robust also learn each user's exceptions to the "
+                  "group's rules (`for user` rewards)");
     cmd->add_option("--csv", o->csv, "Write the figures per block and algorithm as CSV");
     cmd->add_option("--per-user-csv", o->per_user_csv,
                     "Write one row per algorithm, user and trace as CSV (with --population)");

@@ -3,6 +3,7 @@
 #include "engine/dynamics.hpp"
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
+#include "learn/exceptions.hpp"
 #include "learn/session.hpp"
 #include "rules/learn_dynamics.hpp"
 
@@ -10,6 +11,7 @@
 #include <charconv>
 #include <ctime>
 #include <memory>
+#include <set>
 
 namespace rapport::engine {
 
@@ -76,9 +78,11 @@ std::string simulated_time(std::uint64_t seconds) {
 // and only its rewards are refreshed.
 class Plan {
 public:
-    Plan(const StateSpace& space, const Dynamics& dynamics)
+    // `user`: whose rules about one user apply (empty: the group's only).
+    Plan(const StateSpace& space, const Dynamics& dynamics, std::string user = {})
         : space_(space)
-        , dynamics_(&dynamics) {}
+        , dynamics_(&dynamics)
+        , user_(std::move(user)) {}
 
     // Plans with other dynamics from the next re-plan on.
     void use(const Dynamics& dynamics) {
@@ -87,7 +91,7 @@ public:
     }
 
     void replan(const RuleBase& rules, double discount) {
-        auto compiled = compile_rewards(space_, rules, Combine::most_specific);
+        auto compiled = compile_rewards(space_, rules, Combine::most_specific, user_);
         if (!built_ || !(compiled.valid == valid_).all()) {
             mdp_ = build_phase_mdp(space_, compiled, dynamics_);
             built_ = true;
@@ -123,6 +127,7 @@ public:
 private:
     const StateSpace& space_;
     const Dynamics* dynamics_;
+    std::string user_;
     Mdp mdp_;
     ValidMask valid_;
     bool built_ = false;
@@ -139,7 +144,7 @@ public:
         , options_(options)
         , space_(schema)
         // Simulated contradictions go to no expert: the session keeps none.
-        , session_(schema, learn::make_contender(method, schema, users), {}, false)
+        , session_(schema, contender(schema, users, method, options.exceptions), {}, false)
         , decisions_(decision_stream(options.seed))
         , thompson_(options.explore.kind == Exploration::Kind::thompson)
         // In a simulation the domain's `after` statements are the world's truth, and the robot
@@ -154,12 +159,14 @@ public:
         // robust learner fed the same traces.
         if (thompson_ && method != learn::Method::robust)
             shadow_ = learn::make_robust_learner(schema, RuleBase{});
-        plan_.replan(options.follow ? *options.follow
-                                    : session_.learner().rule_base(learn::Learner::Order::any),
-                     options.discount);
+        replan(options.follow ? *options.follow
+                              : session_.learner().rule_base(learn::Learner::Order::any));
     }
 
-    void begin(const Trace&) override { posteriors_phase_ = npos; }
+    void begin(const Trace& trace) override {
+        posteriors_phase_ = npos;
+        user_ = trace.user;
+    }
 
     std::optional<Decided> decide(std::size_t phase, const Situation& s,
                                   const std::vector<bool>& tried) override {
@@ -169,7 +176,7 @@ public:
             posteriors_ = *learn::robust_posteriors(shadow_ ? *shadow_ : session_.learner(), s);
             posteriors_phase_ = phase;
         }
-        auto open = plan_.untried(space_.state(space_.index(s), phase), tried);
+        auto open = plan_of(user_).untried(space_.state(space_.index(s), phase), tried);
         if (open.empty()) return std::nullopt;
         for (auto& o : open)
             if (thompson_) o.posterior = posteriors_[o.action];
@@ -195,13 +202,50 @@ public:
                 plan_.use(*learned_);
             }
         }
-        plan_.replan(session_.learner().rule_base(learn::Learner::Order::any), options_.discount);
+        replan(session_.learner().rule_base(learn::Learner::Order::any));
     }
 
     RuleBase learned() const override { return session_.learner().rule_base(); }
 
 private:
     static constexpr std::size_t npos = static_cast<std::size_t>(-1);
+    static std::unique_ptr<learn::Learner> contender(const Schema& schema, const RuleBase& users,
+                                                     learn::Method method, bool exceptions) {
+        auto learner = learn::make_contender(method, schema, users);
+        if (exceptions && learn::algorithm_of(method))
+            return learn::with_exceptions(schema, std::move(learner));
+        return learner;
+    }
+
+    void replan(RuleBase rules) {
+        rules_ = std::move(rules);
+        plan_.replan(rules_, options_.discount);
+        // The users' own plans are solved again when next needed.
+        ++version_;
+        owners_.clear();
+        for (const auto& s : rules_.statements)
+            if (!s.user.empty()) owners_.insert(s.user);
+    }
+
+    // The plan for `user`: the group's, or theirs when the rules have rules about them.
+    const Plan& plan_of(const std::string& user) {
+        if (!owners_.contains(user)) return plan_;
+        auto [it, fresh] =
+            own_plans_.try_emplace(user,
+                                   Plan(space_,
+                                        options_.ignore_dynamics || options_.learn_dynamics
+                                            ? none_
+                                            : (learned_ ? *learned_ : world_),
+                                        user),
+                                   0);
+        if (fresh || it->second.second != version_) {
+            if (options_.learn_dynamics && learned_) it->second.first.use(*learned_);
+            it->second.first.replan(rules_, options_.discount);
+            it->second.second = version_;
+        }
+        return it->second.first;
+    }
+
     static Domain without_dynamics(Domain d) {
         for (auto& a : d.activities)
             a.dynamics.clear();
@@ -226,6 +270,12 @@ private:
     RuleBase learned_dynamics_;
     std::unique_ptr<Dynamics> learned_;
     std::size_t traces_ = 0;
+    RuleBase rules_;                            // those planned with
+    std::size_t version_ = 0;                   // of rules_
+    std::set<std::string, std::less<>> owners_; // the users rules_ has rules about
+    // Per user with rules of their own: their plan, and the version of rules_ it was solved for.
+    std::map<std::string, std::pair<Plan, std::size_t>, std::less<>> own_plans_;
+    std::string user_; // the current trace's
 };
 
 } // namespace

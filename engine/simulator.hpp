@@ -43,6 +43,9 @@ struct SimulationOptions {
     // 0: each trace is a new user with a random profile. N: N users `u1`..`uN` are drawn once,
     // each with a random profile, and each trace is one of them, uniformly.
     std::size_t population = 0;
+    // The learner (direct, generalised or robust) learns each user's exceptions on top of the
+    // group's rules (learn/exceptions.hpp).
+    bool exceptions = false;
 };
 
 // The id of a population's k-th user, from 0: u1, u2, ...
@@ -118,7 +121,9 @@ public:
 };
 
 // Today's robot: plans on the whole phase MDP (solve), breaks greedy ties uniformly
-// from decision_stream(options.seed), and learns with `method` in process.
+// from decision_stream(options.seed), and learns with `method` in process. A user the learned
+// rules have rules about (`for user`) gets a plan of their own, solved when they next meet the
+// robot after a re-plan.
 std::unique_ptr<SimulatedRobot> in_process_robot(const Schema& schema, const RuleBase& users,
                                                  learn::Method method,
                                                  const SimulationOptions& options);

@@ -101,10 +101,10 @@ struct Header : x3::position_tagged { // `rules for ACTIVITY`
     Identifier activity;
 };
 
-struct LearnedBy : x3::position_tagged { // `learned by LEARNER`, right after the header
-    LearnedBy(Identifier l = {})
-        : learner(std::move(l)) {}
+// `learned by LEARNER [with exceptions]`, right after the header
+struct LearnedBy : x3::position_tagged {
     Identifier learner;
+    bool exceptions = false;
 };
 
 struct Important : x3::position_tagged {

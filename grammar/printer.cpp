@@ -224,7 +224,7 @@ std::string print_rules(const RuleBase& rules, const Domain& domain,
     if (const LearnedBy& by = rules.learned_by; !by.learner.empty()) {
         put_before(out, by.comments.before, 0);
         begin = out.size();
-        out += "learned by " + by.learner;
+        out += "learned by " + by.learner + (by.exceptions ? " with exceptions" : "");
         end_line(out, begin, by.comments);
     }
     if (lines) lines->assign(rules.statements.size(), 0);

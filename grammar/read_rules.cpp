@@ -169,6 +169,7 @@ public:
         if (!check_name(syntax.learner)) return;
         const Span where = span(syntax.learner);
         base.learned_by.learner = syntax.learner.name;
+        base.learned_by.exceptions = syntax.exceptions;
         base.learned_by.line = source.line_of(where.begin) + 1;
         base.learned_by.column = source.column_of(where.begin);
         base.learned_by.span = where;

@@ -38,7 +38,8 @@ const auto by_keyword_def = kw("by");
 
 const auto header_def = kw("rules") > for_keyword > identifier;
 // `learned` and `by` are not reserved: only here, right after the header, are they keywords.
-const auto learned_by_def = kw("learned") > by_keyword > identifier;
+const auto learned_by_def =
+    kw("learned") > by_keyword > identifier > x3::matches[kw("with") > kw("exceptions")];
 const auto important_def =
     kw("important") > identifier > -common::for_user > ':' > common::value_list;
 const auto reward_def = kw("reward") > identifier > -common::for_user > -when > "=>" > number;

@@ -53,12 +53,13 @@ const char* status_name(Status status) {
 }
 
 namespace {
-constexpr std::array<std::pair<Resolution, const char*>, 5> resolution_names = {{
+constexpr std::array<std::pair<Resolution, const char*>, 6> resolution_names = {{
     {Resolution::keep_rule, "keep-rule"},
     {Resolution::keep_feedback, "keep-feedback"},
     {Resolution::split, "split"},
     {Resolution::missing_attribute, "missing-attribute"},
     {Resolution::skip, "skip"},
+    {Resolution::exception, "exception"},
 }};
 
 Status status_of(Database& db, const std::string& text) {
@@ -497,9 +498,9 @@ void KnowledgeBase::for_each_feedback_reward(
     const Activity& act = schema.activity();
     auto s = db_.prepare(
         "SELECT r.id, t.name, r.action, r.feedback, r.value, r.trace_id, r.obsel_seq, "
-        "t.profile_id, r.action_seq, t.user_id FROM feedback_rewards r JOIN traces t ON "
-        "t.id = r.trace_id WHERE r.activity = ? AND r.id > ? AND r.id <= ? ORDER BY "
-        "r.id");
+        "t.profile_id, r.action_seq, t.user_id, u.name FROM feedback_rewards r JOIN traces t "
+        "ON t.id = r.trace_id JOIN users u ON u.id = t.user_id WHERE r.activity = ? AND "
+        "r.id > ? AND r.id <= ? ORDER BY r.id");
     s.bind_all(act.name, after, through);
     auto unknown = [&](const std::string& what, std::int64_t id) {
         throw DatabaseError(0, db_.path() + ": feedback reward " + std::to_string(id) + " names " +
@@ -539,6 +540,7 @@ void KnowledgeBase::for_each_feedback_reward(
         if (this_trace != trace_id || action_seq < applied_through) {
             trace_id = this_trace;
             r.trace = s.text(1);
+            r.user = s.text(10);
             r.situation.assign(schema.size(), 0);
             seen.assign(schema.size(), false);
             for (const auto& [name, value] : profile_of(db_, s.integer(7)))
@@ -899,7 +901,7 @@ std::vector<Verdict> KnowledgeBase::verdicts(std::int64_t rule_file_id) {
     auto s = db_.prepare(
         "SELECT feedback_reward_id, resolution, coalesce(argument, '') FROM contradictions WHERE "
         "rule_file_id = ? AND status = 'resolved' AND resolution IN ('keep-rule', 'keep-feedback', "
-        "'split') ORDER BY feedback_reward_id, id");
+        "'split', 'exception') ORDER BY feedback_reward_id, id");
     s.bind(1, rule_file_id);
     std::vector<Verdict> out;
     while (s.step())

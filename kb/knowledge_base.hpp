@@ -76,7 +76,8 @@ struct RuleFileState {
 enum class Status { open, resolved };
 // An expert's decision on a contradiction, as the console's commands and `review --resolve`
 // name it (the closed set the resolution column accepts).
-enum class Resolution { keep_rule, keep_feedback, split, missing_attribute, skip };
+// `exception`: the contradicting answers are their user's own (learn/exceptions.hpp).
+enum class Resolution { keep_rule, keep_feedback, split, missing_attribute, skip, exception };
 const char* status_name(Status status);             // open, resolved
 const char* resolution_name(Resolution resolution); // keep-rule, ..., missing-attribute, skip
 std::optional<Resolution> resolution_named(std::string_view name);
@@ -136,7 +137,8 @@ struct NewContradiction {
     std::int64_t feedback_reward_id = 0;
 };
 
-// A resolution that changes learning: keep-rule, keep-feedback or split (with its attribute).
+// A resolution that changes learning: keep-rule, keep-feedback, split (with its attribute) or
+// exception.
 struct Verdict {
     std::int64_t feedback_reward_id = 0;
     Resolution resolution = Resolution::keep_rule;

@@ -22,7 +22,7 @@ struct Step {
     Sql finish = "";
 };
 
-constexpr std::array<Step, 8> migrations = {
+constexpr std::array<Step, 9> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -274,6 +274,35 @@ constexpr std::array<Step, 8> migrations = {
         seq INTEGER NOT NULL,
         PRIMARY KEY (user_id, attribute, value)) WITHOUT ROWID;
     PRAGMA user_version = 8;
+    )sql"},
+
+    // 9: an expert may keep a contradiction as its user's exception (issue 21): the resolution
+    // column's closed set takes `exception`, which SQLite can only change by rebuilding the table.
+    Step{R"sql(
+    CREATE TABLE contradictions_9 (
+        id INTEGER PRIMARY KEY,
+        rule_file_id INTEGER NOT NULL REFERENCES rule_files(id),
+        action TEXT NOT NULL,
+        rule_value REAL NOT NULL,
+        support INTEGER NOT NULL,
+        feedback_reward_id INTEGER NOT NULL REFERENCES feedback_rewards(id),
+        found_at TEXT NOT NULL,
+        status TEXT NOT NULL DEFAULT 'open' CHECK (status IN ('open', 'resolved')),
+        resolution TEXT CHECK (resolution IN
+            ('keep-rule', 'keep-feedback', 'split', 'missing-attribute', 'skip', 'exception')),
+        argument TEXT,
+        reviewer TEXT,
+        resolved_at TEXT,
+        note TEXT,
+        CHECK ((status = 'open') = (resolution IS NULL)),
+        UNIQUE (rule_file_id, feedback_reward_id));
+    INSERT INTO contradictions_9 SELECT id, rule_file_id, action, rule_value, support,
+        feedback_reward_id, found_at, status, resolution, argument, reviewer, resolved_at, note
+        FROM contradictions;
+    DROP TABLE contradictions;
+    ALTER TABLE contradictions_9 RENAME TO contradictions;
+    CREATE INDEX contradictions_by_status ON contradictions (status, id);
+    PRAGMA user_version = 9;
     )sql"},
 };
 

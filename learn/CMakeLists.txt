@@ -3,6 +3,7 @@
 rapport_library(rapport_learn
     baselines.cpp
     direct.cpp
+    exceptions.cpp
     generalised.cpp
     learner.cpp
     robust.cpp

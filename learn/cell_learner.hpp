@@ -48,6 +48,13 @@ public:
         return base;
     }
 
+    std::optional<Statement> deciding(std::size_t action, const Situation& s) const override {
+        const ActionState& st = actions_[action];
+        const Cell* cell = st.cells.find(s.data());
+        if (!cell) return std::nullopt;
+        return reward(action, cell_condition(st, s), cell->value);
+    }
+
 protected:
     struct ActionState {
         explicit ActionState(std::size_t attributes)

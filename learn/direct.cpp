@@ -93,6 +93,19 @@ public:
         rules_.push_back({fr.action, Condition::exactly(schema_, fr.situation), fr.value});
     }
 
+    std::optional<Statement> deciding(std::size_t action, const Situation& s) const override {
+        // A learned rule covers one situation: it is the most specific.
+        if (const auto it = exact_[action].find(situation_key(s)); it != exact_[action].end())
+            return reward(action, rules_[it->second].condition, rules_[it->second].value);
+        const Learned* best = nullptr;
+        for (const std::size_t i : general_)
+            if (rules_[i].action == action && rules_[i].condition.matches(s) &&
+                (!best || rules_[i].condition.coverage() < best->condition.coverage()))
+                best = &rules_[i];
+        if (!best) return std::nullopt;
+        return reward(action, best->condition, best->value);
+    }
+
     RuleBase rule_base(Order order) const override {
         RuleBase base;
         base.activity = schema_.activity_index();

@@ -30,6 +30,23 @@ const char* algorithm_names() {
     return "direct, generalised or robust";
 }
 
+std::optional<Statement> Learner::deciding(std::size_t action, const Situation& situation) const {
+    return most_specific(rule_base(Order::any), action, situation);
+}
+
+std::optional<Statement> most_specific(const RuleBase& rules, std::size_t action,
+                                       const Situation& situation) {
+    const Statement* best = nullptr;
+    for (const auto& s : rules.statements) {
+        if (s.kind != StatementKind::reward || s.action != action || !s.user.empty() ||
+            !s.condition.matches(situation))
+            continue;
+        if (!best || s.condition.coverage() < best->condition.coverage()) best = &s;
+    }
+    if (!best) return std::nullopt;
+    return *best;
+}
+
 std::unique_ptr<Learner> make_learner(Algorithm algorithm, const Schema& schema,
                                       const RuleBase& given) {
     // The learners learn the group's rules: rules about one user are no state of theirs (a

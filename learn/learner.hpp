@@ -39,6 +39,10 @@ struct Verdict {
     enum class Kind {
         keep_feedback, // the learned rule was wrong: it is dropped and the feedback counts
         split,         // `attribute` explains the difference
+        // the feedback is its user's exception: it and that user's later answers in the
+        // contradicted rule's cell are held back from the group, and the user's rule is written
+        // (learn/exceptions.hpp)
+        exception,
     };
     Kind kind = Kind::keep_feedback;
     std::size_t attribute = 0;
@@ -69,12 +73,24 @@ public:
     // The yes and no answers behind each learned reward rule, for learners that keep them.
     virtual std::vector<Evidence> evidence() const { return {}; }
 
+    // The learned reward rule about the group that decides for `situation` (the most specific
+    // one matching, as the compiler picks it), or nullopt when none matches. By default from
+    // rule_base(); learners that can find it without building every rule do.
+    virtual std::optional<Statement> deciding(std::size_t action, const Situation& situation) const;
+
+    // The learner that learns the group's rules: itself, or the one a layer wraps.
+    virtual const Learner& group() const { return *this; }
+
     // The contradictions found since the last call.
     std::vector<Contradiction> take_contradictions() { return std::move(contradictions_); }
 
 protected:
     std::vector<Contradiction> contradictions_;
 };
+
+// The group reward rule of `rules` that decides for `situation` (Learner::deciding).
+std::optional<Statement> most_specific(const RuleBase& rules, std::size_t action,
+                                       const Situation& situation);
 
 // A learner refused a task it cannot do within its memory bound (README, "Limits"): an input
 // error, reported with the message and exit code 1, before anything is written.

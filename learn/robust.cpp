@@ -484,7 +484,7 @@ double robust_table_bytes(std::size_t attributes, std::size_t actions) {
 
 std::optional<std::vector<ChancePosterior>> robust_posteriors(const Learner& learner,
                                                               const Situation& situation) {
-    const auto* robust = dynamic_cast<const RobustLearner*>(&learner);
+    const auto* robust = dynamic_cast<const RobustLearner*>(&learner.group());
     if (!robust) return std::nullopt;
     return robust->posteriors(situation);
 }

@@ -4,6 +4,7 @@
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
+#include "learn/exceptions.hpp"
 #include "rules/error.hpp"
 
 #include <algorithm>
@@ -65,33 +66,35 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// A rule about one user is the expert's, kept as written (the learners learn the group's).
-bool learned_kind(const Statement& s) {
-    return s.user.empty() &&
-           (s.kind == StatementKind::important || s.kind == StatementKind::reward);
+// A rule about one user is the expert's, kept as written (the learners learn the group's),
+// but for the reward rules of a file learned with exceptions: those are the exception layer's.
+bool learned_kind(const Statement& s, bool exceptions) {
+    if (!s.user.empty() && !(exceptions && s.kind == StatementKind::reward)) return false;
+    return s.kind == StatementKind::important || s.kind == StatementKind::reward;
 }
 
-using Key =
-    std::tuple<StatementKind, std::size_t, std::vector<ValueMask>, std::vector<std::size_t>>;
+using Key = std::tuple<StatementKind, std::size_t, std::string, std::vector<ValueMask>,
+                       std::vector<std::size_t>>;
 Key key_of(const Statement& s) {
     std::vector<ValueMask> masks;
     for (std::size_t i = 0; i < s.condition.size(); ++i)
         masks.push_back(s.condition.mask(i));
-    return {s.kind, s.action, masks,
+    return {s.kind, s.action, s.user, masks,
             s.kind == StatementKind::important ? s.attributes : std::vector<std::size_t>{}};
 }
 
 // The learner's rules with what it does not own kept from the old file: statements of other
 // kinds, and the comments of statements that are still there.
 RuleBase merge(const RuleBase& old, RuleBase learned_rules, const Schema& schema) {
+    const bool exceptions = old.learned_by.exceptions;
     std::map<Key, const Comments*> comments;
     for (const auto& s : old.statements)
-        if (learned_kind(s) && !s.comments.empty()) comments[key_of(s)] = &s.comments;
+        if (learned_kind(s, exceptions) && !s.comments.empty()) comments[key_of(s)] = &s.comments;
     for (auto& s : learned_rules.statements)
         if (const auto it = comments.find(key_of(s)); it != comments.end())
             s.comments = *it->second;
     for (const auto& s : old.statements)
-        if (!learned_kind(s)) learned_rules.statements.push_back(s);
+        if (!learned_kind(s, exceptions)) learned_rules.statements.push_back(s);
     learned_rules.header_comments = old.header_comments;
     learned_rules.end_comments = old.end_comments;
     learned_rules.learned_by = old.learned_by;
@@ -101,16 +104,16 @@ RuleBase merge(const RuleBase& old, RuleBase learned_rules, const Schema& schema
 
 // What changed between two rule bases, one line each.
 std::vector<std::string> changes(const RuleBase& before, const RuleBase& after,
-                                 const Schema& schema) {
+                                 const Schema& schema, bool exceptions) {
     std::map<Key, const Statement*> old_rules, new_rules;
     std::map<std::size_t, std::vector<std::size_t>> old_important, new_important;
     for (const auto& s : before.statements) {
-        if (!s.user.empty()) continue; // kept as written, never changed by learning
+        if (!learned_kind(s, exceptions)) continue; // kept as written, never changed by learning
         if (s.kind == StatementKind::reward) old_rules[key_of(s)] = &s;
         if (s.kind == StatementKind::important) old_important[s.action] = s.attributes;
     }
     for (const auto& s : after.statements) {
-        if (!s.user.empty()) continue;
+        if (!learned_kind(s, exceptions)) continue;
         if (s.kind == StatementKind::reward) new_rules[key_of(s)] = &s;
         if (s.kind == StatementKind::important) new_important[s.action] = s.attributes;
     }
@@ -130,7 +133,8 @@ std::vector<std::string> changes(const RuleBase& before, const RuleBase& after,
     }
     auto covered_by_new = [&](const Statement& s) {
         for (const auto& [k, n] : new_rules)
-            if (n->action == s.action && n->condition.contains(s.condition) && !old_rules.count(k))
+            if (n->action == s.action && n->user == s.user && n->condition.contains(s.condition) &&
+                !old_rules.count(k))
                 return true;
         return false;
     };
@@ -164,6 +168,8 @@ std::pair<Verdicts, std::string> resolutions(kb::KnowledgeBase& kb, std::int64_t
             verdicts[id] = std::nullopt;
         } else if (v.resolution == kb::Resolution::keep_feedback) {
             verdicts[id] = Verdict{Verdict::Kind::keep_feedback, 0};
+        } else if (v.resolution == kb::Resolution::exception) {
+            verdicts[id] = Verdict{Verdict::Kind::exception, 0};
         } else if (const auto x = schema.find(v.attribute)) {
             verdicts[id] = Verdict{Verdict::Kind::split, *x};
         }
@@ -183,6 +189,7 @@ struct KeptLearner::State {
     std::string hash;               // of the file written
     std::int64_t consumed = 0;      // the last feedback reward id fed
     std::string fingerprint;        // of the resolutions applied
+    bool exceptions = false;        // learned with the exception layer
     std::unique_ptr<Schema> schema; // the session's, which it points into
     std::unique_ptr<Session> session;
     RuleBase written; // the file written, as read_rules would read it
@@ -323,24 +330,47 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const bool lost = state && !exists;
     if (lost && !request.rebuild)
         notice(request.rules + " is not there any more: relearning it from every feedback reward");
-    const bool from_scratch = request.rebuild || replay || lost;
+    // Each user's exceptions (learn/exceptions.hpp): as asked, else as the file says; an
+    // expert's exception verdict needs them. Turning them on or off relearns everything.
+    const bool was_exceptions = old.learned_by.exceptions;
+    const bool exceptions = request.exceptions.value_or(was_exceptions) ||
+                            std::any_of(verdicts.begin(), verdicts.end(), [](const auto& v) {
+                                return v.second && v.second->kind == Verdict::Kind::exception;
+                            });
+    if (exceptions && !was_exceptions)
+        for (const auto& st : old.statements)
+            if (!st.user.empty() && st.kind == StatementKind::reward)
+                return refuse(Refusal::request,
+                              "this reward rule about one user would be rewritten by learning "
+                              "exceptions: move it to a rule file of its own (compile and policy "
+                              "take several)",
+                              st.origin.line);
+    const bool switched = state && exists && exceptions != was_exceptions;
+    if (switched && !request.rebuild)
+        notice(std::string(exceptions ? "learning" : "no longer learning") +
+               " each user's exceptions: relearning " + request.rules +
+               " from every feedback reward");
+    const bool from_scratch = request.rebuild || replay || lost || switched;
     result.report.from_scratch = from_scratch;
     const std::int64_t consumed = from_scratch || !state ? 0 : state->consumed_through;
     const std::int64_t last = kb.last_feedback_reward_id();
     result.report.total = last;
 
-    const bool continued = kept && !from_scratch && !maybe_hand_written && state &&
-                           kept->kb == &kb && kept->domain == &domain &&
-                           kept->path == path.string() && kept->algorithm == algorithm &&
-                           kept->activity == old.activity && kept->consumed == consumed &&
-                           kept->hash == old_hash && kept->fingerprint == fingerprint;
+    const bool continued =
+        kept && !from_scratch && !maybe_hand_written && state && kept->kb == &kb &&
+        kept->domain == &domain && kept->path == path.string() && kept->algorithm == algorithm &&
+        kept->activity == old.activity && kept->consumed == consumed && kept->hash == old_hash &&
+        kept->fingerprint == fingerprint && kept->exceptions == exceptions;
     if (!continued) {
         RuleBase start = from_scratch ? RuleBase{} : old;
         start.activity = old.activity;
         kept = std::make_unique<KeptLearner::State>();
         try {
-            kept->session = std::make_unique<Session>(
-                schema, make_learner(algorithm, schema, start), std::move(verdicts));
+            // The exception layer's state is the feedback: its group learner starts empty.
+            auto learner = exceptions ? with_exceptions(schema, make_learner(algorithm, schema, {}))
+                                      : make_learner(algorithm, schema, start);
+            kept->session =
+                std::make_unique<Session>(schema, std::move(learner), std::move(verdicts));
         } catch (const LearnerLimitError& e) {
             return refuse(Refusal::input, e.what());
         }
@@ -353,7 +383,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     try {
         // The direct learner's state is its rules: the feedback they reflect is only needed
         // for the support of contradictions.
-        if (!continued && (algorithm != Algorithm::direct || consumed > 0))
+        if (!continued && (algorithm != Algorithm::direct || exceptions || consumed > 0))
             kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
                                         [&](const FeedbackReward& f) {
                                             session.restore(f);
@@ -378,8 +408,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     result.report.consumed = session.consumed() - consumed_before;
 
     RuleBase base = old;
-    if (from_scratch) std::erase_if(base.statements, learned_kind);
+    if (from_scratch)
+        std::erase_if(base.statements,
+                      [&](const Statement& st) { return learned_kind(st, was_exceptions); });
     base.learned_by.learner = algorithm_name(algorithm);
+    base.learned_by.exceptions = exceptions;
     const RuleBase after = merge(base, session.learner().rule_base(), schema);
     // A hand-written `important` or `reward` line in a learned file is the learner's to
     // rewrite: kept when the learner keeps it, never dropped without a word.
@@ -389,7 +422,8 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
             kept.insert(key_of(st));
         std::size_t dropped = 0;
         for (const auto& st : old.statements) {
-            if (!learned_kind(st) || learners_own.count(key_of(st)) || kept.count(key_of(st)))
+            if (!learned_kind(st, exceptions) || learners_own.count(key_of(st)) ||
+                kept.count(key_of(st)))
                 continue;
             ++dropped;
             if (from_scratch) continue; // the old state is gone: whose line it was is unknown
@@ -445,7 +479,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     }
     RuleBase before = old;
     if (request.rebuild) before.statements.clear();
-    result.report.changes = changes(before, after, schema);
+    result.report.changes = changes(before, after, schema, exceptions);
     if (request.kept) {
         kept->kb = &kb;
         kept->domain = &domain;
@@ -455,6 +489,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         kept->hash = hash;
         kept->consumed = last;
         kept->fingerprint = fingerprint;
+        kept->exceptions = exceptions;
         kept->written = after;
         for (std::size_t i = 0; i < lines.size(); ++i)
             kept->written.statements[i].origin = {request.rules, lines[i]};

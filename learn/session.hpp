@@ -104,6 +104,9 @@ struct LearnRequest {
     std::optional<Algorithm> algorithm; // default: the file's `learned by`, else generalised
     std::string activity;               // of a new file, when the domain has several
     bool rebuild = false;               // start from an empty rule base, replay everything
+    // Learn each user's exceptions (learn/exceptions.hpp); default: as the file's `learned by`
+    // line says (`with exceptions`), else not.
+    std::optional<bool> exceptions;
     // What the user may want to see meanwhile: a wait for another learner, an edited file,
     // resolutions being applied.
     std::function<void(const std::string&)> notice;

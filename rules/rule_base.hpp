@@ -17,7 +17,10 @@ namespace rapport {
 // the file itself, and git, say it. The grammar takes any name; the learn layer decides which
 // names are learners, and reports an unknown one at `line`:`column`.
 struct LearnedBy {
-    std::string learner;      // empty: the file has no `learned by` line
+    std::string learner; // empty: the file has no `learned by` line
+    // `learned by LEARNER with exceptions`: the learner learns each user's exceptions on top
+    // of the group's rules (learn/exceptions.hpp), and the `for user` reward rules are its.
+    bool exceptions = false;
     std::uint32_t line = 0;   // where the name is written, 1-based; 0 when not read from a file
     std::uint32_t column = 0; // 1-based, in bytes
     Span span;                // the name's bytes in the text read, for a diagnostic's caret
@@ -26,7 +29,7 @@ struct LearnedBy {
     // Where the line was written is layout, not content: two rule bases that name the same
     // learner are equal wherever the line was.
     bool operator==(const LearnedBy& o) const {
-        return learner == o.learner && comments == o.comments;
+        return learner == o.learner && exceptions == o.exceptions && comments == o.comments;
     }
 };
 

@@ -430,6 +430,7 @@ Decided decide(const Trace& trace, const Domain& domain, const FeedbackOptions& 
         r.feedback = feedback;
         r.value = value;
         r.trace = trace.id;
+        r.user = trace.user;
         r.obsel = from;
         r.obsels_between = from == robot ? 0 : from - robot - 1;
         out.rewards.push_back(std::move(r));

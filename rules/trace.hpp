@@ -93,6 +93,9 @@ struct FeedbackReward {
     // at that action (action_obsel()). Last with `obsel`, so that a brace list of the fields
     // above leaves them 0.
     std::size_t obsels_between = 0;
+    // Its trace's user (the knowledge base's user id), empty when the trace names none: what
+    // the exception layer (learn/exceptions.hpp) weighs against the group rules.
+    std::string user;
 
     // The index in the trace's obsels of the robot obsel it counts for.
     std::size_t action_obsel() const { return is_silence() ? obsel : obsel - 1 - obsels_between; }

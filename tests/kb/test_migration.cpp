@@ -220,10 +220,15 @@ TEST_CASE("schema 6: the status and resolution columns take only their closed se
     CHECK_THROWS_AS(set("open", "skip")(), kb::DatabaseError);
     for (const auto r :
          {kb::Resolution::keep_rule, kb::Resolution::keep_feedback, kb::Resolution::split,
-          kb::Resolution::missing_attribute, kb::Resolution::skip}) {
+          kb::Resolution::missing_attribute, kb::Resolution::skip, kb::Resolution::exception}) {
         CHECK(kb::resolution_named(kb::resolution_name(r)) == r);
         CHECK_NOTHROW(set("resolved", kb::resolution_name(r))());
     }
+    // Schema 9: an exception (the last one set) changes learning, as keep-rule, keep-feedback
+    // and split do.
+    const auto verdicts = kb.verdicts(1);
+    REQUIRE(verdicts.size() == 1);
+    CHECK(verdicts[0].resolution == kb::Resolution::exception);
     CHECK_FALSE(kb::resolution_named("keep_rule"));
 }
 

@@ -1,2 +1,2 @@
-rapport_test(test_learn test_learner.cpp test_session.cpp)
+rapport_test(test_learn test_exceptions.cpp test_learner.cpp test_session.cpp)
 target_link_libraries(test_learn PRIVATE rapport_learn rapport_kb rapport_grammar)

@@ -62,8 +62,10 @@ void ingest(kb::KnowledgeBase& kb, const std::vector<Trace>& batch) {
 
 learn::LearnReport learn_file(kb::KnowledgeBase& kb, const std::string& rules,
                               std::optional<learn::Algorithm> algorithm, bool rebuild = false,
-                              learn::KeptLearner* kept = nullptr) {
+                              learn::KeptLearner* kept = nullptr,
+                              std::optional<bool> exceptions = std::nullopt) {
     learn::LearnRequest request;
+    request.exceptions = exceptions;
     request.rules = rules;
     request.algorithm = algorithm;
     request.rebuild = rebuild;
@@ -98,99 +100,119 @@ void check_same_contradictions(kb::KnowledgeBase& one, kb::KnowledgeBase& two) {
 } // namespace
 
 TEST_CASE("the same feedback in two batches learns what it learns in one") {
-    for (const auto algorithm :
-         {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
-        INFO(learn::algorithm_name(algorithm));
-        Scratch s(std::string("batches-") + learn::algorithm_name(algorithm));
-        kb::KnowledgeBase one(s / "one.kb", kb::OpenMode::create);
-        ingest(one, traces(0, 400));
-        const auto whole = learn_file(one, s / "one.rules", algorithm);
-        CHECK(whole.consumed > 0);
+    for (const bool exceptions : {false, true})
+        for (const auto algorithm :
+             {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
+            const std::string what = std::string(learn::algorithm_name(algorithm)) +
+                                     (exceptions ? " with exceptions" : "");
+            INFO(what);
+            Scratch s(std::string("batches-") + learn::algorithm_name(algorithm));
+            kb::KnowledgeBase one(s / "one.kb", kb::OpenMode::create);
+            ingest(one, traces(0, 400));
+            const auto whole =
+                learn_file(one, s / "one.rules", algorithm, false, nullptr, exceptions);
+            CHECK(whole.consumed > 0);
+            // The random answers disagree with the group here and there: for the robust
+            // learner, whose cells are widest, some user has a rule.
+            if (exceptions) {
+                if (algorithm == learn::Algorithm::robust)
+                    CHECK(read_file(s / "one.rules").find(" for user ") != std::string::npos);
+                CHECK(read_file(s / "one.rules")
+                          .find("learned by " + std::string(learn::algorithm_name(algorithm)) +
+                                " with exceptions\n") != std::string::npos);
+            }
 
-        kb::KnowledgeBase two(s / "two.kb", kb::OpenMode::create);
-        ingest(two, traces(0, 150));
-        const auto first = learn_file(two, s / "two.rules", algorithm);
-        ingest(two, traces(150, 400));
-        const auto second = learn_file(two, s / "two.rules", algorithm);
-        CHECK_FALSE(second.from_scratch);
-        CHECK(first.consumed + second.consumed == whole.consumed);
-        CHECK(read_file(s / "two.rules") == read_file(s / "one.rules"));
-        check_same_contradictions(one, two);
-        // Nothing new: nothing fed, nothing written.
-        const auto again = learn_file(two, s / "two.rules", std::nullopt);
-        CHECK(again.consumed == 0);
-        CHECK_FALSE(again.written);
-        CHECK(again.algorithm == algorithm);
-    }
+            kb::KnowledgeBase two(s / "two.kb", kb::OpenMode::create);
+            ingest(two, traces(0, 150));
+            const auto first =
+                learn_file(two, s / "two.rules", algorithm, false, nullptr, exceptions);
+            ingest(two, traces(150, 400));
+            // The file's `learned by` line keeps the layer on.
+            const auto second = learn_file(two, s / "two.rules", algorithm);
+            CHECK_FALSE(second.from_scratch);
+            CHECK(first.consumed + second.consumed == whole.consumed);
+            CHECK(read_file(s / "two.rules") == read_file(s / "one.rules"));
+            check_same_contradictions(one, two);
+            // Nothing new: nothing fed, nothing written.
+            const auto again = learn_file(two, s / "two.rules", std::nullopt);
+            CHECK(again.consumed == 0);
+            CHECK_FALSE(again.written);
+            CHECK(again.algorithm == algorithm);
+        }
 }
 
 TEST_CASE("a kept learner learns what a restored one does, and is dropped when its file changes") {
-    for (const auto algorithm :
-         {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
-        INFO(learn::algorithm_name(algorithm));
-        Scratch s(std::string("kept-") + learn::algorithm_name(algorithm));
-        // Two knowledge bases fed alike: one learned with a kept learner, one restored each time.
-        kb::KnowledgeBase kept_kb(s / "kept.kb", kb::OpenMode::create);
-        kb::KnowledgeBase fresh_kb(s / "fresh.kb", kb::OpenMode::create);
-        const std::string kept_rules = s / "kept.rules", fresh_rules = s / "fresh.rules";
-        learn::KeptLearner kept;
-        auto step = [&](std::size_t from, std::size_t to, bool continued) {
-            ingest(kept_kb, traces(from, to));
-            ingest(fresh_kb, traces(from, to));
-            const auto a = learn_file(kept_kb, kept_rules, algorithm, false, &kept);
-            const auto b = learn_file(fresh_kb, fresh_rules, algorithm);
-            CHECK(kept.holds());
-            CHECK(a.consumed == b.consumed);
-            CHECK(a.changes == b.changes);
-            CHECK(read_file(kept_rules) == read_file(fresh_rules));
-            // What it holds as written is what reading the file back gives, origins included.
-            Diagnostics d;
-            const auto source = grammar::load_source(kept_rules, d);
-            REQUIRE(source);
-            const auto read = grammar::read_rules(*source, example_domain(), d);
-            REQUIRE(read);
-            REQUIRE(kept.written());
-            const RuleBase& held = *kept.written();
-            REQUIRE(held.statements.size() == read->statements.size());
-            for (std::size_t i = 0; i < held.statements.size(); ++i) {
-                CHECK(held.statements[i] == read->statements[i]);
-                CHECK(held.statements[i].origin.file == read->statements[i].origin.file);
-                CHECK(held.statements[i].origin.line == read->statements[i].origin.line);
+    for (const bool exceptions : {false, true})
+        for (const auto algorithm :
+             {learn::Algorithm::direct, learn::Algorithm::generalised, learn::Algorithm::robust}) {
+            const std::string what = std::string(learn::algorithm_name(algorithm)) +
+                                     (exceptions ? " with exceptions" : "");
+            INFO(what);
+            Scratch s(std::string("kept-") + learn::algorithm_name(algorithm));
+            // Two knowledge bases fed alike: one learned with a kept learner, one restored each
+            // time.
+            kb::KnowledgeBase kept_kb(s / "kept.kb", kb::OpenMode::create);
+            kb::KnowledgeBase fresh_kb(s / "fresh.kb", kb::OpenMode::create);
+            const std::string kept_rules = s / "kept.rules", fresh_rules = s / "fresh.rules";
+            learn::KeptLearner kept;
+            auto step = [&](std::size_t from, std::size_t to, bool continued) {
+                ingest(kept_kb, traces(from, to));
+                ingest(fresh_kb, traces(from, to));
+                const auto a = learn_file(kept_kb, kept_rules, algorithm, false, &kept, exceptions);
+                const auto b =
+                    learn_file(fresh_kb, fresh_rules, algorithm, false, nullptr, exceptions);
+                CHECK(kept.holds());
+                CHECK(a.consumed == b.consumed);
+                CHECK(a.changes == b.changes);
+                CHECK(read_file(kept_rules) == read_file(fresh_rules));
+                // What it holds as written is what reading the file back gives, origins included.
+                Diagnostics d;
+                const auto source = grammar::load_source(kept_rules, d);
+                REQUIRE(source);
+                const auto read = grammar::read_rules(*source, example_domain(), d);
+                REQUIRE(read);
+                REQUIRE(kept.written());
+                const RuleBase& held = *kept.written();
+                REQUIRE(held.statements.size() == read->statements.size());
+                for (std::size_t i = 0; i < held.statements.size(); ++i) {
+                    CHECK(held.statements[i] == read->statements[i]);
+                    CHECK(held.statements[i].origin.file == read->statements[i].origin.file);
+                    CHECK(held.statements[i].origin.line == read->statements[i].origin.line);
+                }
+                CHECK(held.learned_by.learner == read->learned_by.learner);
+                if (continued)
+                    CHECK(a.restored == 0);
+                else
+                    CHECK(a.restored == b.restored);
+                check_same_contradictions(kept_kb, fresh_kb);
+            };
+            step(0, 100, false);
+            step(100, 200, true);
+            step(200, 250, true);
+            CHECK(learn_file(fresh_kb, fresh_rules, algorithm).restored > 0); // what keeping saves
+            // An expert deletes a learned line from both files: the file is the learner's state
+            // again, so the kept learner, which still holds the line, is not continued.
+            for (const auto& path : {kept_rules, fresh_rules}) {
+                std::string text = read_file(path);
+                const auto at = text.find(
+                    algorithm == learn::Algorithm::generalised ? "\nimportant " : "\nreward ");
+                REQUIRE(at != std::string::npos);
+                text.erase(at, text.find('\n', at + 1) - at);
+                std::ofstream(path) << text;
             }
-            CHECK(held.learned_by.learner == read->learned_by.learner);
-            if (continued)
-                CHECK(a.restored == 0);
-            else
-                CHECK(a.restored == b.restored);
-            check_same_contradictions(kept_kb, fresh_kb);
-        };
-        step(0, 100, false);
-        step(100, 200, true);
-        step(200, 250, true);
-        CHECK(learn_file(fresh_kb, fresh_rules, algorithm).restored > 0); // what keeping saves
-        // An expert deletes a learned line from both files: the file is the learner's state
-        // again, so the kept learner, which still holds the line, is not continued.
-        for (const auto& path : {kept_rules, fresh_rules}) {
-            std::string text = read_file(path);
-            const auto at = text.find(algorithm == learn::Algorithm::generalised ? "\nimportant "
-                                                                                 : "\nreward ");
-            REQUIRE(at != std::string::npos);
-            text.erase(at, text.find('\n', at + 1) - at);
-            std::ofstream(path) << text;
+            step(250, 300, false);
+            // A resolution replays everything: the kept learner is not continued either.
+            const auto found = kept_kb.contradictions();
+            if (!found.empty()) {
+                REQUIRE(kept_kb.resolve(found.front().id, kb::Resolution::keep_feedback, "", "t",
+                                        "") == kb::ResolveOutcome::resolved);
+                REQUIRE(fresh_kb.resolve(fresh_kb.contradictions().front().id,
+                                         kb::Resolution::keep_feedback, "", "t",
+                                         "") == kb::ResolveOutcome::resolved);
+                step(300, 310, false);
+            }
+            step(310, 330, true);
         }
-        step(250, 300, false);
-        // A resolution replays everything: the kept learner is not continued either.
-        const auto found = kept_kb.contradictions();
-        if (!found.empty()) {
-            REQUIRE(kept_kb.resolve(found.front().id, kb::Resolution::keep_feedback, "", "t", "") ==
-                    kb::ResolveOutcome::resolved);
-            REQUIRE(fresh_kb.resolve(fresh_kb.contradictions().front().id,
-                                     kb::Resolution::keep_feedback, "", "t",
-                                     "") == kb::ResolveOutcome::resolved);
-            step(300, 310, false);
-        }
-        step(310, 330, true);
-    }
 }
 
 TEST_CASE("experts' resolutions are applied: every feedback reward fed again with them") {

@@ -1,0 +1,298 @@
+#include "learn/exceptions.hpp"
+
+#include "learn/cells.hpp"
+
+#include <boost/math/special_functions/beta.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <set>
+#include <tuple>
+#include <unordered_map>
+
+namespace rapport::learn {
+
+namespace {
+
+// The group's chance of a yes as a user's prior reads it from a group rule's value.
+double group_chance(double value) {
+    return std::clamp((1 + value) / 2, exception_clamp, 1 - exception_clamp);
+}
+
+// The posterior probability that a user's chance of a yes is on the other side of 1/2 from the
+// group's chance p, after `yes` and `no` answers of theirs.
+double opposite(double p, double yes, double no) {
+    const double a = exception_prior_weight * p + yes, b = exception_prior_weight * (1 - p) + no;
+    const double below = boost::math::ibeta(a, b, 0.5); // P(chance < 1/2)
+    return p >= 0.5 ? below : 1 - below;
+}
+
+double rounded(double value) {
+    return std::round(value * 1e4) / 1e4;
+}
+
+class ExceptionLearner final : public Learner {
+public:
+    ExceptionLearner(const Schema& schema, std::unique_ptr<Learner> group)
+        : schema_(schema)
+        , group_(std::move(group))
+        , answers_(schema.activity().actions.size()) {}
+
+    // The state is the order of the feedback: restoring replays it as it was first consumed
+    // (the group learner's own restore would see its final rules, not the ones each answer
+    // was weighed against), and the contradictions it finds again were reported then.
+    void restore(const FeedbackReward& fr, const Verdict* verdict) override {
+        feed(fr, verdict);
+        contradictions_.clear();
+    }
+    void consume(const FeedbackReward& fr, const Verdict* verdict) override { feed(fr, verdict); }
+
+    RuleBase rule_base(Order order) const override {
+        RuleBase base = group_->rule_base(Order::any);
+        // The group's rules, apart: the users' are added to `base`.
+        const RuleBase group = base;
+        std::vector<std::vector<const Statement*>> rewards(answers_.size());
+        for (const auto& s : group.statements)
+            if (s.kind == StatementKind::reward && s.user.empty()) rewards[s.action].push_back(&s);
+        struct Counts {
+            double yes = 0, no = 0;
+        };
+        // Per user and action, the cells their answers fall in: the group rules deciding there.
+        std::map<std::pair<std::uint32_t, std::size_t>, std::map<const Statement*, Counts>> cells;
+        std::map<std::pair<std::uint32_t, std::size_t>, Counts> anywhere;
+        for (std::size_t a = 0; a < answers_.size(); ++a)
+            for (const Answer& answer : answers_[a]) {
+                Counts& all = anywhere[{answer.user, a}];
+                (answer.yes ? all.yes : all.no) += 1;
+                if (const Statement* rule = deciding(rewards[a], answer.situation)) {
+                    Counts& n = cells[{answer.user, a}][rule];
+                    (answer.yes ? n.yes : n.no) += 1;
+                }
+            }
+        // The user's own answers, from an even chance: what decides in a phase that is theirs.
+        const auto own_value = [](const Counts& n) {
+            return rounded(2 * (1 + n.yes) / (2 + n.yes + n.no) - 1);
+        };
+        const auto add = [&](std::uint32_t user, std::size_t a, Condition c, double value) {
+            Statement s = reward(a, std::move(c), value);
+            s.user = users_[user];
+            base.statements.push_back(std::move(s));
+        };
+        for (std::uint32_t user = 0; user < users_.size(); ++user)
+            for (const Phase& phase : schema_.activity().phases) {
+                // The cells of the phase where the user's answers say the opposite of the group
+                // with confidence, or that an expert kept as the user's.
+                std::vector<std::pair<std::size_t, const Statement*>> exceptions;
+                for (const std::size_t a : phase.actions) {
+                    const auto it = cells.find({user, a});
+                    if (it == cells.end()) continue;
+                    for (const auto& [rule, n] : it->second)
+                        if (forced(user, a) || opposite(group_chance(rule->value), n.yes, n.no) >=
+                                                   exception_confidence)
+                            exceptions.emplace_back(a, rule);
+                }
+                if (exceptions.empty()) continue;
+                // A user whose taste in a phase differs from the group's has a taste of their
+                // own there (users.rules: a user's own likes of a phase replace the group's):
+                // the group's rules of the phase no longer tell for them, their own answers do,
+                // and an action they never answered there is an even chance, to be tried.
+                for (const std::size_t a : phase.actions) {
+                    bool in_cell = false;
+                    for (const auto& [action, rule] : exceptions)
+                        if (action == a) {
+                            add(user, a, rule->condition, own_value(cells[{user, a}][rule]));
+                            in_cell = true;
+                        }
+                    if (in_cell) continue;
+                    const auto n = anywhere.find({user, a});
+                    add(user, a, Condition::any(schema_),
+                        n == anywhere.end() ? 0.0 : own_value(n->second));
+                }
+            }
+        if (order == Order::canonical) base.normalize(schema_);
+        return base;
+    }
+
+    std::vector<Evidence> evidence() const override { return group_->evidence(); }
+    std::optional<Statement> deciding(std::size_t action, const Situation& s) const override {
+        return group_->deciding(action, s);
+    }
+    const Learner& group() const override { return group_->group(); }
+
+private:
+    enum class State {
+        fed,    // to the group learner
+        held,   // back from it, while it is its user's alone
+        expert, // back from it by an exception verdict: never released
+    };
+    struct Answer {
+        Situation situation;
+        std::uint32_t user;
+        bool yes;
+        State state;
+        std::unique_ptr<FeedbackReward> held; // what to feed if it is released
+    };
+
+    static const Statement* deciding(const std::vector<const Statement*>& rules,
+                                     const Situation& s) {
+        const Statement* best = nullptr;
+        for (const Statement* r : rules)
+            if (r->condition.matches(s) &&
+                (!best || r->condition.coverage() < best->condition.coverage()))
+                best = r;
+        return best;
+    }
+
+    std::uint32_t user_index(const std::string& name) {
+        const auto [it, fresh] =
+            user_ids_.try_emplace(name, static_cast<std::uint32_t>(users_.size()));
+        if (fresh) users_.push_back(name);
+        return it->second;
+    }
+
+    // Whether an expert kept this user's answers to this action as their own.
+    bool forced(std::uint32_t user, std::size_t action) const {
+        return forced_.contains({user, action});
+    }
+
+    void to_group(const FeedbackReward& fr, const Verdict* verdict) {
+        group_->consume(fr, verdict);
+        for (auto& c : group_->take_contradictions())
+            contradictions_.push_back(std::move(c));
+    }
+
+    // Whether at least exception_supporting_users users other than `user` gave `rule` an
+    // agreeing answer that the group learned from and that the rule decides (a rule for the
+    // combinations nobody answered yet is supported by none of the answers elsewhere).
+    bool supported(std::size_t action, const Statement& rule, std::uint32_t user) const {
+        const RuleBase base = group_->rule_base(Order::any);
+        std::vector<const Statement*> rules;
+        for (const auto& s : base.statements)
+            if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
+                rules.push_back(&s);
+        std::set<std::uint32_t> users;
+        for (const Answer& answer : answers_[action]) {
+            if (answer.state != State::fed || answer.yes != positive(rule.value) ||
+                answer.user == user || users.contains(answer.user) ||
+                !rule.condition.matches(answer.situation))
+                continue;
+            const Statement* decides = deciding(rules, answer.situation);
+            if (decides && decides->condition == rule.condition) users.insert(answer.user);
+            if (users.size() >= exception_supporting_users) return true;
+        }
+        return false;
+    }
+
+    void feed(const FeedbackReward& fr, const Verdict* verdict) {
+        if (fr.user.empty()) {
+            // No user to keep an exception for: the expert's exception verdict changes nothing.
+            const bool theirs = verdict && verdict->kind == Verdict::Kind::exception;
+            to_group(fr, theirs ? nullptr : verdict);
+            return;
+        }
+        const std::uint32_t user = user_index(fr.user);
+        const bool yes = positive(fr.value);
+        const auto rule = group_->deciding(fr.action, fr.situation);
+        auto& answers = answers_[fr.action];
+        auto hold = [&](State state) {
+            answers.push_back(
+                {fr.situation, user, yes, state, std::make_unique<FeedbackReward>(fr)});
+        };
+        if (verdict && verdict->kind == Verdict::Kind::exception) {
+            // The expert's: the user's answers to this action are their own from now on, in
+            // every cell (the contradicted rule's cell changes as the group learner learns).
+            forced_.insert({user, fr.action});
+            hold(State::expert);
+            return;
+        }
+        if (!verdict && forced(user, fr.action)) {
+            hold(State::expert);
+            return;
+        }
+        // An answer against a group rule that other users' answers support is held back while
+        // it is this user's alone; an expert's verdict on it is the expert's word: it is fed.
+        const bool against =
+            rule && positive(rule->value) != yes &&
+            !released_.contains({fr.action, key(rule->condition), yes, profile_of(fr.situation)});
+        if (!verdict && against && supported(fr.action, *rule, user)) {
+            hold(State::held);
+            release(fr.action, rule->condition, yes, profile_of(fr.situation));
+            return;
+        }
+        answers.push_back({fr.situation, user, yes, State::fed, nullptr});
+        to_group(fr, verdict);
+    }
+
+    // The profile values of a situation: a user's, which the group rules may tell apart.
+    Situation profile_of(const Situation& s) const {
+        return {s.begin(), s.begin() + static_cast<std::ptrdiff_t>(schema_.profile_size())};
+    }
+
+    // When, among the users of one profile who answered `action` inside `cell`, at least two
+    // answered mostly `yes` against the group rule, and they are at least half of them, the
+    // group rule is what is wrong for that profile (an attribute it has not learned yet, not
+    // one user's taste): their held answers go to the group learner, in order, and answers of
+    // that kind there are the group's from then on. Users of the same profile, since the group
+    // rules cannot tell them apart: two exceptional users among many of one profile stay
+    // exceptions, a profile that answers otherwise than the rest does not.
+    void release(std::size_t action, const Condition& cell, bool yes, const Situation& profile) {
+        const auto of_profile = [&](const Situation& s) {
+            return std::equal(profile.begin(), profile.end(), s.begin());
+        };
+        std::map<std::uint32_t, std::pair<std::size_t, std::size_t>> peers; // (yes-like, not)
+        for (const Answer& answer : answers_[action])
+            if (answer.state != State::expert && cell.matches(answer.situation) &&
+                of_profile(answer.situation)) {
+                auto& [like, unlike] = peers[answer.user];
+                ++(answer.yes == yes ? like : unlike);
+            }
+        std::size_t against = 0;
+        for (const auto& [user, n] : peers)
+            against += n.first > n.second;
+        if (against < 2 || 2 * against < peers.size()) return;
+        released_.insert({action, key(cell), yes, profile});
+        std::vector<std::unique_ptr<FeedbackReward>> released;
+        for (Answer& answer : answers_[action])
+            if (answer.state == State::held && answer.yes == yes &&
+                cell.matches(answer.situation) && of_profile(answer.situation)) {
+                answer.state = State::fed;
+                released.push_back(std::move(answer.held));
+            }
+        for (const auto& fr : released)
+            to_group(*fr, nullptr);
+    }
+
+    static std::vector<ValueMask> key(const Condition& c) {
+        std::vector<ValueMask> masks(c.size());
+        for (std::size_t i = 0; i < c.size(); ++i)
+            masks[i] = c.mask(i);
+        return masks;
+    }
+
+    const Schema& schema_;
+    std::unique_ptr<Learner> group_;
+    std::vector<std::string> users_;
+    std::unordered_map<std::string, std::uint32_t> user_ids_;
+    std::vector<std::vector<Answer>> answers_; // per action, with a user, in arrival order
+    std::set<std::pair<std::uint32_t, std::size_t>> forced_; // (user, action) kept by an expert
+    // The cells (action, condition, answer, profile) whose answers against the group rule were
+    // released to the group learner: answers of that kind are no one user's exception any more.
+    std::set<std::tuple<std::size_t, std::vector<ValueMask>, bool, Situation>> released_;
+};
+
+} // namespace
+
+std::unique_ptr<Learner> with_exceptions(const Schema& schema, std::unique_ptr<Learner> group) {
+    return std::make_unique<ExceptionLearner>(schema, std::move(group));
+}
+
+std::size_t answers_to_exception(double group_value) {
+    const double p = group_chance(group_value);
+    std::size_t n = 1;
+    while (opposite(p, p >= 0.5 ? 0 : n, p >= 0.5 ? n : 0) < exception_confidence)
+        ++n;
+    return n;
+}
+
+} // namespace rapport::learn

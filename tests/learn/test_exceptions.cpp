@@ -1,0 +1,312 @@
+// The exception layer (learn/exceptions.hpp) on the example world with a population: one user
+// who hates what the group of his profile likes gets a rule of his own, the group's rules stay
+// as they are without him, the rule goes when his answers come back in line, an expert's
+// exception verdict holds his answers back, and learning in sittings equals one run.
+#include "grammar/printer.hpp"
+#include "learn/exceptions.hpp"
+#include "tests/support/read_models.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+using namespace rapport;
+using namespace rapport::learn;
+
+namespace {
+
+struct World {
+    Domain domain;
+    RuleBase users;
+    World() {
+        std::ifstream in(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
+                         "video.domain");
+        std::stringstream d;
+        d << in.rdbuf();
+        domain = testing::read_domain(d.str());
+        std::ifstream u(std::string(RAPPORT_SOURCE_DIR) + "/examples/video_projection/" +
+                        "users.rules");
+        std::stringstream r;
+        r << u.rdbuf();
+        users = testing::read_rules(r.str(), domain);
+    }
+    const Schema& schema() const {
+        static const Schema s(domain, 0);
+        return s;
+    }
+    std::size_t action(const std::string& name) const {
+        return *schema().activity().action_index(name);
+    }
+    bool liked(std::size_t action, const Situation& s) const {
+        for (const auto& st : users.statements)
+            if (st.kind == StatementKind::like && st.action == action && st.condition.matches(s))
+                return true;
+        return false;
+    }
+};
+
+const World& world() {
+    static const World w;
+    return w;
+}
+
+// A population: 40 users with random profiles, u4 an adult man; answers from the example
+// world's likes, but u4 (when `exceptional`) says no to propose_sports. The first `warm_up`
+// answers come from the others, then everyone's mixed, uniformly.
+struct Population {
+    std::vector<Situation> profiles;
+    Population() {
+        std::mt19937_64 rng(5);
+        const Schema& schema = world().schema();
+        profiles.resize(40, Situation(schema.size(), 0));
+        for (auto& p : profiles)
+            for (std::size_t i = 0; i < schema.profile_size(); ++i)
+                p[i] = static_cast<std::uint8_t>(rng() % schema.cardinality(i));
+        profiles[3][*schema.find("age")] = 2;    // adult
+        profiles[3][*schema.find("gender")] = 1; // male
+    }
+    FeedbackReward answer(std::size_t user, std::size_t action, std::mt19937_64& rng,
+                          bool exceptional) const {
+        const Schema& schema = world().schema();
+        FeedbackReward r;
+        r.situation = profiles[user];
+        for (std::size_t i = schema.profile_size(); i < schema.size(); ++i)
+            r.situation[i] = static_cast<std::uint8_t>(rng() % schema.cardinality(i));
+        r.action = action;
+        r.user = "u" + std::to_string(user + 1);
+        bool yes = world().liked(action, r.situation);
+        if (exceptional && user == 3 && action == world().action("propose_sports")) yes = false;
+        r.value = yes ? 1 : -1;
+        r.feedback = yes ? 0 : 1;
+        return r;
+    }
+    // After the warm-up, one answer in 20 is his to sports (he comes often, and is proposed
+    // what his group likes).
+    std::vector<FeedbackReward> feedback(std::size_t n, std::size_t warm_up, std::uint64_t seed,
+                                         bool exceptional) const {
+        std::mt19937_64 rng(seed);
+        const std::size_t actions = world().schema().activity().actions.size();
+        std::vector<FeedbackReward> out;
+        for (std::size_t k = 0; k < n; ++k) {
+            std::size_t user = rng() % profiles.size();
+            std::size_t action = rng() % actions;
+            if (k < warm_up) {
+                while (user == 3)
+                    user = rng() % profiles.size();
+            } else if (rng() % 20 == 0) {
+                user = 3;
+                action = world().action("propose_sports");
+            }
+            out.push_back(answer(user, action, rng, exceptional));
+            out.back().trace = "t" + std::to_string(k);
+            out.back().id = static_cast<std::int64_t>(k + 1);
+        }
+        return out;
+    }
+};
+
+std::unique_ptr<Learner> layered(Algorithm algorithm) {
+    return with_exceptions(world().schema(), make_learner(algorithm, world().schema(), {}));
+}
+
+RuleBase group_part(RuleBase base) {
+    std::erase_if(base.statements, [](const Statement& s) { return !s.user.empty(); });
+    return base;
+}
+
+std::vector<Statement> user_part(const RuleBase& base) {
+    std::vector<Statement> out;
+    for (const auto& s : base.statements)
+        if (!s.user.empty()) out.push_back(s);
+    return out;
+}
+
+std::string print(const RuleBase& base) {
+    return grammar::print_rules(base, world().domain);
+}
+
+} // namespace
+
+TEST_CASE("the prior's weight: how many opposite answers make an exception") {
+    // Against a group rule of value +1 (a chance of 0.95 kept), a user's first answers are not
+    // yet enough; the number grows as the group is surer, and is the same on both sides.
+    const std::size_t sure = answers_to_exception(1);
+    CHECK(sure >= 3);
+    CHECK(sure <= 6);
+    CHECK(answers_to_exception(-1) == sure);
+    CHECK(answers_to_exception(0.2) < sure);
+}
+
+TEST_CASE("an exceptional user among many gets a rule of his own; the group's stay as without "
+          "him") {
+    const Population population;
+    const std::size_t sports = world().action("propose_sports");
+    for (const Algorithm algorithm : {Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        const auto frs = population.feedback(6000, 1500, 11, true);
+        auto with_him = layered(algorithm);
+        auto without_him = layered(algorithm);
+        std::size_t his = 0;
+        for (const auto& f : frs) {
+            with_him->consume(f);
+            if (f.user == "u4" && f.action == sports)
+                ++his;
+            else
+                without_him->consume(f);
+        }
+        REQUIRE(his >= 10);
+        const RuleBase learned = with_him->rule_base();
+        INFO(print(learned));
+        // His rules, and no one else's (every other answer agrees with the group): sports
+        // in his cell, below every other genre, which are his own to find out.
+        const auto own = user_part(learned);
+        REQUIRE(!own.empty());
+        const Phase& genre = world().schema().activity().phases[2];
+        const Statement* his_sports = nullptr;
+        for (const auto& s : own) {
+            CHECK(s.user == "u4");
+            CHECK(std::find(genre.actions.begin(), genre.actions.end(), s.action) !=
+                  genre.actions.end());
+            if (s.action == sports) his_sports = &s;
+        }
+        REQUIRE(his_sports);
+        CHECK(his_sports->condition.matches(population.profiles[3]));
+        CHECK(his_sports->value < -0.5);
+        for (const auto& s : own)
+            if (s.action != sports) CHECK(s.value > his_sports->value);
+        // The group's rules are those learned without his sports answers at all.
+        CHECK(print(group_part(learned)) == print(without_him->rule_base()));
+        // And their important attributes the true ones for sports: age and gender, where the
+        // group learner alone, fed his answers, has to explain him otherwise.
+        std::vector<std::size_t> important;
+        for (const auto& s : learned.statements)
+            if (s.kind == StatementKind::important && s.action == sports) important = s.attributes;
+        CHECK(important == std::vector<std::size_t>{*world().schema().find("age"),
+                                                    *world().schema().find("gender")});
+    }
+}
+
+TEST_CASE("the user's rule goes when his answers come back in line") {
+    const Population population;
+    const std::size_t sports = world().action("propose_sports");
+    for (const Algorithm algorithm : {Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        auto learner = layered(algorithm);
+        for (const auto& f : population.feedback(4000, 1500, 12, true))
+            learner->consume(f);
+        REQUIRE(!user_part(learner->rule_base()).empty());
+        // He likes sports after all: his yes answers agree with the group and are learned.
+        std::mt19937_64 rng(3);
+        std::size_t yes = 0;
+        while (!user_part(learner->rule_base()).empty()) {
+            REQUIRE(yes < 200);
+            learner->consume(population.answer(3, sports, rng, false));
+            ++yes;
+        }
+        CHECK(yes >= 2); // not at the first answer: his past ones still count
+        const RuleBase after = learner->rule_base();
+        INFO(print(after));
+        CHECK(user_part(after).empty());
+    }
+}
+
+TEST_CASE("answers against the group rule from several users are the group's to learn") {
+    // When half the adult men hate sports, the rule is what is wrong for adult men: no user
+    // rule is kept for each of them forever, their answers reach the group learner.
+    Population population;
+    const Schema& schema = world().schema();
+    const std::size_t sports = world().action("propose_sports");
+    std::mt19937_64 rng(8);
+    auto learner = layered(Algorithm::robust);
+    std::vector<std::size_t> men;
+    for (std::size_t u = 0; u < population.profiles.size(); ++u)
+        if (population.profiles[u][*schema.find("age")] == 2 &&
+            population.profiles[u][*schema.find("gender")] == 1)
+            men.push_back(u);
+    REQUIRE(men.size() >= 6);
+    auto plain = make_learner(Algorithm::robust, schema, {});
+    for (std::size_t k = 0; k < 600; ++k) {
+        const std::size_t j = k % men.size();
+        auto f = population.answer(men[j], sports, rng, false);
+        if (j % 2 == 1) { // half of them hate it
+            f.value = -1;
+            f.feedback = 1;
+        }
+        learner->consume(f);
+        plain->consume(f);
+    }
+    const RuleBase learned = learner->rule_base();
+    INFO(print(learned));
+    // The group learner saw every answer: the layer's group rules are the plain learner's.
+    CHECK(print(group_part(learned)) == print(plain->rule_base()));
+}
+
+TEST_CASE("an expert's exception verdict: the user's rule is written, the group does not learn "
+          "from his answers") {
+    const Population population;
+    const std::size_t sports = world().action("propose_sports");
+    for (const Algorithm algorithm : {Algorithm::direct, Algorithm::generalised}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        // From the start, before the others have said enough for the layer to hold him back:
+        // his first answer to sports is one the expert keeps as his.
+        auto frs = population.feedback(4000, 0, 13, true);
+        auto first = std::find_if(frs.begin(), frs.end(), [&](const FeedbackReward& f) {
+            return f.user == "u4" && f.action == sports;
+        });
+        REQUIRE(first != frs.end());
+        auto learner = layered(algorithm);
+        auto without_him = layered(algorithm);
+        const Verdict verdict{Verdict::Kind::exception, 0};
+        for (auto it = frs.begin(); it != frs.end(); ++it) {
+            learner->consume(*it, it == first ? &verdict : nullptr);
+            if (!(it->user == "u4" && it->action == sports)) without_him->consume(*it);
+        }
+        const RuleBase learned = learner->rule_base();
+        INFO(print(learned));
+        const auto own = user_part(learned);
+        REQUIRE(own.size() >= 1);
+        for (const auto& s : own) {
+            CHECK(s.user == "u4");
+            if (s.action == sports) CHECK(s.value < 0);
+        }
+        CHECK(print(group_part(learned)) == print(without_him->rule_base()));
+    }
+}
+
+TEST_CASE("with exceptions, learning in sittings equals one run, for every learner") {
+    const Population population;
+    // Some noisy answers, so that users disagree with the group here and there.
+    auto frs = population.feedback(6000, 300, 14, true);
+    std::mt19937_64 rng(2);
+    for (auto& f : frs)
+        if (rng() % 50 == 0) {
+            f.value = -f.value;
+            f.feedback = 1 - f.feedback;
+        }
+    for (const Algorithm algorithm :
+         {Algorithm::direct, Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        auto whole = layered(algorithm);
+        for (const auto& f : frs)
+            whole->consume(f);
+        const std::string rebuilt = print(whole->rule_base());
+        CHECK(rebuilt.find(" for user ") != std::string::npos);
+        std::string file;
+        std::size_t done = 0;
+        for (const std::size_t until : {std::size_t{700}, std::size_t{3900}, frs.size()}) {
+            auto part = layered(algorithm);
+            for (std::size_t i = 0; i < done; ++i)
+                part->restore(frs[i]);
+            CHECK(part->take_contradictions().empty());
+            for (std::size_t i = done; i < until; ++i)
+                part->consume(frs[i]);
+            file = print(part->rule_base());
+            done = until;
+        }
+        CHECK(file == rebuilt);
+        CHECK(print(testing::read_rules(file, world().domain)) == file);
+    }
+}
