@@ -84,15 +84,26 @@ public:
                 // The cells of the phase where the user's answers say the opposite of the group
                 // with confidence, or that an expert kept as the user's.
                 std::vector<std::pair<std::size_t, const Statement*>> exceptions;
+                // And the phase as a whole: the user's answers in it, weighed under the group's
+                // chances p (the group's taste) against an even chance (a taste of their own),
+                // equally likely before; a user whose taste is their own says no to what the
+                // group predicts in whichever cell, and no cell need gather enough of it.
+                double log_own = 0; // log of the Bayes factor, own taste against the group's
                 for (const std::size_t a : phase.actions) {
                     const auto it = cells.find({user, a});
                     if (it == cells.end()) continue;
-                    for (const auto& [rule, n] : it->second)
-                        if (forced(user, a) || opposite(group_chance(rule->value), n.yes, n.no) >=
-                                                   exception_confidence)
+                    for (const auto& [rule, n] : it->second) {
+                        const double p = group_chance(rule->value);
+                        if (forced(user, a) || opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
+                        log_own += n.yes * std::log(0.5 / p) + n.no * std::log(0.5 / (1 - p));
+                    }
                 }
-                if (exceptions.empty()) continue;
+                // A taste of one's own is rare before any answer (odds of 1 in 19, the chance
+                // of 1 - exception_confidence): the posterior must reach the same confidence.
+                const double odds = exception_confidence / (1 - exception_confidence);
+                const bool pooled = log_own >= 2 * std::log(odds);
+                if (exceptions.empty() && !pooled) continue;
                 // A user whose taste in a phase differs from the group's has a taste of their
                 // own there (users.rules: a user's own likes of a phase replace the group's):
                 // the group's rules of the phase no longer tell for them, their own answers do,

@@ -18,8 +18,12 @@ namespace rapport::learn {
 // [exception_clamp, 1 - exception_clamp] so that no group rule is certain; w =
 // exception_prior_weight, the group's prediction counts as that many of the user's own answers.
 // With the user's yes and no answers in the cell counted in, the cell is an exception when the
-// posterior puts at least exception_confidence on the other side of 1/2 from p. In a phase
-// with an exception cell, the user's taste is their own (as users.rules has it: a user's own
+// posterior puts at least exception_confidence on the other side of 1/2 from p. And a whole
+// phase is the user's exception when their answers in it, weighed under the group's chances
+// against an even chance (a taste of their own, its prior odds 1 - exception_confidence to
+// exception_confidence), give the own taste a posterior of at least exception_confidence.
+// In a phase
+// with an exception, the user's taste is their own (as users.rules has it: a user's own
 // likes of a phase replace the group's): every action of the phase gets a rule about them,
 // 2q - 1 with q their own answers' chance of a yes from Beta(1, 1) (in the exception cell, over
 // its answers; elsewhere over all their answers to it; 0 for one they never answered).

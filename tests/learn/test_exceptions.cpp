@@ -178,7 +178,7 @@ TEST_CASE("an exceptional user among many gets a rule of his own; the group's st
         for (const auto& s : own)
             if (s.action != sports) CHECK(s.value > his_sports->value);
         // The group's rules are those learned without his sports answers at all.
-        CHECK(print(group_part(learned)) == print(without_him->rule_base()));
+        CHECK(print(group_part(learned)) == print(group_part(without_him->rule_base())));
         // And their important attributes the true ones for sports: age and gender, where the
         // group learner alone, fed his answers, has to explain him otherwise.
         std::vector<std::size_t> important;
@@ -199,14 +199,17 @@ TEST_CASE("the user's rule goes when his answers come back in line") {
             learner->consume(f);
         REQUIRE(!user_part(learner->rule_base()).empty());
         // He likes sports after all: his yes answers agree with the group and are learned.
+        std::size_t no = 0;
+        for (const auto& f : population.feedback(4000, 1500, 12, true))
+            no += f.user == "u4" && f.action == sports;
         std::mt19937_64 rng(3);
         std::size_t yes = 0;
         while (!user_part(learner->rule_base()).empty()) {
-            REQUIRE(yes < 200);
+            REQUIRE(yes < 10 * no);
             learner->consume(population.answer(3, sports, rng, false));
             ++yes;
         }
-        CHECK(yes >= 2); // not at the first answer: his past ones still count
+        CHECK(yes >= no); // not at once: his past answers still count
         const RuleBase after = learner->rule_base();
         INFO(print(after));
         CHECK(user_part(after).empty());
@@ -272,7 +275,7 @@ TEST_CASE("an expert's exception verdict: the user's rule is written, the group 
             CHECK(s.user == "u4");
             if (s.action == sports) CHECK(s.value < 0);
         }
-        CHECK(print(group_part(learned)) == print(without_him->rule_base()));
+        CHECK(print(group_part(learned)) == print(group_part(without_him->rule_base())));
     }
 }
 
