@@ -170,7 +170,7 @@ TEST_CASE("the knowledge base stores an unknown value as unknown, passes its rew
     CHECK(fed(kb, domain).size() == 1);
 }
 
-TEST_CASE("a version 7 knowledge base is upgraded to 8, its traces kept, nothing inferred") {
+TEST_CASE("a version 7 knowledge base is upgraded (schema 8 and on), its traces kept, nothing inferred") {
     const Domain domain = two_attributes();
     testing::Scratch scratch;
     const std::string path = scratch.file("old.db");
@@ -195,8 +195,8 @@ TEST_CASE("a version 7 knowledge base is upgraded to 8, its traces kept, nothing
     std::vector<std::pair<int, int>> told;
     kb::KnowledgeBase kb(path, kb::OpenMode::read_write,
                          {[&](int from, int to) { told.emplace_back(from, to); }, {}});
-    CHECK(told == std::vector<std::pair<int, int>>{{7, 8}});
-    CHECK(kb::schema_version(kb.database()) == 8);
+    CHECK(told == std::vector<std::pair<int, int>>{{7, kb::current_schema_version()}});
+    CHECK(kb::schema_version(kb.database()) == kb::current_schema_version());
     CHECK(kb.trace("t1") == t);
     CHECK(fed(kb, domain).size() == 1);
     CHECK(kb.inferred("u").empty());
