@@ -4,6 +4,7 @@
 #include "engine/mdp.hpp"
 #include "engine/solver.hpp"
 #include "kb/knowledge_base.hpp"
+#include "learn/exceptions.hpp"
 #include "learn/session.hpp"
 #include "rules/learn_dynamics.hpp"
 
@@ -140,7 +141,8 @@ class InProcessRobot final : public SimulatedRobot {
 public:
     InProcessRobot(const Schema& schema, const RuleBase& users, learn::Method method,
                    const SimulationOptions& options)
-        : InProcessRobot(schema, method, options, learn::make_contender(method, schema, users)) {}
+        : InProcessRobot(schema, method, options,
+                         contender(schema, users, method, options.exceptions)) {}
 
     InProcessRobot(const Schema& schema, learn::Method method, const SimulationOptions& options,
                    std::unique_ptr<learn::Learner> learner)
@@ -277,6 +279,14 @@ public:
 
 private:
     static constexpr std::size_t npos = static_cast<std::size_t>(-1);
+    static std::unique_ptr<learn::Learner> contender(const Schema& schema, const RuleBase& users,
+                                                     learn::Method method, bool exceptions) {
+        auto learner = learn::make_contender(method, schema, users);
+        if (exceptions && learn::algorithm_of(method))
+            return learn::with_exceptions(schema, std::move(learner));
+        return learner;
+    }
+
     void replan(RuleBase rules) {
         rules_ = std::move(rules);
         plan_.replan(rules_, options_.discount);

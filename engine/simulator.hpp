@@ -55,6 +55,9 @@ struct SimulationOptions {
     double hide_profile = 0;
     // Whether SimulationResult::inferred is filled in.
     bool record_inferred = false;
+    // The learner (direct, generalised or robust) learns each user's exceptions on top of the
+    // group's rules (learn/exceptions.hpp).
+    bool exceptions = false;
 };
 
 // The id of a population's k-th user, from 0: u1, u2, ...
