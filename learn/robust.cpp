@@ -26,7 +26,10 @@ namespace {
 // situation on one reading of few answers. A combination nobody has answered for is expected
 // liked as often as the action's seen ones were, over the phase's guess: how often the phase's
 // newly liked combinations went to an action already liked elsewhere (a Chinese restaurant),
-// and to which. Everything is a function of the counts,
+// and to which. A yes in a situation is also evidence about the phase's actions not answered
+// there: a no, weighed by how often, as the phase's answers show, an action answered where
+// another was liked was not liked itself (near 1 where each situation likes one action, 0
+// where they like several). Everything is a function of the counts,
 // which do not depend on the order of the feedback: learning incrementally equals a rebuild, one
 // wrong answer weighs as one answer, and the chosen set changes when the evidence does.
 
@@ -93,6 +96,13 @@ public:
             log_prior_.push_back(-std::log(of_size[set.size()]));
         normalise_log(log_prior_);
         models_.resize(schema.activity().actions.size());
+        const auto& phases = schema.activity().phases;
+        phases_.resize(phases.size());
+        for (std::size_t p = 0; p < phases.size(); ++p)
+            for (std::size_t k = 0; k < phases[p].actions.size(); ++k) {
+                models_[phases[p].actions[k]].phase = p;
+                models_[phases[p].actions[k]].in_phase = k;
+            }
         for (auto& m : models_) {
             m.log_evidence.assign(sets.size(), 0);
             m.candidates.reserve(sets.size());
@@ -109,6 +119,7 @@ public:
         base.activity = schema_.activity_index();
         const auto weights = set_weights();
         const auto guesses = phase_guesses();
+        const auto inferred_weights = exclusive_weights();
         for (std::size_t a = 0; a < models_.size(); ++a) {
             const Model& m = models_[a];
             if (m.answers == 0) {
@@ -119,19 +130,24 @@ public:
                 continue;
             }
             const Candidate& best = heaviest(a, weights[a]);
+            const double inferred = inferred_weights[m.phase];
             if (!best.attributes.empty()) base.statements.push_back(important(a, best.attributes));
             // Where each cell's rule is, in case a divided combination is that very cell.
             std::unordered_map<std::uint32_t, std::size_t> cell_rule;
+            const double unseen = unseen_chance(best, guesses[a].value_or(0.5), inferred);
             for (const auto& [key, n] : best.cells) {
+                // A combination known only by another action's yes, while the phase's answers
+                // infer nothing from one, is as unseen as those without an entry.
+                if (n.yes + n.no == 0 && inferred * n.other_yes == 0) continue;
                 cell_rule.emplace(key, base.statements.size());
-                base.statements.push_back(
-                    reward(a, cell_condition(best.attributes, key), rounded(2 * chance(n) - 1)));
+                base.statements.push_back(reward(a, cell_condition(best.attributes, key),
+                                                 rounded(2 * chance(n, inferred, unseen) - 1)));
             }
-            const double unseen = unseen_chance(best, guesses[a].value_or(0.5));
-            if (best.cells.size() < combinations(best.attributes))
+            if (cell_rule.size() < combinations(best.attributes))
                 base.statements.push_back(
                     reward(a, Condition::any(schema_), rounded(2 * unseen - 1)));
-            add_divided(base, a, best, unseen, guesses[a].value_or(0.5), weights[a], cell_rule);
+            add_divided(base, a, best, unseen, guesses[a].value_or(0.5), inferred, weights[a],
+                        cell_rule);
         }
         if (order == Order::canonical) base.normalize(schema_);
         return base;
@@ -140,11 +156,14 @@ public:
     std::vector<Evidence> evidence() const override {
         std::vector<Evidence> out;
         const auto weights = set_weights();
+        const auto inferred_weights = exclusive_weights();
         for (std::size_t a = 0; a < models_.size(); ++a) {
             if (models_[a].answers == 0) continue;
             const Candidate& best = heaviest(a, weights[a]);
+            // The rule_base's cell rules: those known only by inferred no's have no answers.
             for (const auto& [key, n] : best.cells)
-                out.push_back({a, cell_condition(best.attributes, key), n.yes, n.no});
+                if (n.yes + n.no > 0 || inferred_weights[models_[a].phase] * n.other_yes > 0)
+                    out.push_back({a, cell_condition(best.attributes, key), n.yes, n.no});
         }
         return out;
     }
@@ -153,6 +172,7 @@ public:
     std::vector<ChancePosterior> posteriors(const Situation& situation) const {
         const auto weights = set_weights();
         const auto guesses = phase_guesses();
+        const auto inferred_weights = exclusive_weights();
         std::vector<ChancePosterior> out(models_.size());
         for (std::size_t a = 0; a < models_.size(); ++a) {
             const Model& m = models_[a];
@@ -162,23 +182,30 @@ public:
             }
             std::vector<double> w = weights[a];
             normalise_log(w);
+            const double inferred = inferred_weights[m.phase];
             double kept = 0;
             for (std::size_t i = 0; i < m.candidates.size(); ++i) {
                 const double weight = std::exp(w[i]);
                 if (weight < 1e-9) continue;
                 const Candidate& c = m.candidates[i];
                 const auto it = c.cells.find(key_of(c.attributes, situation));
-                if (it != c.cells.end()) {
-                    out[a].push_back({weight, prior_weight / 2 + it->second.yes,
-                                      prior_weight / 2 + it->second.no});
+                if (it != c.cells.end() && it->second.yes + it->second.no > 0) {
+                    const Counts n = it->second;
+                    out[a].push_back({weight, prior_weight / 2 + n.yes,
+                                      prior_weight / 2 + n.no + inferred * n.other_yes});
                 } else {
-                    double liked = 0;
-                    for (const auto& [key, n] : c.cells)
-                        liked += chance(n);
-                    const auto seen = static_cast<double>(c.cells.size());
+                    const auto [liked, seen] = rate(c, inferred);
                     const double g = guesses[a].value_or(0.5);
-                    out[a].push_back({weight, phase_guess_weight * g + liked,
-                                      phase_guess_weight * (1 - g) + seen - liked});
+                    double alpha = phase_guess_weight * g + liked,
+                           beta = phase_guess_weight * (1 - g) + seen - liked;
+                    if (it != c.cells.end() && it->second.other_yes > 0) {
+                        // The unseen mean with the weight of a cell's prior, then the
+                        // inferred no's: chance's mean.
+                        const double scale = prior_weight / (alpha + beta);
+                        alpha *= scale;
+                        beta = beta * scale + inferred * it->second.other_yes;
+                    }
+                    out[a].push_back({weight, alpha, beta});
                 }
                 kept += weight;
             }
@@ -191,6 +218,9 @@ public:
 private:
     struct Counts {
         std::uint32_t yes = 0, no = 0;
+        // The yes answers to the phase's other actions in situations of this combination in
+        // which this action was not answered: each a no inferred with the phase's weight.
+        std::uint32_t other_yes = 0;
     };
     struct Candidate {
         const std::vector<std::size_t>& attributes; // one of sets_, shared by every action
@@ -198,8 +228,16 @@ private:
     };
     struct Model {
         std::vector<Candidate> candidates;
-        std::vector<double> log_evidence; // the log marginal likelihood of each one's counts
+        // The log marginal likelihood of each one's answers (the inferred no's left out: they
+        // would outweigh, in a phase of many actions, the answers that tell the sets apart).
+        std::vector<double> log_evidence;
         std::uint64_t answers = 0;
+        bool used = false;                   // its tables have counts
+        std::size_t phase = 0, in_phase = 0; // its phase, and its place among the phase's actions
+    };
+    // Per situation of a phase, its actions' answers (yes, then no, per action of the phase).
+    struct PhaseState {
+        std::unordered_map<std::string, std::vector<std::uint32_t>> situations;
     };
 
     std::size_t combinations(const std::vector<std::size_t>& attributes) const {
@@ -209,20 +247,39 @@ private:
         return n;
     }
 
-    // The posterior chance of a yes in a combination seen with these counts.
-    static double chance(Counts n) {
-        return (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no);
+    // The posterior chance of a yes in a combination with these counts, each inferred no
+    // weighing `inferred`; without answers of its own, the chance of an unseen one over a prior
+    // of a combination's weight.
+    static double chance(Counts n, double inferred, double unseen) {
+        if (n.yes + n.no == 0)
+            return unseen * prior_weight / (prior_weight + inferred * n.other_yes);
+        return (prior_weight / 2 + n.yes) / (prior_weight + n.yes + n.no + inferred * n.other_yes);
+    }
+
+    // The combinations of a candidate set as evidence of the action's rate: each answered one
+    // its chance of a yes, each known only by another action's yes a no weighing `inferred`.
+    struct Rate {
+        double liked = 0, seen = 0;
+    };
+    static Rate rate(const Candidate& c, double inferred) {
+        Rate r;
+        for (const auto& [key, n] : c.cells) {
+            if (n.yes + n.no == 0) {
+                r.seen += inferred;
+                continue;
+            }
+            r.liked += chance(n, inferred, 0);
+            r.seen += 1;
+        }
+        return r;
     }
 
     // A combination not yet seen is liked as often as the seen ones were, counted per
     // combination, not per answer, as the robot repeats what is liked; over a prior centred on
     // the phase's guess.
-    double unseen_chance(const Candidate& c, double guess) const {
-        double liked = 0;
-        for (const auto& [key, n] : c.cells)
-            liked += chance(n);
-        return (liked + phase_guess_weight * guess) /
-               (static_cast<double>(c.cells.size()) + phase_guess_weight);
+    static double unseen_chance(const Candidate& c, double guess, double inferred) {
+        const auto [liked, seen] = rate(c, inferred);
+        return (liked + phase_guess_weight * guess) / (seen + phase_guess_weight);
     }
 
     // Per action, the phase's guess of its chance of a yes in a combination nobody has answered
@@ -235,12 +292,7 @@ private:
     std::vector<std::optional<double>> phase_guesses() const {
         std::vector<std::optional<double>> guess(models_.size());
         for (const Phase& phase : schema_.activity().phases) {
-            std::vector<double> joint(log_prior_);
-            for (std::size_t a : phase.actions)
-                for (std::size_t i = 0; i < joint.size(); ++i)
-                    joint[i] += models_[a].log_evidence[i];
-            const auto set = static_cast<std::size_t>(std::max_element(joint.begin(), joint.end()) -
-                                                      joint.begin());
+            const std::size_t set = phase_set(phase);
             std::vector<double> liked(phase.actions.size(), 0);
             double tables = 0, kinds = 0;
             for (std::size_t k = 0; k < phase.actions.size(); ++k) {
@@ -263,16 +315,16 @@ private:
         return guess;
     }
 
-    double chance_in(const Candidate& c, double unseen, const Situation& s) const {
+    double chance_in(const Candidate& c, double unseen, double inferred, const Situation& s) const {
         const auto it = c.cells.find(key_of(c.attributes, s));
-        return it == c.cells.end() ? unseen : chance(it->second);
+        return it == c.cells.end() ? unseen : chance(it->second, inferred, unseen);
     }
 
     // The rewards of the combinations on which the plausible sets, averaged by weight, expect a
     // yes more or less often than the heaviest set does: each over all their attributes, so
     // that the most specific rule (the compiler's) lets it decide there.
     void add_divided(RuleBase& base, std::size_t action, const Candidate& best, double best_unseen,
-                     double guess, std::vector<double> log_weights,
+                     double guess, double inferred, std::vector<double> log_weights,
                      const std::unordered_map<std::uint32_t, std::size_t>& cell_rule) const {
         const Model& m = models_[action];
         normalise_log(log_weights);
@@ -304,7 +356,7 @@ private:
             together = more;
             for (const std::size_t x : c.attributes)
                 used[x] = true;
-            plausible.push_back({&c, w, unseen_chance(c, guess)});
+            plausible.push_back({&c, w, unseen_chance(c, guess, inferred)});
             total += w;
         }
         if (plausible.size() < 2) return;
@@ -316,8 +368,9 @@ private:
         for (std::size_t k = 0; k < attributes.size();) {
             double average = 0;
             for (const auto& p : plausible)
-                average += p.weight / total * chance_in(*p.set, p.unseen, s);
-            if (std::abs(2 * (average - chance_in(best, best_unseen, s))) > divided_margin) {
+                average += p.weight / total * chance_in(*p.set, p.unseen, inferred, s);
+            if (std::abs(2 * (average - chance_in(best, best_unseen, inferred, s))) >
+                divided_margin) {
                 const double value = rounded(2 * average - 1);
                 const auto cell =
                     same_cells ? cell_rule.find(key_of(attributes, s)) : cell_rule.end();
@@ -356,7 +409,7 @@ private:
             x -= log_sum;
     }
 
-    // The log marginal likelihood of one combination's counts, against none.
+    // The log marginal likelihood of one combination's answers, against none.
     static double log_evidence(Counts n) {
         constexpr double half = prior_weight / 2;
         return std::lgamma(half + n.yes) + std::lgamma(half + n.no) -
@@ -386,34 +439,129 @@ private:
 
     void add(const FeedbackReward& fr) {
         Model& m = models_[fr.action];
-        // Each answer adds at most one entry per candidate set, and uses each table: refuse
-        // before the entries could pass the bound, not after.
+        const Phase& phase = schema_.activity().phases[m.phase];
+        PhaseState& state = phases_[m.phase];
+        const bool yes = positive(fr.value);
+        const std::string where(fr.situation.begin(), fr.situation.end());
+        auto seen = state.situations.find(where);
+        // Each answer adds at most one entry per candidate set to its action's tables and, a
+        // yes, to those of the phase's other actions, and uses their tables: refuse before the
+        // entries could pass the bound, not after.
+        std::size_t reached = 0, unused = 0;
+        for (const std::size_t b : phase.actions)
+            if (b == fr.action || yes) {
+                ++reached;
+                unused += !models_[b].used;
+            }
+        const double sets = static_cast<double>(m.candidates.size());
         const double most =
             table_bytes_ +
-            static_cast<double>(used_tables_ + (m.answers == 0 ? m.candidates.size() : 0)) *
+            (static_cast<double>(used_tables_) + static_cast<double>(unused) * sets) *
                 robust_bytes_per_used_table +
-            static_cast<double>(cells_ + m.candidates.size()) * robust_bytes_per_cell;
+            (static_cast<double>(cells_) + static_cast<double>(reached) * sets) *
+                robust_bytes_per_cell +
+            situation_bytes_ + (seen == state.situations.end() ? situation_bytes(phase) : 0);
         if (most > memory_limit_)
             throw LearnerLimitError(
                 "the robust learner's counts for activity '" + schema_.activity().name +
                 "' would pass the limit of " + gib(memory_limit_) + " after " +
                 count(static_cast<double>(answers_)) + " feedback rewards (" +
-                count(static_cast<double>(cells_)) + " combinations counted over " +
-                count(static_cast<double>(m.candidates.size())) +
-                " candidate sets per action); use another algorithm, or fewer attributes");
-        if (m.answers == 0) used_tables_ += m.candidates.size();
+                count(static_cast<double>(cells_)) + " combinations counted over " + count(sets) +
+                " candidate sets per action); use another algorithm, or fewer " + "attributes");
         ++m.answers;
         ++answers_;
-        const bool yes = positive(fr.value);
+        if (seen == state.situations.end()) {
+            seen = state.situations
+                       .emplace(where, std::vector<std::uint32_t>(2 * phase.actions.size()))
+                       .first;
+            situation_bytes_ += situation_bytes(phase);
+        }
+        std::vector<std::uint32_t>& answered = seen->second; // per action: yes, no
+        const auto unanswered = [&](std::size_t k) {
+            return answered[2 * k] + answered[2 * k + 1] == 0;
+        };
+        // The others' yes here were inferred no's of this action until it answered itself.
+        std::uint32_t others = 0;
+        if (unanswered(m.in_phase))
+            for (std::size_t k = 0; k < phase.actions.size(); ++k)
+                if (k != m.in_phase) others += answered[2 * k];
+        count_in(m, fr.situation, [&](Counts& n) {
+            (yes ? n.yes : n.no)++;
+            n.other_yes -= others;
+        });
+        if (yes)
+            for (std::size_t k = 0; k < phase.actions.size(); ++k)
+                if (k != m.in_phase && unanswered(k))
+                    count_in(models_[phase.actions[k]], fr.situation,
+                             [](Counts& n) { ++n.other_yes; });
+        ++answered[2 * m.in_phase + (yes ? 0 : 1)];
+    }
+
+    // Changes the counts of `situation`'s combination in every candidate set of `m`, and their
+    // evidence.
+    template <class Change>
+    void count_in(Model& m, const Situation& situation, Change change) {
+        if (!m.used) {
+            m.used = true;
+            used_tables_ += m.candidates.size();
+        }
         for (std::size_t i = 0; i < m.candidates.size(); ++i) {
             Candidate& c = m.candidates[i];
             const std::size_t before = c.cells.size();
-            Counts& n = c.cells[key_of(c.attributes, fr.situation)];
+            Counts& n = c.cells[key_of(c.attributes, situation)];
             cells_ += c.cells.size() - before;
             m.log_evidence[i] -= log_evidence(n);
-            (yes ? n.yes : n.no)++;
+            change(n);
             m.log_evidence[i] += log_evidence(n);
         }
+    }
+
+    static double situation_bytes(const Phase& phase) {
+        return static_cast<double>(robust_bytes_per_situation +
+                                   phase.actions.size() * robust_bytes_per_situation_action);
+    }
+
+    // The heaviest set of the phase's answers together.
+    std::size_t phase_set(const Phase& phase) const {
+        std::vector<double> joint(log_prior_);
+        for (std::size_t a : phase.actions)
+            for (std::size_t i = 0; i < joint.size(); ++i)
+                joint[i] += models_[a].log_evidence[i];
+        return static_cast<std::size_t>(std::max_element(joint.begin(), joint.end()) -
+                                        joint.begin());
+    }
+
+    // The weight of the no inferred for an action where another action of its phase was
+    // liked: the chance, as the phase's answers show, that such an action is not liked as
+    // well. Under the set that best explains the phase's answers, each action answered in a
+    // combination where another one was liked (more yes than no) counts, liked or not, over a
+    // prior of one such action liked: 0 until the answers show one liked action per
+    // combination, then towards 1.
+    double exclusive_weight(const Phase& phase) const {
+        const std::size_t set = phase_set(phase);
+        std::unordered_map<std::uint32_t, std::uint32_t> liked;
+        for (const std::size_t a : phase.actions)
+            for (const auto& [key, n] : models_[a].candidates[set].cells)
+                if (n.yes > n.no) ++liked[key];
+        double answered = 0, both = 0;
+        for (const std::size_t a : phase.actions)
+            for (const auto& [key, n] : models_[a].candidates[set].cells) {
+                if (n.yes + n.no == 0) continue;
+                const std::uint32_t own = n.yes > n.no;
+                const auto it = liked.find(key);
+                if (it == liked.end() || it->second <= own) continue;
+                ++answered;
+                both += own;
+            }
+        return 1 - (both + 1) / (answered + 1);
+    }
+
+    // Per phase, exclusive_weight.
+    std::vector<double> exclusive_weights() const {
+        std::vector<double> out;
+        for (const Phase& phase : schema_.activity().phases)
+            out.push_back(exclusive_weight(phase));
+        return out;
     }
 
     // 1.5e9 as "1.4 GiB", 5e6 as "4.77 MiB".
@@ -463,9 +611,11 @@ private:
     std::size_t cells_ = 0;                      // the entries of every count table
     std::size_t used_tables_ = 0;                // the tables of the actions with feedback
     std::size_t answers_ = 0;                    // fed so far
+    double situation_bytes_ = 0;                 // the phases' situations, by the memory model
     std::vector<std::vector<std::size_t>> sets_; // the candidate sets, before models_
     std::vector<Model> models_;
     std::vector<double> log_prior_; // per candidate set, normalised
+    std::vector<PhaseState> phases_;
 };
 
 } // namespace

@@ -9,6 +9,7 @@
 
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <fstream>
 #include <random>
 #include <sstream>
@@ -460,6 +461,67 @@ activity show { phase pick: draw | paint | sing | dance }
     }
 }
 
+TEST_CASE("robust: a yes tells about the phase's other actions where the answers show one liked "
+          "action per situation") {
+    const Domain domain = read_domain(R"(
+profile { cell: c0 | c1 | c2 | c3 | c4 | c5 | c6  colour: red | blue }
+feedback { good = +1  bad = -1 }
+activity show { phase pick: draw | paint | sing }
+)");
+    const Schema schema(domain, 0);
+    const auto draw = *schema.activity().action_index("draw");
+    const auto paint = *schema.activity().action_index("paint");
+    const char* const actions[] = {"draw", "paint", "sing"};
+    // In c0 to c5 one action is tried, disliked, and the next liked; in c6 sing is liked and
+    // nothing else was asked.
+    auto answers = [&](bool two_liked) {
+        std::vector<FeedbackReward> out;
+        for (int c = 0; c < 6; ++c) {
+            const std::string cell = "c" + std::to_string(c);
+            const std::string tried = actions[c % 3], liked = actions[(c + 1) % 3];
+            for (const char* colour : {"red", "blue"}) {
+                out.push_back(fr(schema, tried, {cell, colour}, two_liked ? +1 : -1));
+                out.push_back(fr(schema, liked, {cell, colour}, +1));
+            }
+        }
+        out.push_back(fr(schema, "sing", {"c6", "red"}, +1));
+        return out;
+    };
+    const Situation c6 = {6, 0};
+    auto learned = [&](bool two_liked) {
+        auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+        for (const auto& f : answers(two_liked))
+            learner->consume(f);
+        return learner->rule_base();
+    };
+    {
+        // Where another action was liked, the one tried first never was: sing's yes in c6 is
+        // close to a no for draw and paint there, which nobody asked in c6.
+        const RuleBase rules = learned(false);
+        INFO(grammar::print_rules(rules, domain));
+        for (const auto other : {draw, paint})
+            CHECK(decided(rules, other, c6) < -0.8);
+    }
+    {
+        // The same, but each situation liked both actions asked: a yes infers nothing about the
+        // others, which stay liked everywhere, as all their answers say.
+        const RuleBase rules = learned(true);
+        INFO(grammar::print_rules(rules, domain));
+        for (const auto other : {draw, paint})
+            CHECK(decided(rules, other, c6) > 0.9);
+    }
+    {
+        // The inference does not depend on the order of the answers.
+        auto backwards = answers(false);
+        std::reverse(backwards.begin(), backwards.end());
+        auto learner = make_learner(Algorithm::robust, schema, RuleBase{});
+        for (const auto& f : backwards)
+            learner->consume(f);
+        CHECK(grammar::print_rules(learner->rule_base(), domain) ==
+              grammar::print_rules(learned(false), domain));
+    }
+}
+
 TEST_CASE("robust: where the evidence is divided between sets, their average decides") {
     const Domain domain = read_domain(R"(
 profile { a: a0 | a1  b: b0 | b1  c: c0 | c1  d: d0 | d1 }
@@ -578,11 +640,11 @@ TEST_CASE("robust: a domain or feedback past the memory bound is refused, not sw
                          LearnerLimitError);
     CHECK_NOTHROW(make_learner(Algorithm::generalised, schema, RuleBase{}));
 
-    // The counts: under a bound of 256 KiB, the example world's tables fit, and feedback is
+    // The counts: under a bound of 512 KiB, the example world's tables fit, and feedback is
     // learned from until the next answer could pass the bound.
     const ExampleWorld world;
     const Schema example(world.domain, 0);
-    const std::size_t limit = std::size_t{256} << 10;
+    const std::size_t limit = std::size_t{512} << 10;
     auto learner = make_robust_learner(example, RuleBase{}, limit);
     std::size_t fed = 0;
     bool refused = false;
@@ -594,7 +656,7 @@ TEST_CASE("robust: a domain or feedback past the memory bound is refused, not sw
             refused = true;
             CHECK(std::string(e.what()).starts_with(
                 "the robust learner's counts for activity 'video_projection' would pass the "
-                "limit of 0.25 MiB after " +
+                "limit of 0.5 MiB after " +
                 std::to_string(fed) + " feedback rewards ("));
             break;
         }
