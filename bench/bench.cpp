@@ -17,6 +17,7 @@
 #include "kb/sqlite.hpp"
 #include "kb/trace_json.hpp"
 #include "learn/baselines.hpp"
+#include "rules/generate.hpp"
 #include "rules/limits.hpp"
 
 #include <benchmark/benchmark.h>
@@ -629,6 +630,50 @@ void learn_feedback(benchmark::State& state) {
     state.counters["last_x_first"] = figure["learn last / first"];
 }
 
+// The robust learner as the simulator drives it, on an 8-attribute generated world (`rapport gen
+// world --seed 1 --profile 4 --context 4 --decide-from both`, built in process): the feedback
+// rewards of 1,000 simulated traces of its own run, fed trace by trace, with the rule base
+// rewritten after each trace as the robot re-plans. Per feedback reward, the rewrites included.
+void robust_learn(benchmark::State& state) {
+    WorldOptions options;
+    options.seed = 1;
+    options.attributes = 8;
+    options.profile = 4;
+    options.decide_from = DecideFrom::both;
+    const World world = generate_world(options);
+    const Schema schema(world.domain, world.users.activity);
+    engine::SimulationOptions run;
+    run.traces = quick ? 200 : 1000;
+    std::vector<std::vector<FeedbackReward>> traces;
+    std::size_t n = 0;
+    engine::simulate(schema, world.users, learn::Method::robust, run, [&](const Trace& trace) {
+        traces.push_back(extract_feedback_rewards(trace, world.domain));
+        n += traces.back().size();
+    });
+    // The least time of the runs: the one least disturbed by other work on the machine.
+    double consume_s = inf, total_s = inf;
+    for (auto _ : state) {
+        auto learner = learn::make_learner(learn::Algorithm::robust, schema, RuleBase{});
+        double consumed = 0;
+        const auto start = Clock::now();
+        for (const auto& feedback : traces) {
+            const auto fed = Clock::now();
+            for (const FeedbackReward& f : feedback)
+                learner->consume(f);
+            consumed += seconds_since(fed);
+            benchmark::DoNotOptimize(learner->rule_base(learn::Learner::Order::any));
+        }
+        total_s = std::min(total_s, seconds_since(start));
+        consume_s = std::min(consume_s, consumed);
+    }
+    figure["robust ms / feedback"] = total_s / static_cast<double>(n) * 1e3;
+    figure["robust consume ms / feedback"] = consume_s / static_cast<double>(n) * 1e3;
+    figure["robust feedback"] = static_cast<double>(n);
+    state.counters["feedback"] = static_cast<double>(n);
+    state.counters["us_per_feedback"] = figure["robust ms / feedback"] * 1e3;
+    state.counters["consume_us_per_feedback"] = figure["robust consume ms / feedback"] * 1e3;
+}
+
 // ---- ingest -----------------------------------------------------------------------------
 
 // Simulated traces of the example world as JSON Lines (the direct learner proposes many
@@ -773,11 +818,16 @@ void policy_query(benchmark::State& state) {
 
 // ---- simulate ---------------------------------------------------------------------------
 
+// The README's main job: scripts/example's `rapport simulate` command (every algorithm, 1,500
+// traces, the CSV, the plot and the rule files written), as a process, wall-clock time.
 void simulate_readme(benchmark::State& state) {
     const std::string examples = source_dir + "/examples/video_projection/";
-    const std::string command = "'" + rapport_exe + "' simulate --domain '" + examples +
-                                "video.domain' --users '" + examples +
-                                "users.rules' > /dev/null 2>&1";
+    const std::string out = (scratch / "experiment").string();
+    fs::create_directories(out);
+    const std::string command =
+        "'" + rapport_exe + "' simulate --domain '" + examples + "video.domain' --users '" +
+        examples + "users.rules' --algorithm all --traces 1500 --seed 1 --csv '" + out +
+        "/fig4.csv' --plot '" + out + "/fig4.svg' --rules-out '" + out + "/rules' > /dev/null 2>&1";
     for (auto _ : state)
         if (std::system(command.c_str()) != 0) state.SkipWithError("rapport simulate failed");
 }
@@ -1000,6 +1050,13 @@ void judge(const Collector& collector) {
          "<= 10 s, <= 1.5",
          figure["learn s"] <= 10 && figure["learn last / first"] <= 1.5,
          {"learn"}},
+        {"learn, robust",
+         fmt("%.3f ms / feedback reward", figure["robust ms / feedback"]) +
+             fmt(" (consume %.4f ms;", figure["robust consume ms / feedback"]) +
+             fmt(" %.0f rewards)", figure["robust feedback"]),
+         "<= 1 ms",
+         figure["robust ms / feedback"] <= 1,
+         {"robust_learn"}},
         {"ingest",
          fmt("%.0f obsels/s", figure["ingest obsels/s"]) +
              fmt(", %.0f%% of bare", 100 * figure["ingest / bare"]),
@@ -1148,6 +1205,7 @@ int main(int argc, char** argv) {
             ->Iterations(1 + std::max<std::int64_t>(10, 10'000'000 / n)) // the first is cold
             ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("learn", learn_feedback)->Iterations(1)->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("robust_learn", robust_learn)->Iterations(3)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("ingest", ingest)->Iterations(1)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("policy_query", policy_query)->Unit(benchmark::kMillisecond);
     RegisterBenchmark("simulate_readme", simulate_readme)
