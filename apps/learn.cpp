@@ -114,7 +114,7 @@ void add_learn(CLI::App& app, int& exit_code) {
     cmd->add_option("--algorithm", o->algorithm,
                     "direct (the paper's Algorithm 1), generalised (Algorithm 2) or robust; "
                     "default: the one the "
-                    "file was learned with, else generalised");
+                    "file was learned with, else robust");
     cmd->add_option("--activity", o->activity,
                     "The activity of a new rule file (when the domain has several)");
     cmd->add_flag("--rebuild", o->rebuild,

@@ -172,7 +172,7 @@ void add_serve(CLI::App& app, int& exit_code) {
                     "A file holding the bearer token every request but /healthz must carry");
     cmd->add_option("--algorithm", o->algorithm,
                     "direct, generalised or robust; default: the one the learned file was "
-                    "learned with, else generalised");
+                    "learned with, else robust");
     cmd->add_option("--learn-every", o->learn_every,
                     "Learn after every N ended traces (0: never learn)")
         ->check(whole_number(0, 1000000))

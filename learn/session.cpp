@@ -293,7 +293,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const auto known = file_learner ? file_learner : recorded;
     const Algorithm algorithm = request.algorithm ? *request.algorithm
                                 : known           ? *known
-                                                  : Algorithm::generalised;
+                                                  : Algorithm::robust;
     result.report.algorithm = algorithm;
     if (known && *known != algorithm && !request.rebuild) {
         const std::string why = std::string("was learned with ") + algorithm_name(*known) +

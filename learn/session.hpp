@@ -101,7 +101,7 @@ private:
 // Learning one rule file from a knowledge base.
 struct LearnRequest {
     std::string rules;                  // the learned rule file, created if missing
-    std::optional<Algorithm> algorithm; // default: the file's `learned by`, else generalised
+    std::optional<Algorithm> algorithm; // default: the file's `learned by`, else robust
     std::string activity;               // of a new file, when the domain has several
     bool rebuild = false;               // start from an empty rule base, replay everything
     // What the user may want to see meanwhile: a wait for another learner, an edited file,

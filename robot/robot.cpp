@@ -946,7 +946,7 @@ const Setup& Robot::setup() const {
 std::string Robot::algorithm() const {
     if (impl_->algorithm) return learn::algorithm_name(*impl_->algorithm);
     const std::lock_guard lock(impl_->rules_mutex);
-    return impl_->learned_by.empty() ? std::string("generalised") : impl_->learned_by;
+    return impl_->learned_by.empty() ? std::string("robust") : impl_->learned_by;
 }
 
 std::size_t Robot::statements() const {

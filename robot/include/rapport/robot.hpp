@@ -72,7 +72,7 @@ struct Setup {
     // if missing). Keep hand-written rules out of it.
     std::string learned_rules;
     // "direct", "generalised" or "robust"; empty: the one the file was learned with, else
-    // generalised.
+    // robust.
     std::string algorithm;
     Learning learning = Learning::after_each_interaction;
     // The activity, when neither the domain (one activity) nor a rule file says.
@@ -240,7 +240,7 @@ public:
     std::vector<std::pair<std::string, double>> feedback() const;
     bool learns() const;        // it has a learned rule file (Setup::learned_rules)
     const Setup& setup() const; // as loaded
-    // The learning algorithm: Setup::algorithm, else the learned file's, else "generalised".
+    // The learning algorithm: Setup::algorithm, else the learned file's, else "robust".
     std::string algorithm() const;
     std::size_t statements() const; // in the rules decided with (hand-written and learned)
     // The traces the knowledge base holds, ended or open; nullopt (with a diagnostic) without one.
