@@ -101,7 +101,7 @@ private:
 // Learning one rule file from a knowledge base.
 struct LearnRequest {
     std::string rules;                  // the learned rule file, created if missing
-    std::optional<Algorithm> algorithm; // default: the file's `learned by`, else generalised
+    std::optional<Algorithm> algorithm; // default: the file's `learned by`, else robust
     std::string activity;               // of a new file, when the domain has several
     bool rebuild = false;               // start from an empty rule base, replay everything
     // Learn each user's exceptions (learn/exceptions.hpp); default: as the file's `learned by`
