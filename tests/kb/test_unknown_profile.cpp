@@ -170,7 +170,8 @@ TEST_CASE("the knowledge base stores an unknown value as unknown, passes its rew
     CHECK(fed(kb, domain).size() == 1);
 }
 
-TEST_CASE("a version 7 knowledge base is upgraded (schema 8 and on), its traces kept, nothing inferred") {
+TEST_CASE(
+    "a version 7 knowledge base is upgraded (schema 8 and on), its traces kept, nothing inferred") {
     const Domain domain = two_attributes();
     testing::Scratch scratch;
     const std::string path = scratch.file("old.db");
