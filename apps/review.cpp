@@ -552,16 +552,20 @@ private:
         }
     }
 
-    void resolve(kb::Resolution resolution, const std::string& argument, const std::string& note) {
+    // The contradiction shown last, or nullopt with why there is none printed.
+    std::optional<kb::ContradictionRecord> shown_contradiction() {
         if (!current_) {
             std::printf("show a contradiction first (show N, next)\n");
-            return;
+            return std::nullopt;
         }
-        const auto before = kb_.contradiction(*current_);
-        if (!before) {
-            std::printf("no contradiction #%lld\n", static_cast<long long>(*current_));
-            return;
-        }
+        auto c = kb_.contradiction(*current_);
+        if (!c) std::printf("no contradiction #%lld\n", static_cast<long long>(*current_));
+        return c;
+    }
+
+    void resolve(kb::Resolution resolution, const std::string& argument, const std::string& note) {
+        const auto before = shown_contradiction();
+        if (!before) return;
         if (const auto why = refusal(kb_, domain_, *before, resolution, argument)) {
             std::printf("%s\n", why->c_str());
             return;
@@ -595,15 +599,8 @@ private:
     // The shown contradiction and every other open one of its rule by the same user: each
     // kept as that user's exception.
     void exception(const std::string& note) {
-        if (!current_) {
-            std::printf("show a contradiction first (show N, next)\n");
-            return;
-        }
-        const auto shown = kb_.contradiction(*current_);
-        if (!shown) {
-            std::printf("no contradiction #%lld\n", static_cast<long long>(*current_));
-            return;
-        }
+        const auto shown = shown_contradiction();
+        if (!shown) return;
         const auto user = only_user(kb_, *shown);
         resolve(kb::Resolution::exception, user.value_or(""), note);
         if (!user) return;
