@@ -219,6 +219,20 @@ struct Robot::Impl {
         return out;
     }
 
+    // A user's feedback rewards in the robot's activity from the traces the knowledge base
+    // stores (none without one): what profile completion weighs, with the interaction's own.
+    std::vector<FeedbackReward> answers_of(const std::string& user) {
+        std::vector<FeedbackReward> out;
+        if (!kb) return out;
+        const std::lock_guard lock(kb_mutex);
+        kb->for_each_trace_of(user, [&](const Trace& t) {
+            if (t.activity != schema->activity().name) return;
+            for (auto& r : extract_feedback_rewards(t, schema->domain()))
+                out.push_back(std::move(r));
+        });
+        return out;
+    }
+
     // Interactions write through `kb`, one at a time; learning reads and writes through its
     // own connection, so that it does not hold up the interactions' commits.
     std::mutex kb_mutex;
@@ -439,6 +453,10 @@ struct Interaction::State {
     // What profile completion inferred of the user's unknown values, read at the start from
     // the knowledge base (none: each unknown value uniform).
     std::vector<engine::AttributeBelief> beliefs;
+    // With unknown profile values: those attributes, and the user's answers before this
+    // interaction, from which each answer of it updates `beliefs`.
+    std::vector<std::size_t> unknown;
+    std::vector<FeedbackReward> earlier;
     std::vector<bool> refused; // per action of the activity: its latest answer was negative
     // The robot obsels (indices into trace.obsels) no answer has counted for yet, oldest first:
     // an answer counts for the one it names, else for the latest (docs/formats.md).
@@ -680,8 +698,28 @@ struct Interaction::State {
             }
         }
         apply(*o);
+        const bool answer = o->kind == ObselKind::user;
         trace.obsels.push_back(std::move(*o));
+        if (answer) answered();
         return true;
+    }
+
+    // Reads what profile completion needs when the profile leaves values unknown.
+    void begin_beliefs() {
+        for (std::size_t x = 0; x < schema().profile_size(); ++x)
+            if (situation[x] == unknown_value) unknown.push_back(x);
+        if (!unknown.empty()) earlier = robot->answers_of(trace.user);
+    }
+
+    // After an answer is in the trace: profile completion again, over the user's earlier answers
+    // and this interaction's so far, under the rules decided by (a no to an action only adult
+    // men like says something of the gender), so that the next decision weighs it.
+    void answered() {
+        if (unknown.empty()) return;
+        auto answers = earlier;
+        for (auto& r : extract_feedback_rewards(trace, schema().domain()))
+            answers.push_back(std::move(r));
+        beliefs = engine::complete_profile(schema(), *robot->current_rules(), unknown, answers);
     }
 
     // What an obsel changes: the context, the open actions, the refusals.
@@ -1025,14 +1063,18 @@ std::optional<std::vector<Interaction>> Robot::resume(Diagnostics& diagnostics) 
                 // Replayed through the same checks as when recorded: a domain edited since then
                 // may refuse it.
                 if (known && validate_trace(trace, schema.domain()).empty()) {
-                    for (auto& o : trace.obsels) {
-                        state->apply(o);
-                        state->trace.obsels.push_back(o);
-                    }
                     state->trace.id = trace.id;
                     state->trace.user = trace.user;
                     state->trace.activity = trace.activity;
                     state->trace.profile = trace.profile;
+                    state->begin_beliefs();
+                    for (auto& o : trace.obsels) {
+                        state->apply(o);
+                        state->trace.obsels.push_back(o);
+                    }
+                    if (std::any_of(trace.obsels.begin(), trace.obsels.end(),
+                                    [](const auto& o) { return o.kind == ObselKind::user; }))
+                        state->answered();
                     out.push_back(Interaction(std::move(state)));
                 } else {
                     d.add_file(rapport::Severity::warning, "",
@@ -1152,6 +1194,7 @@ std::optional<Interaction> Robot::start(const Start& start, Diagnostics& diagnos
             env.attrs.emplace_back(schema.attribute(x).name,
                                    schema.attribute(x).values[state->situation[x]]);
         trace.obsels.push_back(std::move(env));
+        state->begin_beliefs();
         // The checks ingest makes on a given time.
         for (const auto& e : validate_trace(trace, schema.domain()))
             if (e.field.starts_with("obsels[0].at")) {

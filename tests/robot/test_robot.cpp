@@ -513,6 +513,55 @@ reward news when age = child => -0.2
     CHECK(nothing_left.reward == doctest::Approx(0.5 * 0.5 + 0.5 * -0.2));
 }
 
+TEST_CASE("with an unknown profile value, each answer of the interaction updates the belief the "
+          "next decision weighs, over the user's earlier answers too") {
+    World w;
+    const std::string by_age = w.scratch.write("age.rules", R"(rules for watch
+reward comedy when age = child => +1
+reward comedy when age = adult => -1
+reward news when age = adult => +0.5
+reward news when age = child => -0.2
+)");
+    Setup setup = w.setup(Learning::on_demand); // nothing inferred in the knowledge base
+    setup.rules = {by_age};
+    Diagnostics d;
+    auto robot = Robot::load(setup, d);
+    REQUIRE(robot);
+    const Start cat = start_of("cat", {}, {{"noise", "quiet"}});
+    {
+        auto talk = robot->start(cat, d);
+        REQUIRE(talk);
+        // Uniform: news expects 0.15, comedy 0.
+        const auto first = talk->decide("film", d);
+        REQUIRE(first);
+        CHECK(first->action == "news");
+        REQUIRE(talk->act("news", d));
+        REQUIRE(talk->answer("no", d));
+        // An adult would have said yes (flip 0.1), a child no (0.9): a child with 0.9.
+        const auto second = talk->decide("film", d);
+        REQUIRE(second);
+        CHECK(second->action == "comedy");
+        CHECK(second->reward == doctest::Approx(0.9 * 1 + 0.1 * -1));
+        REQUIRE(talk->end(d));
+    }
+    // The next interaction starts from the knowledge base's inference (none here: uniform), and
+    // its first answer is weighed with the one before: child 0.9 * 0.9 against adult 0.1 * 0.1.
+    auto talk = robot->start(cat, d);
+    REQUIRE(talk);
+    const auto first = talk->decide("film", d);
+    REQUIRE(first);
+    CHECK(first->action == "news");
+    REQUIRE(talk->act("comedy", d));
+    REQUIRE(talk->answer("yes", d));
+    const auto again = talk->decide("film", d);
+    REQUIRE(again);
+    CHECK(again->action == "comedy");
+    const double child = 0.81 / 0.82;
+    CHECK(again->reward == doctest::Approx(child * 1 + (1 - child) * -1));
+    REQUIRE(talk->end(d));
+    CHECK(d.empty());
+}
+
 TEST_CASE("a learning step infers the unknown profile values of the users it learned from") {
     World w;
     Diagnostics d;
