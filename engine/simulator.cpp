@@ -181,6 +181,8 @@ public:
                              [&](const auto& p) { return p.first == schema_.attribute(a).name; }))
                 unknown_.push_back(a);
         beliefs_ = unknown_.empty() ? std::vector<AttributeBelief>{} : beliefs(user_, unknown_);
+        // This trace's own answers are evidence too: the trace so far, to take them from.
+        if (!unknown_.empty()) current_ = trace;
     }
 
     std::optional<Decided> decide(std::size_t phase, const Situation& s,
@@ -232,7 +234,19 @@ public:
         return Decided{open[choice.index].action, choice.probability};
     }
 
-    void observe(const Obsel&) override {}
+    // Each answer updates the belief about the unknown values (a no to an action that adult men
+    // like says something of the gender), as the robot API does within an interaction.
+    void observe(const Obsel& obsel) override {
+        if (unknown_.empty()) return;
+        current_.obsels.push_back(obsel);
+        if (obsel.kind != ObselKind::user) return;
+        const auto it = answers_.find(user_);
+        std::vector<FeedbackReward> answers =
+            it == answers_.end() ? std::vector<FeedbackReward>{} : it->second;
+        for (auto& fr : extract_feedback_rewards(current_, schema_.domain()))
+            if (fr.activity == schema_.activity_index()) answers.push_back(std::move(fr));
+        beliefs_ = complete_profile(schema_, rules_, unknown_, answers);
+    }
 
     void end(const Trace& trace) override {
         auto rewards = extract_feedback_rewards(trace, schema_.domain());
@@ -241,13 +255,27 @@ public:
             mine.insert(mine.end(), rewards.begin(), rewards.end());
         }
         if (options_.follow) return; // a fixed rule base: nothing to learn, nothing to re-plan
-        // A hidden value inferred with known_probability before the trace counts as known, as
-        // the knowledge base reads it; a reward with one still unknown is not learned from.
-        for (const auto& b : beliefs_) {
-            const auto top = std::max_element(b.probability.begin(), b.probability.end());
-            if (*top < kb::known_probability) continue;
-            for (auto& fr : rewards)
-                fr.situation[b.attribute] = static_cast<std::uint8_t>(top - b.probability.begin());
+        if (!unknown_.empty()) {
+            // Rewards with hidden values wait until the user's belief (this trace's answers
+            // included) reaches known_probability for every one; then they are all learned
+            // from, the oldest first, with the inferred values.
+            auto& waiting = waiting_[trace.user];
+            waiting.insert(waiting.end(), rewards.begin(), rewards.end());
+            rewards.clear();
+            const bool known = std::all_of(beliefs_.begin(), beliefs_.end(), [](const auto& b) {
+                return *std::max_element(b.probability.begin(), b.probability.end()) >=
+                       kb::known_probability;
+            });
+            if (known) {
+                for (const auto& b : beliefs_) {
+                    const auto top = std::max_element(b.probability.begin(), b.probability.end());
+                    for (auto& fr : waiting)
+                        fr.situation[b.attribute] =
+                            static_cast<std::uint8_t>(top - b.probability.begin());
+                }
+                rewards = std::move(waiting);
+                waiting_.erase(trace.user);
+            }
         }
         learn::tell_user(*learner_, trace.user);
         for (const auto& fr : rewards) {
@@ -351,6 +379,9 @@ private:
     std::string user_;
     std::vector<std::size_t> unknown_;
     std::vector<AttributeBelief> beliefs_;
+    Trace current_; // the trace so far, when it leaves values unknown
+    // Per user, the feedback rewards not learned from yet for their hidden values.
+    std::map<std::string, std::vector<FeedbackReward>, std::less<>> waiting_;
     // With hidden profile values: every user's feedback rewards so far, as the robot saw them.
     std::map<std::string, std::vector<FeedbackReward>, std::less<>> answers_;
 };

@@ -49,8 +49,9 @@ struct SimulationOptions {
     // gets leaves it out, and the simulated user still answers by the true value. The
     // in-process robot then does what the real one does (README, "Unknown profile values"):
     // per user, profile completion from that user's answers so far under the group rules it
-    // has learned, decisions by expected value over the completions, and a feedback reward
-    // learned from only when its hidden values were inferred with kb::known_probability.
+    // has learned, again after each answer of the trace; decisions by expected value over the
+    // completions; and a user's feedback rewards kept back until the belief reaches
+    // kb::known_probability for each hidden value, then learned from with the inferred values.
     // Without a population, a trace with a hidden value is a user of its own (`sim-tN`).
     double hide_profile = 0;
     // Whether SimulationResult::inferred is filled in.

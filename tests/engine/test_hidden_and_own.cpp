@@ -195,3 +195,79 @@ TEST_CASE("the oracle told the exceptions beats the plain oracle for an exceptio
     // The others lose nothing by it (u2's answers no longer muddle the group's cells).
     CHECK(told.second <= plain.second);
 }
+
+namespace {
+
+// The robot's side of one trace: begin with the context, each obsel observed, then end.
+void interact(SimulatedRobot& robot, const Schema& schema, const std::string& user,
+              const std::string& gender, const std::string& noise,
+              const std::vector<std::pair<std::string, std::string>>& answers) {
+    static int id = 0;
+    Trace trace;
+    trace.id = "t" + std::to_string(++id);
+    trace.user = user;
+    trace.activity = schema.activity().name;
+    if (!gender.empty()) trace.profile.emplace_back("gender", gender);
+    Obsel env;
+    env.kind = ObselKind::env;
+    env.attrs.emplace_back("noise", noise);
+    env.at = "2024-01-01T00:00:00Z";
+    trace.obsels.push_back(env);
+    robot.begin(trace);
+    for (const auto& [action, feedback] : answers) {
+        Obsel act;
+        act.kind = ObselKind::robot;
+        act.action = action;
+        act.at = env.at;
+        Obsel reply;
+        reply.kind = ObselKind::user;
+        reply.feedback = feedback;
+        reply.at = env.at;
+        for (auto* o : {&act, &reply}) {
+            robot.observe(*o);
+            trace.obsels.push_back(*o);
+        }
+    }
+    robot.end(trace);
+}
+
+} // namespace
+
+TEST_CASE("a hidden user's rewards wait until their values are inferred, then are learned from") {
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
+feedback { yes = +1  no = -1 }
+activity watch {
+    context { noise: quiet | loud }
+    phase film: sports | drama
+}
+)"},
+                                             d);
+    REQUIRE(domain);
+    const Schema schema(*domain, 0);
+    SimulationOptions o;
+    o.population = 3;
+    o.hide_profile = 0.5; // only that values may be hidden: the traces below say which are
+    auto robot = in_process_robot(schema, RuleBase{}, learn::Method::direct, o);
+    // The group: a man likes sports in the quiet, a woman does not.
+    interact(*robot, schema, "k1", "male", "quiet", {{"sports", "yes"}});
+    interact(*robot, schema, "k2", "female", "quiet", {{"sports", "no"}, {"drama", "yes"}});
+    const auto loud_male = [&] {
+        for (const auto& s : robot->learned().statements)
+            if (s.kind == StatementKind::reward && s.value > 0 &&
+                s.condition.mask(0) == ValueMask{1} && s.condition.mask(1) == ValueMask{2})
+                return true;
+        return false;
+    };
+    // h, a man whose gender is hidden: in the loud, where no rule tells the genders apart,
+    // then twice in the quiet. After the first quiet yes he is a man with 0.9, after the
+    // second with 0.988: only then are his three answers learned from, the loud one too.
+    interact(*robot, schema, "h", "", "loud", {{"sports", "yes"}});
+    interact(*robot, schema, "h", "", "quiet", {{"sports", "yes"}});
+    CHECK_FALSE(loud_male());
+    const auto belief = robot->beliefs("h", {0});
+    REQUIRE(belief.size() == 1);
+    CHECK(belief[0].probability[0] == doctest::Approx(0.9));
+    interact(*robot, schema, "h", "", "quiet", {{"sports", "yes"}});
+    CHECK(loud_male());
+}
