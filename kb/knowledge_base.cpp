@@ -501,7 +501,8 @@ Pairs context_at(const std::vector<EnvRow>& env, std::int64_t obsel_seq, const P
 
 void KnowledgeBase::for_each_feedback_reward(
     const Domain& domain, std::size_t activity, std::int64_t after, std::int64_t through,
-    const std::function<void(const FeedbackReward&)>& visit) {
+    const std::function<void(const FeedbackReward&)>& visit,
+    const std::function<void(std::int64_t)>& passed) {
     const Schema schema(domain, activity);
     const Activity& act = schema.activity();
     auto s = db_.prepare(
@@ -592,7 +593,10 @@ void KnowledgeBase::for_each_feedback_reward(
                 whole = false; // a value the trace left unknown, not inferred enough
             else if (!seen[i])
                 unknown("no value for attribute '" + schema.attribute(i).name + "'", r.id);
-        if (whole) visit(r);
+        if (whole)
+            visit(r);
+        else if (passed)
+            passed(r.id);
     }
 }
 
@@ -636,15 +640,42 @@ RuleFileState KnowledgeBase::register_rule_file(const std::string& path,
 
 void KnowledgeBase::set_pending(std::int64_t rule_file_id, const std::string& hash,
                                 std::int64_t through, const std::string& algorithm,
-                                const std::string& resolutions) {
+                                const std::string& resolutions,
+                                const std::vector<std::int64_t>& passed_over) {
     db_.prepare(
            "UPDATE rule_files SET pending_hash = ?, pending_through = ?, pending_algorithm = ?, "
            "pending_resolutions = ? WHERE id = ?")
         .bind_all(hash, through, algorithm, resolutions, rule_file_id)
         .run();
+    db_.prepare("DELETE FROM passed_over WHERE rule_file_id = ? AND pending = 1")
+        .bind(1, rule_file_id)
+        .run();
+    auto insert = db_.prepare(
+        "INSERT INTO passed_over (rule_file_id, pending, feedback_reward_id) VALUES (?, 1, ?)");
+    for (const std::int64_t id : passed_over)
+        insert.bind_all(rule_file_id, id).run();
+}
+
+std::vector<std::int64_t> KnowledgeBase::passed_over(std::int64_t rule_file_id) {
+    auto s = db_.prepare("SELECT feedback_reward_id FROM passed_over WHERE rule_file_id = ? AND "
+                         "pending = 0 ORDER BY feedback_reward_id");
+    s.bind(1, rule_file_id);
+    std::vector<std::int64_t> out;
+    while (s.step())
+        out.push_back(s.integer(0));
+    return out;
 }
 
 void KnowledgeBase::make_pending_current(std::int64_t rule_file_id) {
+    // The pending passed-over rewards replace the current ones, when a state is pending.
+    db_.prepare("DELETE FROM passed_over WHERE rule_file_id = ?1 AND pending = 0 AND EXISTS "
+                "(SELECT 1 FROM rule_files WHERE id = ?1 AND pending_hash IS NOT NULL)")
+        .bind(1, rule_file_id)
+        .run();
+    db_.prepare("UPDATE passed_over SET pending = 0 WHERE rule_file_id = ?1 AND EXISTS "
+                "(SELECT 1 FROM rule_files WHERE id = ?1 AND pending_hash IS NOT NULL)")
+        .bind(1, rule_file_id)
+        .run();
     db_.prepare(
            "UPDATE rule_files SET consumed_through = pending_through, content_hash = pending_hash, "
            "algorithm = pending_algorithm, resolutions_applied = pending_resolutions, pending_hash "
@@ -691,6 +722,9 @@ void KnowledgeBase::resolve_pending(std::int64_t rule_file_id, const std::string
         db_.prepare("UPDATE rule_files SET pending_hash = NULL, pending_through = NULL, "
                     "pending_algorithm = NULL, "
                     "pending_resolutions = NULL WHERE id = ?")
+            .bind(1, rule_file_id)
+            .run();
+        db_.prepare("DELETE FROM passed_over WHERE rule_file_id = ? AND pending = 1")
             .bind(1, rule_file_id)
             .run();
     }

@@ -214,9 +214,11 @@ public:
     // value the trace left unknown is the user's inferred value when its probability is at least
     // known_probability; a reward with a value still unknown is passed over (learners and the
     // review see whole situations only).
+    // `passed`, when given, is called with the id of each reward passed over so.
     void for_each_feedback_reward(const Domain& domain, std::size_t activity, std::int64_t after,
                                   std::int64_t through,
-                                  const std::function<void(const FeedbackReward&)>& visit);
+                                  const std::function<void(const FeedbackReward&)>& visit,
+                                  const std::function<void(std::int64_t)>& passed = {});
     std::int64_t last_feedback_reward_id();
 
     // The key of a rule file in this knowledge base (the free rule_file_key, from the folder
@@ -231,8 +233,12 @@ public:
     // Writing a rule file and its state without a transaction across both: first the new
     // state (hash, consumption, algorithm, resolutions applied) is recorded as pending, leaving
     // the current one as it is, then the file is replaced, then the state is made current.
+    // `passed_over`: the feedback reward ids up to `through` the learner has not learned from
+    // for profile values still unknown (passed_over reads the current state's).
     void set_pending(std::int64_t rule_file_id, const std::string& hash, std::int64_t through,
-                     const std::string& algorithm, const std::string& resolutions);
+                     const std::string& algorithm, const std::string& resolutions,
+                     const std::vector<std::int64_t>& passed_over = {});
+    std::vector<std::int64_t> passed_over(std::int64_t rule_file_id);
     void make_pending_current(std::int64_t rule_file_id);
     // After a crash between the steps: the file that is there decides which state holds.
     void resolve_pending(std::int64_t rule_file_id, const std::string& file_hash);

@@ -22,7 +22,7 @@ struct Step {
     Sql finish = "";
 };
 
-constexpr std::array<Step, 9> migrations = {
+constexpr std::array<Step, 10> migrations = {
 
     // 1: what the robot observed. A profile row is kept per distinct profile of a user, so a
     // trace keeps the profile it was made with; a user's current profile is its latest trace's.
@@ -303,6 +303,19 @@ constexpr std::array<Step, 9> migrations = {
     ALTER TABLE contradictions_9 RENAME TO contradictions;
     CREATE INDEX contradictions_by_status ON contradictions (status, id);
     PRAGMA user_version = 9;
+    )sql"},
+
+    // 10: the feedback rewards a rule file's learner passed over because their profile values
+    // were still unknown (issue 21), so that an incremental learn comes back to them once the
+    // values are inferred. Kept as the rest of a rule file's state: `pending` rows are the state
+    // being put in place (set_pending), the others the current one.
+    Step{R"sql(
+    CREATE TABLE passed_over (
+        rule_file_id INTEGER NOT NULL REFERENCES rule_files(id),
+        pending INTEGER NOT NULL CHECK (pending IN (0, 1)),
+        feedback_reward_id INTEGER NOT NULL REFERENCES feedback_rewards(id),
+        PRIMARY KEY (rule_file_id, pending, feedback_reward_id)) WITHOUT ROWID;
+    PRAGMA user_version = 10;
     )sql"},
 };
 

@@ -378,6 +378,12 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     }
     Session& session = *kept->session;
     const std::size_t consumed_before = session.consumed();
+    // The rewards passed over before for profile values then unknown: learned from now (the
+    // oldest first, before the new ones) once the knowledge base holds the values as known.
+    const std::vector<std::int64_t> waiting =
+        from_scratch || !state ? std::vector<std::int64_t>{} : kb.passed_over(state->id);
+    const std::set<std::int64_t> waiting_ids(waiting.begin(), waiting.end());
+    std::set<std::int64_t> passed(waiting_ids);
     std::vector<kb::NewContradiction> found;
     std::set<Key> learners_own; // what the learner's state writes before the new feedback
     try {
@@ -386,22 +392,31 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         if (!continued && (algorithm != Algorithm::direct || exceptions || consumed > 0))
             kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
                                         [&](const FeedbackReward& f) {
+                                            if (waiting_ids.contains(f.id)) return;
                                             session.restore(f);
                                             ++result.report.restored;
                                         });
         if (maybe_hand_written && !from_scratch)
             for (const auto& st : session.learner().rule_base(Learner::Order::any).statements)
                 learners_own.insert(key_of(st));
-        kb.for_each_feedback_reward(
-            domain, old.activity, consumed, last, [&](const FeedbackReward& f) {
-                session.consume(f);
-                for (const auto& c : session.take_contradictions())
-                    found.push_back(
-                        {{schema.activity().actions[c.contradiction.action].name,
-                          kb::tests_of(c.contradiction.rule, schema), c.contradiction.rule_value},
-                         c.support,
-                         c.contradiction.feedback.id});
-            });
+        const auto consume = [&](const FeedbackReward& f) {
+            session.consume(f);
+            for (const auto& c : session.take_contradictions())
+                found.push_back(
+                    {{schema.activity().actions[c.contradiction.action].name,
+                      kb::tests_of(c.contradiction.rule, schema), c.contradiction.rule_value},
+                     c.support,
+                     c.contradiction.feedback.id});
+        };
+        if (!waiting.empty())
+            kb.for_each_feedback_reward(domain, old.activity, waiting.front() - 1, consumed,
+                                        [&](const FeedbackReward& f) {
+                                            if (!waiting_ids.contains(f.id)) return;
+                                            passed.erase(f.id);
+                                            consume(f);
+                                        });
+        kb.for_each_feedback_reward(domain, old.activity, consumed, last, consume,
+                                    [&](std::int64_t id) { passed.insert(id); });
     } catch (const LearnerLimitError& e) {
         return refuse(Refusal::input, e.what());
     }
@@ -465,7 +480,8 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         const auto registered =
             kb.register_rule_file(path.string(), schema.activity().name, algorithm_name(algorithm));
         result.report.new_contradictions = kb.add_contradictions(registered.id, found);
-        kb.set_pending(registered.id, hash, last, algorithm_name(algorithm), fingerprint);
+        kb.set_pending(registered.id, hash, last, algorithm_name(algorithm), fingerprint,
+                       {passed.begin(), passed.end()});
         t.commit();
         state = registered;
     }

@@ -185,12 +185,13 @@ TEST_CASE(
     }
     {
         // A schema 7 file holds traces as this build writes them: add one through the
-        // knowledge base, then take the file back to version 7 without the new table.
+        // knowledge base, then take the file back to version 7 without the new tables.
         kb::KnowledgeBase kb(path, kb::OpenMode::read_write);
         kb::Transaction tx(kb.database());
         kb.add_trace(t, extract_feedback_rewards(t, domain), domain);
         tx.commit();
         kb.database().prepare("DROP TABLE inferred_values").run();
+        kb.database().prepare("DROP TABLE passed_over").run(); // schema 10
         kb.database().prepare("PRAGMA user_version = 7").run();
     }
     std::vector<std::pair<int, int>> told;

@@ -2,6 +2,7 @@
 // resolutions, and a crash between recording the pending state and making it current.
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
+#include "kb/trace_json.hpp"
 #include "learn/session.hpp"
 #include "tests/support/random_traces.hpp"
 #include "tests/support/read_models.hpp"
@@ -333,4 +334,58 @@ TEST_CASE("refusals are diagnostics: another learner without --rebuild, another 
     CHECK(learn::learn_rule_file(kb, example_domain(), request, none).refusal ==
           learn::Refusal::none);
     CHECK(learn_file(kb, rules, std::nullopt).algorithm == learn::Algorithm::generalised);
+}
+
+TEST_CASE("an incremental learn comes back to the rewards it passed over for unknown profile "
+          "values once the knowledge base holds them as known") {
+    for (const bool keep : {false, true}) {
+        INFO(std::string(keep ? "a kept learner" : "a learner restored each time"));
+        Scratch s(keep ? "passed-over-kept" : "passed-over");
+        kb::KnowledgeBase kb(s / "robot.kb", kb::OpenMode::create);
+        const auto trace = [](const std::string& id, const std::string& user,
+                              const std::string& profile, const std::string& noise) {
+            auto parsed = kb::parse_trace_line(
+                R"({"trace":")" + id + R"(","user":")" + user +
+                R"(","activity":"video_projection","profile":)" + profile +
+                R"(,"obsels":[{"kind":"env","attrs":{"noise":")" + noise +
+                R"(","daytime":"noon","brightness":"low"}},)"
+                R"({"kind":"robot","action":"move_kitchen"},{"kind":"user","feedback":"yes"}]})");
+            REQUIRE(std::holds_alternative<Trace>(parsed));
+            return std::get<Trace>(parsed);
+        };
+        // ann is known; hal and ivy leave their gender out.
+        ingest(kb, {trace("a1", "ann", R"({"age":"adult","gender":"male"})", "low"),
+                    trace("h1", "hal", R"({"age":"adult"})", "high"),
+                    trace("i1", "ivy", R"({"age":"child"})", "medium")});
+        learn::KeptLearner kept;
+        const auto learn = [&] {
+            return learn_file(kb, s / "learned.rules", learn::Algorithm::direct, false,
+                              keep ? &kept : nullptr);
+        };
+        const auto has = [&](const std::string& text) {
+            return read_file(s / "learned.rules").find(text) != std::string::npos;
+        };
+        CHECK(learn().consumed == 1); // ann's only
+        CHECK_FALSE(has("noise = high"));
+        const auto infer = [&](const std::string& user, const std::string& gender) {
+            kb::Transaction t(kb.database());
+            kb.set_inferred(user, {{"gender", gender, 0.97},
+                                   {"gender", gender == "male" ? "female" : "male", 0.03}});
+            t.commit();
+        };
+        infer("hal", "male");
+        // Nothing new since, but hal's reward is whole now: learned from; ivy's still waits.
+        CHECK(learn().consumed == 1);
+        CHECK(has("reward move_kitchen when age = adult and gender = male and noise = high"));
+        CHECK_FALSE(has("noise = medium"));
+        CHECK(learn().consumed == 0);
+        infer("ivy", "female");
+        CHECK(learn().consumed == 1);
+        CHECK(has("reward move_kitchen when age = child and gender = female and noise = medium"));
+        CHECK(learn().consumed == 0);
+        // A rebuild over the same feedback, in the same order here, writes the same file.
+        const std::string incremental = read_file(s / "learned.rules");
+        learn_file(kb, s / "learned.rules", learn::Algorithm::direct, true);
+        CHECK(read_file(s / "learned.rules") == incremental);
+    }
 }
