@@ -247,7 +247,8 @@ activity watch {
     const Schema schema(*domain, 0);
     SimulationOptions o;
     o.population = 3;
-    o.hide_profile = 0.5; // only that values may be hidden: the traces below say which are
+    o.hide_profile =
+        0.5; // above 0, the robot keeps its users' answers; the traces say what is hidden
     auto robot = in_process_robot(schema, RuleBase{}, learn::Method::direct, o);
     // The group: a man likes sports in the quiet, a woman does not.
     interact(*robot, schema, "k1", "male", "quiet", {{"sports", "yes"}});
