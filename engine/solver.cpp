@@ -12,6 +12,26 @@ namespace {
 
 using Index = std::int64_t;
 
+// The sums of p[k] * v[column[k]] over rows 0, ..., N - 1 (row j being [at[j], at[j + 1]))
+// into expected[0, N). Each row has its own sum, added in row order whatever N is, so a row
+// summed in a block has the bits of one summed alone; N sums at once keep N rows' reads of v
+// in flight where one sum's adds would wait on each other.
+template <int N, typename Offset, typename Column>
+[[gnu::always_inline]] inline void row_sums(const Offset* at, const Column* column, const double* p,
+                                            const double* v, double* expected) {
+    Offset common = at[1] - at[0];
+    for (int j = 0; j < N; ++j) {
+        expected[j] = 0;
+        common = std::min(common, at[j + 1] - at[j]);
+    }
+    for (Offset t = 0; t < common; ++t)
+        for (int j = 0; j < N; ++j)
+            expected[j] += p[at[j] + t] * v[column[at[j] + t]];
+    for (int j = 0; j < N; ++j)
+        for (auto k = at[j] + common; k < at[j + 1]; ++k)
+            expected[j] += p[k] * v[column[k]];
+}
+
 // The arrays a Bellman backup reads, taken out of the MDP once per pass.
 struct Rows {
     const std::int64_t* first_choice;
@@ -27,13 +47,22 @@ struct Rows {
         , probability(m.transitions.valuePtr())
         , reward(m.choice_reward.data()) {}
 
-    // Q of choice c under values v: the one expression every solver and choice_value() use,
-    // so that a Q computed after a solve has the bits of one computed during it.
+    // Q of choices c, ..., c + N - 1 under values v into out[0, N): the one expression every
+    // solver and choice_value() use, so that a Q computed after a solve has the bits of one
+    // computed during it, whatever N is (row_sums).
+    template <int N>
+    [[gnu::always_inline]] void q_block(Index c, const double* v, double discount,
+                                        double* out) const {
+        double expected[N];
+        row_sums<N>(outer + c, inner, probability, v, expected);
+        for (int j = 0; j < N; ++j)
+            out[j] = reward[c + j] + discount * expected[j];
+    }
+
     double q(Index c, const double* v, double discount) const {
-        double expected = 0;
-        for (auto k = outer[c]; k < outer[c + 1]; ++k)
-            expected += probability[k] * v[inner[k]];
-        return reward[c] + discount * expected;
+        double out;
+        q_block<1>(c, v, discount, &out);
+        return out;
     }
 };
 
@@ -268,6 +297,9 @@ struct Bound {
     }
 };
 
+// Choices whose Q a sweep computes at once (Rows::q_block).
+constexpr int sweep_block = 4;
+
 // A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
 // choice of each. States without a choice keep V = 0.
 Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
@@ -278,8 +310,7 @@ Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint6
         if (c0 == c1) continue;
         double best = -std::numeric_limits<double>::infinity();
         Index chosen = c0;
-        for (Index c = c0; c < c1; ++c) {
-            const double q = rows.q(c, v, discount);
+        const auto take = [&](Index c, double q) {
             if (policy) {
                 if (q > best) {
                     best = q;
@@ -288,7 +319,16 @@ Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint6
             } else {
                 best = std::max(best, q); // branchless where no policy is asked for
             }
+        };
+        Index c = c0;
+        for (; c + sweep_block <= c1; c += sweep_block) {
+            double q[sweep_block];
+            rows.q_block<sweep_block>(c, v, discount, q);
+            for (int j = 0; j < sweep_block; ++j)
+                take(c + j, q[j]);
         }
+        for (; c < c1; ++c)
+            take(c, rows.q(c, v, discount));
         if (policy) {
             out.changed += policy[st] != chosen;
             policy[st] = chosen;

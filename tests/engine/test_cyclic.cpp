@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <random>
 #include <string>
 
@@ -164,5 +165,38 @@ TEST_CASE("a cyclic solve stops at its sweep budget and says it did not converge
         CHECK_FALSE(s.converged);
         CHECK(s.sweeps <= 5);
         CHECK(s.residual > 0);
+    }
+}
+
+// A sweep sums several choices' rows at once; each must have the bits of choice_value(), which
+// sums one row alone: the values after k + 1 sweeps are the best choice_value() from those after
+// k. Rows of unequal length (successors drawn twice are merged) and choice counts that are not
+// a multiple of the block meet every path, the 30,000-state MDP the two threads.
+TEST_CASE("a sweep's Q has the bits of choice_value") {
+    for (const auto& [states, actions] :
+         {std::pair<std::uint64_t, std::size_t>{50, 3}, {300, 6}, {200, 9}, {30000, 8}}) {
+        std::mt19937_64 rng(states + actions);
+        const Mdp m = random_cyclic_mdp(states, actions, states < 100 ? 4 : 5, 5, rng);
+        SolverOptions o;
+        o.discount = 0.9;
+        o.tolerance = 1e-15;
+        o.keep_q = false;
+        for (std::size_t k = 1; k <= 3; ++k) {
+            o.max_iterations = k;
+            const Solution before = value_iteration(m, o);
+            o.max_iterations = k + 1;
+            const Solution after = value_iteration(m, o);
+            REQUIRE_FALSE(after.converged);
+            std::uint64_t compared = 0;
+            for (std::uint64_t st = 0; st < m.states; ++st) {
+                if (m.first_choice[st] == m.first_choice[st + 1]) continue;
+                double best = -std::numeric_limits<double>::infinity();
+                for (auto c = m.first_choice[st]; c < m.first_choice[st + 1]; ++c)
+                    best = std::max(best, choice_value(m, before, c));
+                CHECK(after.values[static_cast<Eigen::Index>(st)] == best);
+                ++compared;
+            }
+            CHECK(compared > states / 2);
+        }
     }
 }
