@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 #include <tuple>
 #include <unordered_map>
@@ -21,9 +22,12 @@ double group_chance(double value) {
 }
 
 // The posterior probability that a user's chance of a yes is on the other side of 1/2 from the
-// group's chance p, after `yes` and `no` answers of theirs.
+// group's chance p, after `yes` and `no` answers of theirs; 0 when it is at most 1/2.
 double opposite(double p, double yes, double no) {
     const double a = exception_prior_weight * p + yes, b = exception_prior_weight * (1 - p) + no;
+    // A Beta's median is below 1/2 exactly when a < b: on the group's side, the posterior puts
+    // at most 1/2 on the other (what most cells say, and the incomplete beta is costly).
+    if (p >= 0.5 ? a >= b : a <= b) return 0;
     const double below = boost::math::ibeta(a, b, 0.5); // P(chance < 1/2)
     return p >= 0.5 ? below : 1 - below;
 }
@@ -49,7 +53,7 @@ public:
     void consume(const FeedbackReward& fr, const Verdict* verdict) override { feed(fr, verdict); }
 
     RuleBase rule_base(Order order) const override {
-        RuleBase base = group_->rule_base(Order::any);
+        RuleBase base = group_rules();
         // The group's rules, apart: the users' are added to `base`.
         const RuleBase group = base;
         std::vector<std::vector<const Statement*>> rewards(answers_.size());
@@ -61,15 +65,21 @@ public:
         // Per user and action, the cells their answers fall in: the group rules deciding there.
         std::map<std::pair<std::uint32_t, std::size_t>, std::map<const Statement*, Counts>> cells;
         std::map<std::pair<std::uint32_t, std::size_t>, Counts> anywhere;
-        for (std::size_t a = 0; a < answers_.size(); ++a)
+        for (std::size_t a = 0; a < answers_.size(); ++a) {
+            // Many answers share a situation: the rule deciding there, found once.
+            std::unordered_map<std::string, const Statement*> decides;
             for (const Answer& answer : answers_[a]) {
                 Counts& all = anywhere[{answer.user, a}];
                 (answer.yes ? all.yes : all.no) += 1;
-                if (const Statement* rule = deciding(rewards[a], answer.situation)) {
+                const auto [at, fresh] = decides.try_emplace(
+                    std::string(answer.situation.begin(), answer.situation.end()), nullptr);
+                if (fresh) at->second = deciding(rewards[a], answer.situation);
+                if (const Statement* rule = at->second) {
                     Counts& n = cells[{answer.user, a}][rule];
                     (answer.yes ? n.yes : n.no) += 1;
                 }
             }
+        }
         // The user's own answers, from an even chance: what decides in a phase that is theirs.
         const auto own_value = [](const Counts& n) {
             return rounded(2 * (1 + n.yes) / (2 + n.yes + n.no) - 1);
@@ -127,7 +137,7 @@ public:
 
     std::vector<Evidence> evidence() const override { return group_->evidence(); }
     std::optional<Statement> deciding(std::size_t action, const Situation& s) const override {
-        return group_->deciding(action, s);
+        return most_specific(group_rules(), action, s);
     }
     const Learner& group() const override { return group_->group(); }
 
@@ -167,7 +177,16 @@ private:
         return forced_.contains({user, action});
     }
 
+    // The group learner's rules, built again only after it learned: the layer weighs every
+    // answer against them (the deciding rule, whether it is well supported) and reads them at
+    // every rule_base, far more often than they change.
+    const RuleBase& group_rules() const {
+        if (!group_rules_) group_rules_ = group_->rule_base(Order::any);
+        return *group_rules_;
+    }
+
     void to_group(const FeedbackReward& fr, const Verdict* verdict) {
+        group_rules_.reset();
         group_->consume(fr, verdict);
         for (auto& c : group_->take_contradictions())
             contradictions_.push_back(std::move(c));
@@ -177,7 +196,7 @@ private:
     // agreeing answer that the group learned from and that the rule decides (a rule for the
     // combinations nobody answered yet is supported by none of the answers elsewhere).
     bool supported(std::size_t action, const Statement& rule, std::uint32_t user) const {
-        const RuleBase base = group_->rule_base(Order::any);
+        const RuleBase& base = group_rules();
         std::vector<const Statement*> rules;
         for (const auto& s : base.statements)
             if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
@@ -204,7 +223,7 @@ private:
         }
         const std::uint32_t user = user_index(fr.user);
         const bool yes = positive(fr.value);
-        const auto rule = group_->deciding(fr.action, fr.situation);
+        const auto rule = deciding(fr.action, fr.situation);
         auto& answers = answers_[fr.action];
         auto hold = [&](State state) {
             answers.push_back(
@@ -283,6 +302,7 @@ private:
 
     const Schema& schema_;
     std::unique_ptr<Learner> group_;
+    mutable std::optional<RuleBase> group_rules_; // group_'s, while it learned nothing new
     std::vector<std::string> users_;
     std::unordered_map<std::string, std::uint32_t> user_ids_;
     std::vector<std::vector<Answer>> answers_; // per action, with a user, in arrival order
