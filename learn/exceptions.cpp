@@ -65,6 +65,8 @@ public:
         // Per user and action, the cells their answers fall in: the group rules deciding there.
         std::map<std::pair<std::uint32_t, std::size_t>, std::map<const Statement*, Counts>> cells;
         std::map<std::pair<std::uint32_t, std::size_t>, Counts> anywhere;
+        // Per group rule, the users who gave it an agreeing answer that the group learned from.
+        std::map<const Statement*, std::set<std::uint32_t>> agreeing;
         for (std::size_t a = 0; a < answers_.size(); ++a) {
             // Many answers share a situation: the rule deciding there, found once.
             std::unordered_map<std::string, const Statement*> decides;
@@ -77,9 +79,19 @@ public:
                 if (const Statement* rule = at->second) {
                     Counts& n = cells[{answer.user, a}][rule];
                     (answer.yes ? n.yes : n.no) += 1;
+                    if (answer.state == State::fed && answer.yes == positive(rule->value))
+                        agreeing[rule].insert(answer.user);
                 }
             }
         }
+        // Whether users other than `user` showed the group's taste that `rule` says (as
+        // `supported` asks when an answer comes): a rule only the user's own answers made, or
+        // one nobody confirmed, tells nothing of how the user's taste differs from the group's.
+        const auto others_support = [&](const Statement* rule, std::uint32_t user) {
+            const auto it = agreeing.find(rule);
+            if (it == agreeing.end()) return false;
+            return it->second.size() - it->second.count(user) >= exception_supporting_users;
+        };
         // The user's own answers, from an even chance: what decides in a phase that is theirs.
         const auto own_value = [](const Counts& n) {
             return rounded(2 * (1 + n.yes) / (2 + n.yes + n.no) - 1);
@@ -89,6 +101,7 @@ public:
             s.user = users_[user];
             base.statements.push_back(std::move(s));
         };
+        const std::size_t everywhere = Condition::any(schema_).coverage();
         for (std::uint32_t user = 0; user < users_.size(); ++user)
             for (const Phase& phase : schema_.activity().phases) {
                 // The cells of the phase where the user's answers say the opposite of the group
@@ -103,8 +116,16 @@ public:
                     const auto it = cells.find({user, a});
                     if (it == cells.end()) continue;
                     for (const auto& [rule, n] : it->second) {
+                        if (forced(user, a)) {
+                            exceptions.emplace_back(a, rule);
+                            continue;
+                        }
+                        // The group's taste is what its other users showed: a cell whose rule
+                        // the user's answers alone made would count their own taste as the
+                        // group's, against their taste being their own.
+                        if (!others_support(rule, user)) continue;
                         const double p = group_chance(rule->value);
-                        if (forced(user, a) || opposite(p, n.yes, n.no) >= exception_confidence)
+                        if (opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
                         log_own += n.yes * std::log(0.5 / p) + n.no * std::log(0.5 / (1 - p));
                     }
@@ -117,15 +138,20 @@ public:
                 // A user whose taste in a phase differs from the group's has a taste of their
                 // own there (users.rules: a user's own likes of a phase replace the group's):
                 // the group's rules of the phase no longer tell for them, their own answers do,
-                // and an action they never answered there is an even chance, to be tried.
+                // and an action they never answered there is an even chance, to be tried. Every
+                // action gets a rule from all their answers to it, so that no cell of the phase
+                // falls back to the group's rule (which would put an action they like below the
+                // ones they said no to); in an exception cell, a more specific one from the
+                // cell's answers.
                 for (const std::size_t a : phase.actions) {
-                    bool in_cell = false;
+                    bool everywhere_cell = false;
                     for (const auto& [action, rule] : exceptions)
                         if (action == a) {
                             add(user, a, rule->condition, own_value(cells[{user, a}][rule]));
-                            in_cell = true;
+                            everywhere_cell =
+                                everywhere_cell || rule->condition.coverage() == everywhere;
                         }
-                    if (in_cell) continue;
+                    if (everywhere_cell) continue;
                     const auto n = anywhere.find({user, a});
                     add(user, a, Condition::any(schema_),
                         n == anywhere.end() ? 0.0 : own_value(n->second));

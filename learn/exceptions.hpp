@@ -22,11 +22,12 @@ namespace rapport::learn {
 // phase is the user's exception when their answers in it, weighed under the group's chances
 // against an even chance (a taste of their own, its prior odds 1 - exception_confidence to
 // exception_confidence), give the own taste a posterior of at least exception_confidence.
-// In a phase
-// with an exception, the user's taste is their own (as users.rules has it: a user's own
-// likes of a phase replace the group's): every action of the phase gets a rule about them,
-// 2q - 1 with q their own answers' chance of a yes from Beta(1, 1) (in the exception cell, over
-// its answers; elsewhere over all their answers to it; 0 for one they never answered).
+// Both count only the cells whose group rule other users' answers support (as an answer is held
+// back): a rule the user's own answers made says their taste, not the group's. In a phase with
+// an exception, the user's taste is their own (as users.rules has it: a user's own likes of a
+// phase replace the group's): every action of the phase gets a rule about them, 2q - 1 with q
+// their own answers' chance of a yes from Beta(1, 1) over all their answers to it (0 for one
+// they never answered), and in an exception cell a more specific one over the cell's answers.
 constexpr double exception_prior_weight = 1;
 constexpr double exception_clamp = 0.05;
 constexpr double exception_confidence = 0.95;

@@ -281,8 +281,10 @@ TEST_CASE("an expert's exception verdict: the user's rule is written, the group 
 
 TEST_CASE("with exceptions, learning in sittings equals one run, for every learner") {
     const Population population;
-    // Some noisy answers, so that users disagree with the group here and there.
-    auto frs = population.feedback(6000, 300, 14, true);
+    // Some noisy answers, so that users disagree with the group here and there; u4 comes after
+    // the group is learned, so that his answers are held back (and robust, too, writes his
+    // rules: with a short warm-up his no's are the group's, and then agree with it).
+    auto frs = population.feedback(6000, 1500, 14, true);
     std::mt19937_64 rng(2);
     for (auto& f : frs)
         if (rng() % 50 == 0) {
@@ -311,5 +313,136 @@ TEST_CASE("with exceptions, learning in sittings equals one run, for every learn
         }
         CHECK(file == rebuilt);
         CHECK(print(testing::read_rules(file, world().domain)) == file);
+    }
+}
+
+namespace {
+
+// What a user's rules give an action in a situation: their own most specific rule, else the
+// group's (a user's rule is more specific than any group rule, as the compiler has it).
+double value_for(const RuleBase& base, const std::string& user, std::size_t action,
+                 const Situation& s) {
+    const Statement* best = nullptr;
+    for (const auto& st : base.statements)
+        if (st.kind == StatementKind::reward && st.action == action && st.user == user &&
+            st.condition.matches(s) &&
+            (!best || st.condition.coverage() < best->condition.coverage()))
+            best = &st;
+    if (best) return best->value;
+    const auto group = most_specific(base, action, s);
+    return group ? group->value : 0;
+}
+
+// The genre the user's rules rank first in a situation.
+std::size_t first_genre(const RuleBase& base, const std::string& user, const Situation& s) {
+    const Phase& genre = world().schema().activity().phases[2];
+    std::size_t best = genre.actions.front();
+    for (const std::size_t a : genre.actions)
+        if (value_for(base, user, a, s) > value_for(base, user, best, s)) best = a;
+    return best;
+}
+
+// The others' answers, u4's left out: `n` of them, on random actions but `skip`; `liked`
+// overrides the world's likes.
+template <typename Liked>
+void feed_others(Learner& learner, const Population& population, std::size_t n, std::size_t skip,
+                 std::mt19937_64& rng, Liked liked) {
+    const std::size_t actions = world().schema().activity().actions.size();
+    for (std::size_t k = 0; k < n;) {
+        const std::size_t user = rng() % population.profiles.size();
+        const std::size_t action = rng() % actions;
+        if (user == 3 || action == skip) continue;
+        auto f = population.answer(user, action, rng, false);
+        const bool yes = liked(f, f.value > 0);
+        f.value = yes ? 1 : -1;
+        f.feedback = yes ? 0 : 1;
+        learner.consume(f);
+        ++k;
+    }
+}
+
+FeedbackReward his(const Population& population, std::size_t action, bool yes,
+                   std::mt19937_64& rng) {
+    auto f = population.answer(3, action, rng, false);
+    f.value = yes ? 1 : -1;
+    f.feedback = yes ? 0 : 1;
+    return f;
+}
+
+} // namespace
+
+TEST_CASE("in a phase of his own, what he likes comes first also where he never answered it") {
+    // The group likes propose_show in the evening only (daytime is important for it); u4 likes
+    // it always and hates sports, and has answered show only in the morning. His show cell
+    // there is an exception; at noon, where he never answered it, his own answers to show
+    // still decide, not the group's no.
+    const Population population;
+    const Schema& schema = world().schema();
+    const std::size_t show = world().action("propose_show");
+    const std::size_t sports = world().action("propose_sports");
+    const std::size_t daytime = *schema.find("daytime");
+    const auto evening =
+        static_cast<std::uint8_t>(*schema.attribute(daytime).value_index("evening"));
+    const auto morning =
+        static_cast<std::uint8_t>(*schema.attribute(daytime).value_index("morning"));
+    const auto noon = static_cast<std::uint8_t>(*schema.attribute(daytime).value_index("noon"));
+    for (const Algorithm algorithm : {Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        auto learner = layered(algorithm);
+        std::mt19937_64 rng(21);
+        const auto liked = [&](const FeedbackReward& f, bool yes) {
+            return f.action == show ? f.situation[daytime] == evening : yes;
+        };
+        feed_others(*learner, population, 3000, schema.activity().actions.size(), rng, liked);
+        for (int k = 0; k < 6; ++k) {
+            learner->consume(his(population, sports, false, rng));
+            auto f = his(population, show, true, rng);
+            f.situation[daytime] = morning;
+            learner->consume(f);
+            feed_others(*learner, population, 50, schema.activity().actions.size(), rng, liked);
+        }
+        const RuleBase learned = learner->rule_base();
+        INFO(print(learned));
+        REQUIRE(!user_part(learned).empty());
+        Situation at_noon = population.profiles[3];
+        at_noon[daytime] = noon;
+        for (const std::uint8_t when : {morning, noon}) {
+            Situation s = population.profiles[3];
+            s[daytime] = when;
+            CHECK(first_genre(learned, "u4", s) == show);
+        }
+        // The group's rule at noon still says no to show.
+        const auto group = most_specific(learned, show, at_noon);
+        REQUIRE(group);
+        CHECK(group->value < 0);
+    }
+}
+
+TEST_CASE("a group rule only his own answers made does not count as the group's taste") {
+    // Nobody else answers propose_historic: his yes answers to it are learned by the group
+    // (no rule is well supported), and then agree with the rule they made. Weighed as the
+    // group's taste, they would outweigh his four no's to sports, which the others' yes
+    // answers support; they are his taste, and the genre phase is his own.
+    const Population population;
+    const std::size_t historic = world().action("propose_historic");
+    const std::size_t sports = world().action("propose_sports");
+    for (const Algorithm algorithm : {Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        auto learner = layered(algorithm);
+        std::mt19937_64 rng(22);
+        const auto same = [](const FeedbackReward&, bool yes) { return yes; };
+        feed_others(*learner, population, 3000, historic, rng, same);
+        for (int k = 0; k < 8; ++k)
+            learner->consume(his(population, historic, true, rng));
+        REQUIRE(user_part(learner->rule_base()).empty());
+        for (int k = 0; k < 4; ++k) {
+            learner->consume(his(population, sports, false, rng));
+            feed_others(*learner, population, 20, historic, rng, same);
+        }
+        const RuleBase learned = learner->rule_base();
+        INFO(print(learned));
+        REQUIRE(!user_part(learned).empty());
+        CHECK(first_genre(learned, "u4", population.profiles[3]) == historic);
+        CHECK(value_for(learned, "u4", sports, population.profiles[3]) < 0);
     }
 }
