@@ -202,7 +202,7 @@ TEST_CASE("the robust learner's posterior: a mixture over its sets, from its cou
     CHECK(fresh[0] == learn::ChancePosterior{{1, 1, 1}});
     // Three yes for action 0 in s: every set's cell of s has Beta(0.05 + 3, 0.05).
     for (int k = 0; k < 3; ++k)
-        robust->consume({0, s, 0, 0, 1.0, "t", 0, 0});
+        robust->consume({0, s, 0, 0, 1.0, "t", 0, 0, 0, ""});
     const auto after = *learn::robust_posteriors(*robust, s);
     double weight = 0;
     for (const auto& c : after[0]) {
