@@ -147,6 +147,12 @@ std::vector<kb::InferredValue> inferred_values(const Schema& schema, const RuleB
     }
     return inferred;
 }
+
+UserAnswers answers_of(kb::KnowledgeBase& kb, const Schema& schema, const std::string& user) {
+    UserAnswers u;
+    kb.for_each_trace_of(user, [&](const Trace& t) { u.add(t, schema); });
+    return u;
+}
 } // namespace
 
 std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules) {
@@ -162,10 +168,14 @@ std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const Ru
 
 bool infer_profile(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules,
                    const std::string& user) {
-    UserAnswers u;
-    kb.for_each_trace_of(user, [&](const Trace& t) { u.add(t, schema); });
+    const UserAnswers u = answers_of(kb, schema, user);
     kb.set_inferred(user, inferred_values(schema, rules, u));
     return !u.unknown.empty();
+}
+
+std::vector<FeedbackReward> user_answers(kb::KnowledgeBase& kb, const Schema& schema,
+                                         const std::string& user) {
+    return answers_of(kb, schema, user).answers;
 }
 
 } // namespace rapport::engine

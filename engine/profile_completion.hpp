@@ -15,6 +15,7 @@
 #include "rules/rule_base.hpp"
 #include "rules/trace.hpp"
 
+#include <algorithm>
 #include <cstddef>
 #include <stdexcept>
 #include <vector>
@@ -36,6 +37,12 @@ struct AttributeBelief {
     std::size_t attribute = 0;
     std::vector<double> probability;
     bool operator==(const AttributeBelief&) const = default;
+    // The likeliest value (the first of equal ones) and its probability.
+    std::size_t likeliest() const {
+        return static_cast<std::size_t>(std::max_element(probability.begin(), probability.end()) -
+                                        probability.begin());
+    }
+    double top() const { return probability[likeliest()]; }
 };
 
 // The refusal of a completion with more than max_completions combinations.
@@ -76,5 +83,9 @@ std::size_t infer_profiles(kb::KnowledgeBase& kb, const Schema& schema, const Ru
 // values.
 bool infer_profile(kb::KnowledgeBase& kb, const Schema& schema, const RuleBase& rules,
                    const std::string& user);
+// A user's feedback rewards in the schema's activity, from the traces `kb` stores of them: what
+// their profile completion weighs (the robot API adds an interaction's own answers to them).
+std::vector<FeedbackReward> user_answers(kb::KnowledgeBase& kb, const Schema& schema,
+                                         const std::string& user);
 
 } // namespace rapport::engine

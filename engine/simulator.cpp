@@ -263,16 +263,12 @@ public:
             waiting.insert(waiting.end(), rewards.begin(), rewards.end());
             rewards.clear();
             const bool known = std::all_of(beliefs_.begin(), beliefs_.end(), [](const auto& b) {
-                return *std::max_element(b.probability.begin(), b.probability.end()) >=
-                       kb::known_probability;
+                return b.top() >= kb::known_probability;
             });
             if (known) {
-                for (const auto& b : beliefs_) {
-                    const auto top = std::max_element(b.probability.begin(), b.probability.end());
+                for (const auto& b : beliefs_)
                     for (auto& fr : waiting)
-                        fr.situation[b.attribute] =
-                            static_cast<std::uint8_t>(top - b.probability.begin());
-                }
+                        fr.situation[b.attribute] = static_cast<std::uint8_t>(b.likeliest());
                 rewards = std::move(waiting);
                 waiting_.erase(trace.user);
             }
@@ -577,12 +573,9 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         const std::size_t n = options.record_inferred ? ++user_traces[trace.user] : 0;
         if (options.record_inferred && !hidden_attributes.empty()) {
             const auto beliefs = robot.beliefs(trace.user, hidden_attributes);
-            for (const auto& b : beliefs) {
-                const auto top = std::max_element(b.probability.begin(), b.probability.end());
+            for (const auto& b : beliefs)
                 result.inferred.push_back({trace.user, n, b.attribute, s[b.attribute],
-                                           static_cast<std::uint8_t>(top - b.probability.begin()),
-                                           *top});
-            }
+                                           static_cast<std::uint8_t>(b.likeliest()), b.top()});
         }
         if (on_trace) on_trace(trace);
         if (block.traces == options.block || t == options.traces) {

@@ -380,10 +380,11 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
     const std::size_t consumed_before = session.consumed();
     // The rewards passed over before for profile values then unknown: learned from now (the
     // oldest first, before the new ones) once the knowledge base holds the values as known.
-    const std::vector<std::int64_t> waiting =
-        from_scratch || !state ? std::vector<std::int64_t>{} : kb.passed_over(state->id);
-    const std::set<std::int64_t> waiting_ids(waiting.begin(), waiting.end());
-    std::set<std::int64_t> passed(waiting_ids);
+    std::set<std::int64_t> waiting;
+    if (!from_scratch && state)
+        for (const std::int64_t id : kb.passed_over(state->id))
+            waiting.insert(id);
+    std::set<std::int64_t> passed(waiting);
     std::vector<kb::NewContradiction> found;
     std::set<Key> learners_own; // what the learner's state writes before the new feedback
     try {
@@ -392,7 +393,7 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
         if (!continued && (algorithm != Algorithm::direct || exceptions || consumed > 0))
             kb.for_each_feedback_reward(domain, old.activity, 0, consumed,
                                         [&](const FeedbackReward& f) {
-                                            if (waiting_ids.contains(f.id)) return;
+                                            if (waiting.contains(f.id)) return;
                                             session.restore(f);
                                             ++result.report.restored;
                                         });
@@ -409,9 +410,9 @@ LearnResult learn_rule_file(kb::KnowledgeBase& kb, const Domain& domain,
                      c.contradiction.feedback.id});
         };
         if (!waiting.empty())
-            kb.for_each_feedback_reward(domain, old.activity, waiting.front() - 1, consumed,
+            kb.for_each_feedback_reward(domain, old.activity, *waiting.begin() - 1, consumed,
                                         [&](const FeedbackReward& f) {
-                                            if (!waiting_ids.contains(f.id)) return;
+                                            if (!waiting.contains(f.id)) return;
                                             passed.erase(f.id);
                                             consume(f);
                                         });

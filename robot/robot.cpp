@@ -222,15 +222,9 @@ struct Robot::Impl {
     // A user's feedback rewards in the robot's activity from the traces the knowledge base
     // stores (none without one): what profile completion weighs, with the interaction's own.
     std::vector<FeedbackReward> answers_of(const std::string& user) {
-        std::vector<FeedbackReward> out;
-        if (!kb) return out;
+        if (!kb) return {};
         const std::lock_guard lock(kb_mutex);
-        kb->for_each_trace_of(user, [&](const Trace& t) {
-            if (t.activity != schema->activity().name) return;
-            for (auto& r : extract_feedback_rewards(t, schema->domain()))
-                out.push_back(std::move(r));
-        });
-        return out;
+        return engine::user_answers(*kb, *schema, user);
     }
 
     // Interactions write through `kb`, one at a time; learning reads and writes through its
