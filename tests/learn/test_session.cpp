@@ -61,6 +61,20 @@ void ingest(kb::KnowledgeBase& kb, const std::vector<Trace>& batch) {
     t.commit();
 }
 
+// One trace of `user` (profile as JSON, where a left-out attribute is unknown): a yes to
+// move_kitchen at noon, in low brightness, at the given noise.
+Trace kitchen_yes(const std::string& id, const std::string& user, const std::string& profile,
+                  const std::string& noise) {
+    auto parsed = kb::parse_trace_line(
+        R"({"trace":")" + id + R"(","user":")" + user +
+        R"(","activity":"video_projection","profile":)" + profile +
+        R"(,"obsels":[{"kind":"env","attrs":{"noise":")" + noise +
+        R"(","daytime":"noon","brightness":"low"}},)"
+        R"({"kind":"robot","action":"move_kitchen"},{"kind":"user","feedback":"yes"}]})");
+    REQUIRE(std::holds_alternative<Trace>(parsed));
+    return std::get<Trace>(parsed);
+}
+
 learn::LearnReport learn_file(kb::KnowledgeBase& kb, const std::string& rules,
                               std::optional<learn::Algorithm> algorithm, bool rebuild = false,
                               learn::KeptLearner* kept = nullptr,
@@ -342,21 +356,10 @@ TEST_CASE("an incremental learn comes back to the rewards it passed over for unk
         INFO(std::string(keep ? "a kept learner" : "a learner restored each time"));
         Scratch s(keep ? "passed-over-kept" : "passed-over");
         kb::KnowledgeBase kb(s / "robot.kb", kb::OpenMode::create);
-        const auto trace = [](const std::string& id, const std::string& user,
-                              const std::string& profile, const std::string& noise) {
-            auto parsed = kb::parse_trace_line(
-                R"({"trace":")" + id + R"(","user":")" + user +
-                R"(","activity":"video_projection","profile":)" + profile +
-                R"(,"obsels":[{"kind":"env","attrs":{"noise":")" + noise +
-                R"(","daytime":"noon","brightness":"low"}},)"
-                R"({"kind":"robot","action":"move_kitchen"},{"kind":"user","feedback":"yes"}]})");
-            REQUIRE(std::holds_alternative<Trace>(parsed));
-            return std::get<Trace>(parsed);
-        };
         // ann is known; hal and ivy leave their gender out.
-        ingest(kb, {trace("a1", "ann", R"({"age":"adult","gender":"male"})", "low"),
-                    trace("h1", "hal", R"({"age":"adult"})", "high"),
-                    trace("i1", "ivy", R"({"age":"child"})", "medium")});
+        ingest(kb, {kitchen_yes("a1", "ann", R"({"age":"adult","gender":"male"})", "low"),
+                    kitchen_yes("h1", "hal", R"({"age":"adult"})", "high"),
+                    kitchen_yes("i1", "ivy", R"({"age":"child"})", "medium")});
         learn::KeptLearner kept;
         const auto learn = [&] {
             return learn_file(kb, s / "learned.rules", learn::Algorithm::direct, false,
@@ -388,4 +391,66 @@ TEST_CASE("an incremental learn comes back to the rewards it passed over for unk
         learn_file(kb, s / "learned.rules", learn::Algorithm::direct, true);
         CHECK(read_file(s / "learned.rules") == incremental);
     }
+}
+
+TEST_CASE("a crash between the pending state and the current one keeps the rewards the state in "
+          "place passed over") {
+    Scratch s("crash-passed-over");
+    kb::KnowledgeBase kb(s / "robot.kb", kb::OpenMode::create);
+    // hal leaves his gender out: the first learn passes his reward over.
+    ingest(kb, {kitchen_yes("a1", "ann", R"({"age":"adult","gender":"male"})", "low"),
+                kitchen_yes("h1", "hal", R"({"age":"adult"})", "high")});
+    const std::string rules = s / "learned.rules";
+    const std::string key = fs::weakly_canonical(rules).string();
+    CHECK(learn_file(kb, rules, learn::Algorithm::direct).consumed == 1);
+    const auto first = *kb.rule_file(key);
+    const std::int64_t hal = kb.last_feedback_reward_id();
+    REQUIRE(kb.passed_over(first.id) == std::vector<std::int64_t>{hal});
+    {
+        kb::Transaction t(kb.database());
+        kb.set_inferred("hal", {{"gender", "male", 0.97}, {"gender", "female", 0.03}});
+        t.commit();
+    }
+    const auto has_hal = [&] {
+        return read_file(rules).find("gender = male and noise = high") != std::string::npos;
+    };
+
+    SUBCASE("the new state recorded, the file not replaced: hal's reward still waits") {
+        {
+            kb::Transaction t(kb.database());
+            kb.set_pending(first.id, "0123456789abcdef", first.consumed_through, "direct", "", {});
+            t.commit();
+        }
+        CHECK(kb.passed_over(first.id) == std::vector<std::int64_t>{hal});
+        CHECK(learn_file(kb, rules, std::nullopt).consumed == 1);
+        CHECK(has_hal());
+    }
+    SUBCASE("the file replaced, the new state not made current: hal's reward is not fed twice") {
+        CHECK(learn_file(kb, rules, std::nullopt).consumed == 1);
+        const auto done = *kb.rule_file(key);
+        REQUIRE(kb.passed_over(done.id).empty());
+        // Back to the moment before the confirmation: the old state current (hal's reward
+        // passed over), the new one pending (nothing passed over).
+        {
+            kb::Transaction t(kb.database());
+            kb.set_pending(done.id, done.content_hash, done.consumed_through, "direct", "", {});
+            kb.database()
+                .prepare("UPDATE rule_files SET content_hash = ? WHERE id = ?")
+                .bind_all(first.content_hash, first.id)
+                .run();
+            kb.database()
+                .prepare("INSERT INTO passed_over (rule_file_id, pending, feedback_reward_id) "
+                         "VALUES (?, 0, ?)")
+                .bind_all(first.id, hal)
+                .run();
+            t.commit();
+        }
+        const auto report = learn_file(kb, rules, std::nullopt);
+        CHECK(report.consumed == 0);
+        CHECK_FALSE(report.written);
+        CHECK(has_hal());
+    }
+    CHECK(kb.passed_over(first.id).empty());
+    CHECK(learn_file(kb, rules, std::nullopt).consumed == 0);
+    CHECK(kb.rule_file(key)->pending_hash.empty());
 }
