@@ -54,44 +54,24 @@ public:
 
     RuleBase rule_base(Order order) const override {
         RuleBase base = group_rules();
-        // The group's rules, apart: the users' are added to `base`.
-        const RuleBase group = base;
-        std::vector<std::vector<const Statement*>> rewards(answers_.size());
-        for (const auto& s : group.statements)
-            if (s.kind == StatementKind::reward && s.user.empty()) rewards[s.action].push_back(&s);
         struct Counts {
             double yes = 0, no = 0;
         };
         // Per user and action, the cells their answers fall in: the group rules deciding there.
         std::map<std::pair<std::uint32_t, std::size_t>, std::map<const Statement*, Counts>> cells;
         std::map<std::pair<std::uint32_t, std::size_t>, Counts> anywhere;
-        // Per group rule, the users who gave it an agreeing answer that the group learned from.
-        std::map<const Statement*, std::set<std::uint32_t>> agreeing;
         for (std::size_t a = 0; a < answers_.size(); ++a) {
-            // Many answers share a situation: the rule deciding there, found once.
-            std::unordered_map<std::string, const Statement*> decides;
-            for (const Answer& answer : answers_[a]) {
+            const View& v = view(a);
+            for (std::size_t i = 0; i < answers_[a].size(); ++i) {
+                const Answer& answer = answers_[a][i];
                 Counts& all = anywhere[{answer.user, a}];
                 (answer.yes ? all.yes : all.no) += 1;
-                const auto [at, fresh] = decides.try_emplace(
-                    std::string(answer.situation.begin(), answer.situation.end()), nullptr);
-                if (fresh) at->second = deciding(rewards[a], answer.situation);
-                if (const Statement* rule = at->second) {
+                if (const Statement* rule = v.decides[i]) {
                     Counts& n = cells[{answer.user, a}][rule];
                     (answer.yes ? n.yes : n.no) += 1;
-                    if (answer.state == State::fed && answer.yes == positive(rule->value))
-                        agreeing[rule].insert(answer.user);
                 }
             }
         }
-        // Whether users other than `user` showed the group's taste that `rule` says (as
-        // `supported` asks when an answer comes): a rule only the user's own answers made, or
-        // one nobody confirmed, tells nothing of how the user's taste differs from the group's.
-        const auto others_support = [&](const Statement* rule, std::uint32_t user) {
-            const auto it = agreeing.find(rule);
-            if (it == agreeing.end()) return false;
-            return it->second.size() - it->second.count(user) >= exception_supporting_users;
-        };
         // The user's own answers, from an even chance: what decides in a phase that is theirs.
         const auto own_value = [](const Counts& n) {
             return rounded(2 * (1 + n.yes) / (2 + n.yes + n.no) - 1);
@@ -123,7 +103,7 @@ public:
                         // The group's taste is what its other users showed: a cell whose rule
                         // the user's answers alone made would count their own taste as the
                         // group's, against their taste being their own.
-                        if (!others_support(rule, user)) continue;
+                        if (!supported(view(a), rule, user)) continue;
                         const double p = group_chance(rule->value);
                         if (opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
@@ -213,31 +193,55 @@ private:
 
     void to_group(const FeedbackReward& fr, const Verdict* verdict) {
         group_rules_.reset();
+        views_.clear();
         group_->consume(fr, verdict);
         for (auto& c : group_->take_contradictions())
             contradictions_.push_back(std::move(c));
     }
 
-    // Whether at least exception_supporting_users users other than `user` gave `rule` an
-    // agreeing answer that the group learned from and that the rule decides (a rule for the
-    // combinations nobody answered yet is supported by none of the answers elsewhere).
-    bool supported(std::size_t action, const Statement& rule, std::uint32_t user) const {
-        const RuleBase& base = group_rules();
+    // The group rules' reading of the answers to one action: its group reward rules, the one
+    // deciding each answer (answers_' order), and per rule the users who gave it an agreeing
+    // answer that the group learned from. Kept while the group rules are (an answer held back
+    // changes no rule and no agreeing user: it is only read in).
+    struct View {
         std::vector<const Statement*> rules;
-        for (const auto& s : base.statements)
-            if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
-                rules.push_back(&s);
-        std::set<std::uint32_t> users;
-        for (const Answer& answer : answers_[action]) {
-            if (answer.state != State::fed || answer.yes != positive(rule.value) ||
-                answer.user == user || users.contains(answer.user) ||
-                !rule.condition.matches(answer.situation))
-                continue;
-            const Statement* decides = deciding(rules, answer.situation);
-            if (decides && decides->condition == rule.condition) users.insert(answer.user);
-            if (users.size() >= exception_supporting_users) return true;
+        std::vector<const Statement*> decides;
+        std::unordered_map<std::string, const Statement*> at; // many answers share a situation
+        std::map<const Statement*, std::set<std::uint32_t>> agreeing;
+    };
+
+    const View& view(std::size_t action) const {
+        if (views_.empty()) views_.resize(answers_.size());
+        auto& v = views_[action];
+        if (!v) {
+            v.emplace();
+            for (const auto& s : group_rules().statements)
+                if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
+                    v->rules.push_back(&s);
         }
-        return false;
+        const auto& answers = answers_[action];
+        for (std::size_t i = v->decides.size(); i < answers.size(); ++i) {
+            const Answer& answer = answers[i];
+            const auto [at, fresh] = v->at.try_emplace(
+                std::string(answer.situation.begin(), answer.situation.end()), nullptr);
+            if (fresh) at->second = deciding(v->rules, answer.situation);
+            v->decides.push_back(at->second);
+            if (at->second && answer.state == State::fed &&
+                answer.yes == positive(at->second->value))
+                v->agreeing[at->second].insert(answer.user);
+        }
+        return *v;
+    }
+
+    // Whether at least exception_supporting_users users other than `user` gave `rule` (one of
+    // `v`'s) an agreeing answer that the group learned from and that the rule decides: a rule
+    // only the user's own answers made, or one nobody confirmed, tells nothing of how the
+    // user's taste differs from the group's (a rule for the combinations nobody answered yet is
+    // supported by none of the answers elsewhere). Both the hold-back and the tests ask it.
+    static bool supported(const View& v, const Statement* rule, std::uint32_t user) {
+        const auto it = v.agreeing.find(rule);
+        if (it == v.agreeing.end()) return false;
+        return it->second.size() - it->second.count(user) >= exception_supporting_users;
     }
 
     void feed(const FeedbackReward& fr, const Verdict* verdict) {
@@ -249,7 +253,8 @@ private:
         }
         const std::uint32_t user = user_index(fr.user);
         const bool yes = positive(fr.value);
-        const auto rule = deciding(fr.action, fr.situation);
+        const View& v = view(fr.action);
+        const Statement* rule = deciding(v.rules, fr.situation);
         auto& answers = answers_[fr.action];
         auto hold = [&](State state) {
             answers.push_back(
@@ -271,9 +276,11 @@ private:
         const bool against =
             rule && positive(rule->value) != yes &&
             !released_.contains({fr.action, key(rule->condition), yes, profile_of(fr.situation)});
-        if (!verdict && against && supported(fr.action, *rule, user)) {
+        if (!verdict && against && supported(v, rule, user)) {
+            // A copy: releasing makes the group learner learn, and its rules are built anew.
+            const Condition cell = rule->condition;
             hold(State::held);
-            release(fr.action, rule->condition, yes, profile_of(fr.situation));
+            release(fr.action, cell, yes, profile_of(fr.situation));
             return;
         }
         answers.push_back({fr.situation, user, yes, State::fed, nullptr});
@@ -328,7 +335,8 @@ private:
 
     const Schema& schema_;
     std::unique_ptr<Learner> group_;
-    mutable std::optional<RuleBase> group_rules_; // group_'s, while it learned nothing new
+    mutable std::optional<RuleBase> group_rules_;    // group_'s, while it learned nothing new
+    mutable std::vector<std::optional<View>> views_; // per action, while group_rules_ is kept
     std::vector<std::string> users_;
     std::unordered_map<std::string, std::uint32_t> user_ids_;
     std::vector<std::vector<Answer>> answers_; // per action, with a user, in arrival order
