@@ -32,6 +32,14 @@ double opposite(double p, double yes, double no) {
     return p >= 0.5 ? below : 1 - below;
 }
 
+// The posterior probability, from an even chance (Beta(1, 1)), that a user's chance of a yes is
+// on the other side of 1/2 from what a rule of value `value` says, after `yes` and `no` answers.
+double opposite_even(double value, double yes, double no) {
+    if (positive(value) ? yes >= no : yes <= no) return 0; // at most 1/2, as in opposite()
+    const double below = boost::math::ibeta(1 + yes, 1 + no, 0.5);
+    return positive(value) ? below : 1 - below;
+}
+
 double rounded(double value) {
     return std::round(value * 1e4) / 1e4;
 }
@@ -87,6 +95,13 @@ public:
                 // The cells of the phase where the user's answers say the opposite of the group
                 // with confidence, or that an expert kept as the user's.
                 std::vector<std::pair<std::size_t, const Statement*>> exceptions;
+                // The cells whose group rule other users do not support (a profile of few
+                // users, a cell the user answered first): the rule says no group's taste to
+                // weigh the user's answers against, so they are weighed from an even chance,
+                // and where they say the opposite of the rule with confidence they decide for
+                // the user in that cell. Such a cell tells nothing of the group's taste, so it
+                // does not make the phase the user's.
+                std::vector<std::pair<std::size_t, const Statement*>> unsupported;
                 // And the phase as a whole: the user's answers in it, weighed under the group's
                 // chances p (the group's taste) against an even chance (a taste of their own),
                 // equally likely before; a user whose taste is their own says no to what the
@@ -103,7 +118,11 @@ public:
                         // The group's taste is what its other users showed: a cell whose rule
                         // the user's answers alone made would count their own taste as the
                         // group's, against their taste being their own.
-                        if (!supported(view(a), rule, user)) continue;
+                        if (!supported(view(a), rule, user)) {
+                            if (opposite_even(rule->value, n.yes, n.no) >= exception_confidence)
+                                unsupported.emplace_back(a, rule);
+                            continue;
+                        }
                         const double p = group_chance(rule->value);
                         if (opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
@@ -114,7 +133,12 @@ public:
                 // of 1 - exception_confidence): the posterior must reach the same confidence.
                 const double odds = exception_confidence / (1 - exception_confidence);
                 const bool pooled = log_own >= 2 * std::log(odds);
-                if (exceptions.empty() && !pooled) continue;
+                if (exceptions.empty() && !pooled) {
+                    for (const auto& [a, rule] : unsupported)
+                        add(user, a, rule->condition, own_value(cells[{user, a}][rule]));
+                    continue;
+                }
+                exceptions.insert(exceptions.end(), unsupported.begin(), unsupported.end());
                 // A user whose taste in a phase differs from the group's has a taste of their
                 // own there (users.rules: a user's own likes of a phase replace the group's):
                 // the group's rules of the phase no longer tell for them, their own answers do,

@@ -23,7 +23,12 @@ namespace rapport::learn {
 // against an even chance (a taste of their own, its prior odds 1 - exception_confidence to
 // exception_confidence), give the own taste a posterior of at least exception_confidence.
 // Both count only the cells whose group rule other users' answers support (as an answer is held
-// back): a rule the user's own answers made says their taste, not the group's. In a phase with
+// back): a rule the user's own answers made says their taste, not the group's. In a cell whose
+// rule is not supported (a profile of few users), the user's answers are weighed from an even
+// chance, Beta(1, 1): where that posterior puts exception_confidence on the other side of 1/2
+// from the rule, a rule about them in that cell, 2q - 1 with q that posterior's mean, decides
+// for them; such a cell says nothing of the group's taste, and does not make the phase theirs
+// (unless it already is, where it is one of its exception cells). In a phase with
 // an exception, the user's taste is their own (as users.rules has it: a user's own likes of a
 // phase replace the group's): every action of the phase gets a rule about them, 2q - 1 with q
 // their own answers' chance of a yes from Beta(1, 1) over all their answers to it (0 for one

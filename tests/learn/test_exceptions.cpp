@@ -434,7 +434,10 @@ TEST_CASE("a group rule only his own answers made does not count as the group's 
         feed_others(*learner, population, 3000, historic, rng, same);
         for (int k = 0; k < 8; ++k)
             learner->consume(his(population, historic, true, rng));
-        REQUIRE(user_part(learner->rule_base()).empty());
+        // The genre phase is not his yet: a rule of his own can only be historic's, where the
+        // robust learner's rule is the no it infers from the others' yes to other genres.
+        for (const auto& s : user_part(learner->rule_base()))
+            REQUIRE(s.action == historic);
         for (int k = 0; k < 4; ++k) {
             learner->consume(his(population, sports, false, rng));
             feed_others(*learner, population, 20, historic, rng, same);
@@ -444,5 +447,57 @@ TEST_CASE("a group rule only his own answers made does not count as the group's 
         REQUIRE(!user_part(learned).empty());
         CHECK(first_genre(learned, "u4", population.profiles[3]) == historic);
         CHECK(value_for(learned, "u4", sports, population.profiles[3]) < 0);
+    }
+}
+
+TEST_CASE("where the group rule is one other user's, his answers against it decide for him") {
+    // Nobody but u4 and u41, of one profile, answers the genre phase, in one situation: u41's
+    // yes answers to propose_historic make the group rule (well supported by nobody), and u4
+    // says no to it. His no's cannot be weighed against a group's taste, but they say his own:
+    // he gets a rule of his own there (no more than that cell: the genre phase is not made
+    // his), and u41, whose answers made the rule, gets none.
+    const Population population;
+    const std::size_t historic = world().action("propose_historic");
+    for (const Algorithm algorithm : {Algorithm::generalised, Algorithm::robust}) {
+        INFO(std::string(algorithm_name(algorithm)));
+        auto learner = layered(algorithm);
+        std::mt19937_64 rng(23);
+        const Phase& genre = world().schema().activity().phases[2];
+        const auto others = [&](std::size_t n) {
+            for (std::size_t k = 0; k < n;) {
+                const std::size_t user = rng() % population.profiles.size();
+                const std::size_t action = rng() % world().schema().activity().actions.size();
+                if (user == 3 || std::count(genre.actions.begin(), genre.actions.end(), action))
+                    continue;
+                learner->consume(population.answer(user, action, rng, false));
+                ++k;
+            }
+        };
+        others(3000);
+        const Situation at = his(population, historic, true, rng).situation;
+        const auto answer = [&](const std::string& user, bool yes) {
+            auto f = his(population, historic, yes, rng);
+            f.user = user;
+            f.situation = at;
+            learner->consume(f);
+        };
+        for (int k = 0; k < 6; ++k)
+            answer("u41", true);
+        for (int k = 0; k < 4; ++k) {
+            answer("u4", false);
+            answer("u41", true);
+            others(20);
+        }
+        const RuleBase learned = learner->rule_base();
+        INFO(print(learned));
+        const auto group = most_specific(learned, historic, at);
+        REQUIRE(group);
+        REQUIRE(group->value > 0);
+        CHECK(value_for(learned, "u4", historic, at) < 0);
+        CHECK(value_for(learned, "u41", historic, at) > 0);
+        for (const auto& s : user_part(learned)) {
+            CHECK(s.user == "u4");
+            CHECK(s.action == historic);
+        }
     }
 }
