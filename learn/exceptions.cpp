@@ -277,8 +277,7 @@ private:
         }
         const std::uint32_t user = user_index(fr.user);
         const bool yes = positive(fr.value);
-        const View& v = view(fr.action);
-        const Statement* rule = deciding(v.rules, fr.situation);
+        const auto rule = deciding(fr.action, fr.situation);
         auto& answers = answers_[fr.action];
         auto hold = [&](State state) {
             answers.push_back(
@@ -300,11 +299,15 @@ private:
         const bool against =
             rule && positive(rule->value) != yes &&
             !released_.contains({fr.action, key(rule->condition), yes, profile_of(fr.situation)});
-        if (!verdict && against && supported(v, rule, user)) {
-            // A copy: releasing makes the group learner learn, and its rules are built anew.
-            const Condition cell = rule->condition;
+        // Only an answer against the rule asks whether it is supported (which reads every
+        // answer to the action, once per group learning).
+        const auto well_supported = [&] {
+            const View& v = view(fr.action);
+            return supported(v, deciding(v.rules, fr.situation), user);
+        };
+        if (!verdict && against && well_supported()) {
             hold(State::held);
-            release(fr.action, cell, yes, profile_of(fr.situation));
+            release(fr.action, rule->condition, yes, profile_of(fr.situation));
             return;
         }
         answers.push_back({fr.situation, user, yes, State::fed, nullptr});
