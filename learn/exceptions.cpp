@@ -32,6 +32,14 @@ double opposite(double p, double yes, double no) {
     return p >= 0.5 ? below : 1 - below;
 }
 
+// The posterior probability, from an even chance (Beta(1, 1)), that a user's chance of a yes is
+// on the other side of 1/2 from what a rule of value `value` says, after `yes` and `no` answers.
+double opposite_even(double value, double yes, double no) {
+    if (positive(value) ? yes >= no : yes <= no) return 0; // at most 1/2, as in opposite()
+    const double below = boost::math::ibeta(1 + yes, 1 + no, 0.5);
+    return positive(value) ? below : 1 - below;
+}
+
 double rounded(double value) {
     return std::round(value * 1e4) / 1e4;
 }
@@ -54,44 +62,24 @@ public:
 
     RuleBase rule_base(Order order) const override {
         RuleBase base = group_rules();
-        // The group's rules, apart: the users' are added to `base`.
-        const RuleBase group = base;
-        std::vector<std::vector<const Statement*>> rewards(answers_.size());
-        for (const auto& s : group.statements)
-            if (s.kind == StatementKind::reward && s.user.empty()) rewards[s.action].push_back(&s);
         struct Counts {
             double yes = 0, no = 0;
         };
         // Per user and action, the cells their answers fall in: the group rules deciding there.
         std::map<std::pair<std::uint32_t, std::size_t>, std::map<const Statement*, Counts>> cells;
         std::map<std::pair<std::uint32_t, std::size_t>, Counts> anywhere;
-        // Per group rule, the users who gave it an agreeing answer that the group learned from.
-        std::map<const Statement*, std::set<std::uint32_t>> agreeing;
         for (std::size_t a = 0; a < answers_.size(); ++a) {
-            // Many answers share a situation: the rule deciding there, found once.
-            std::unordered_map<std::string, const Statement*> decides;
-            for (const Answer& answer : answers_[a]) {
+            const View& v = view(a);
+            for (std::size_t i = 0; i < answers_[a].size(); ++i) {
+                const Answer& answer = answers_[a][i];
                 Counts& all = anywhere[{answer.user, a}];
                 (answer.yes ? all.yes : all.no) += 1;
-                const auto [at, fresh] = decides.try_emplace(
-                    std::string(answer.situation.begin(), answer.situation.end()), nullptr);
-                if (fresh) at->second = deciding(rewards[a], answer.situation);
-                if (const Statement* rule = at->second) {
+                if (const Statement* rule = v.decides[i]) {
                     Counts& n = cells[{answer.user, a}][rule];
                     (answer.yes ? n.yes : n.no) += 1;
-                    if (answer.state == State::fed && answer.yes == positive(rule->value))
-                        agreeing[rule].insert(answer.user);
                 }
             }
         }
-        // Whether users other than `user` showed the group's taste that `rule` says (as
-        // `supported` asks when an answer comes): a rule only the user's own answers made, or
-        // one nobody confirmed, tells nothing of how the user's taste differs from the group's.
-        const auto others_support = [&](const Statement* rule, std::uint32_t user) {
-            const auto it = agreeing.find(rule);
-            if (it == agreeing.end()) return false;
-            return it->second.size() - it->second.count(user) >= exception_supporting_users;
-        };
         // The user's own answers, from an even chance: what decides in a phase that is theirs.
         const auto own_value = [](const Counts& n) {
             return rounded(2 * (1 + n.yes) / (2 + n.yes + n.no) - 1);
@@ -107,6 +95,13 @@ public:
                 // The cells of the phase where the user's answers say the opposite of the group
                 // with confidence, or that an expert kept as the user's.
                 std::vector<std::pair<std::size_t, const Statement*>> exceptions;
+                // The cells whose group rule other users do not support (a profile of few
+                // users, a cell the user answered first): the rule says no group's taste to
+                // weigh the user's answers against, so they are weighed from an even chance,
+                // and where they say the opposite of the rule with confidence they decide for
+                // the user in that cell. Such a cell tells nothing of the group's taste, so it
+                // does not make the phase the user's.
+                std::vector<std::pair<std::size_t, const Statement*>> unsupported;
                 // And the phase as a whole: the user's answers in it, weighed under the group's
                 // chances p (the group's taste) against an even chance (a taste of their own),
                 // equally likely before; a user whose taste is their own says no to what the
@@ -123,7 +118,11 @@ public:
                         // The group's taste is what its other users showed: a cell whose rule
                         // the user's answers alone made would count their own taste as the
                         // group's, against their taste being their own.
-                        if (!others_support(rule, user)) continue;
+                        if (!supported(view(a), rule, user)) {
+                            if (opposite_even(rule->value, n.yes, n.no) >= exception_confidence)
+                                unsupported.emplace_back(a, rule);
+                            continue;
+                        }
                         const double p = group_chance(rule->value);
                         if (opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
@@ -134,7 +133,12 @@ public:
                 // of 1 - exception_confidence): the posterior must reach the same confidence.
                 const double odds = exception_confidence / (1 - exception_confidence);
                 const bool pooled = log_own >= 2 * std::log(odds);
-                if (exceptions.empty() && !pooled) continue;
+                if (exceptions.empty() && !pooled) {
+                    for (const auto& [a, rule] : unsupported)
+                        add(user, a, rule->condition, own_value(cells[{user, a}][rule]));
+                    continue;
+                }
+                exceptions.insert(exceptions.end(), unsupported.begin(), unsupported.end());
                 // A user whose taste in a phase differs from the group's has a taste of their
                 // own there (users.rules: a user's own likes of a phase replace the group's):
                 // the group's rules of the phase no longer tell for them, their own answers do,
@@ -213,31 +217,55 @@ private:
 
     void to_group(const FeedbackReward& fr, const Verdict* verdict) {
         group_rules_.reset();
+        views_.clear();
         group_->consume(fr, verdict);
         for (auto& c : group_->take_contradictions())
             contradictions_.push_back(std::move(c));
     }
 
-    // Whether at least exception_supporting_users users other than `user` gave `rule` an
-    // agreeing answer that the group learned from and that the rule decides (a rule for the
-    // combinations nobody answered yet is supported by none of the answers elsewhere).
-    bool supported(std::size_t action, const Statement& rule, std::uint32_t user) const {
-        const RuleBase& base = group_rules();
+    // The group rules' reading of the answers to one action: its group reward rules, the one
+    // deciding each answer (answers_' order), and per rule the users who gave it an agreeing
+    // answer that the group learned from. Kept while the group rules are (an answer held back
+    // changes no rule and no agreeing user: it is only read in).
+    struct View {
         std::vector<const Statement*> rules;
-        for (const auto& s : base.statements)
-            if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
-                rules.push_back(&s);
-        std::set<std::uint32_t> users;
-        for (const Answer& answer : answers_[action]) {
-            if (answer.state != State::fed || answer.yes != positive(rule.value) ||
-                answer.user == user || users.contains(answer.user) ||
-                !rule.condition.matches(answer.situation))
-                continue;
-            const Statement* decides = deciding(rules, answer.situation);
-            if (decides && decides->condition == rule.condition) users.insert(answer.user);
-            if (users.size() >= exception_supporting_users) return true;
+        std::vector<const Statement*> decides;
+        std::unordered_map<std::string, const Statement*> at; // many answers share a situation
+        std::map<const Statement*, std::set<std::uint32_t>> agreeing;
+    };
+
+    const View& view(std::size_t action) const {
+        if (views_.empty()) views_.resize(answers_.size());
+        auto& v = views_[action];
+        if (!v) {
+            v.emplace();
+            for (const auto& s : group_rules().statements)
+                if (s.kind == StatementKind::reward && s.action == action && s.user.empty())
+                    v->rules.push_back(&s);
         }
-        return false;
+        const auto& answers = answers_[action];
+        for (std::size_t i = v->decides.size(); i < answers.size(); ++i) {
+            const Answer& answer = answers[i];
+            const auto [at, fresh] = v->at.try_emplace(
+                std::string(answer.situation.begin(), answer.situation.end()), nullptr);
+            if (fresh) at->second = deciding(v->rules, answer.situation);
+            v->decides.push_back(at->second);
+            if (at->second && answer.state == State::fed &&
+                answer.yes == positive(at->second->value))
+                v->agreeing[at->second].insert(answer.user);
+        }
+        return *v;
+    }
+
+    // Whether at least exception_supporting_users users other than `user` gave `rule` (one of
+    // `v`'s) an agreeing answer that the group learned from and that the rule decides: a rule
+    // only the user's own answers made, or one nobody confirmed, tells nothing of how the
+    // user's taste differs from the group's (a rule for the combinations nobody answered yet is
+    // supported by none of the answers elsewhere). Both the hold-back and the tests ask it.
+    static bool supported(const View& v, const Statement* rule, std::uint32_t user) {
+        const auto it = v.agreeing.find(rule);
+        if (it == v.agreeing.end()) return false;
+        return it->second.size() - it->second.count(user) >= exception_supporting_users;
     }
 
     void feed(const FeedbackReward& fr, const Verdict* verdict) {
@@ -271,7 +299,13 @@ private:
         const bool against =
             rule && positive(rule->value) != yes &&
             !released_.contains({fr.action, key(rule->condition), yes, profile_of(fr.situation)});
-        if (!verdict && against && supported(fr.action, *rule, user)) {
+        // Only an answer against the rule asks whether it is supported (which reads every
+        // answer to the action, once per group learning).
+        const auto well_supported = [&] {
+            const View& v = view(fr.action);
+            return supported(v, deciding(v.rules, fr.situation), user);
+        };
+        if (!verdict && against && well_supported()) {
             hold(State::held);
             release(fr.action, rule->condition, yes, profile_of(fr.situation));
             return;
@@ -328,7 +362,8 @@ private:
 
     const Schema& schema_;
     std::unique_ptr<Learner> group_;
-    mutable std::optional<RuleBase> group_rules_; // group_'s, while it learned nothing new
+    mutable std::optional<RuleBase> group_rules_;    // group_'s, while it learned nothing new
+    mutable std::vector<std::optional<View>> views_; // per action, while group_rules_ is kept
     std::vector<std::string> users_;
     std::unordered_map<std::string, std::uint32_t> user_ids_;
     std::vector<std::vector<Answer>> answers_; // per action, with a user, in arrival order
