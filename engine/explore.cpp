@@ -76,6 +76,31 @@ std::vector<OpenAction> open_actions(const PhasePlan& plan, const std::vector<bo
     return open;
 }
 
+std::vector<OpenAction>
+expected_open(const std::vector<Completion>& completions,
+              const std::function<std::vector<OpenAction>(const Situation&)>& open_in) {
+    std::vector<OpenAction> open;
+    for (std::size_t c = 0; c < completions.size(); ++c) {
+        const auto one = open_in(completions[c].situation);
+        if (c == 0) {
+            open = one;
+            for (auto& o : open)
+                o.q = o.reward = 0;
+        }
+        std::erase_if(open, [&](const OpenAction& o) {
+            return std::none_of(one.begin(), one.end(),
+                                [&](const OpenAction& x) { return x.action == o.action; });
+        });
+        for (auto& o : open)
+            for (const auto& x : one)
+                if (x.action == o.action) {
+                    o.q += completions[c].probability * x.q;
+                    o.reward += completions[c].probability * x.reward;
+                }
+    }
+    return open;
+}
+
 std::mt19937_64 decision_stream(std::uint64_t seed) {
     return std::mt19937_64(seed ^ 0x9E3779B97F4A7C15ULL);
 }

@@ -10,10 +10,12 @@
 #pragma once
 
 #include "engine/planner.hpp"
+#include "engine/profile_completion.hpp"
 #include "learn/robust.hpp"
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <random>
 #include <stdexcept>
 #include <string>
@@ -84,6 +86,15 @@ Choice choose(const Exploration& exploration, const std::vector<OpenAction>& ope
 std::vector<OpenAction>
 open_actions(const PhasePlan& plan, const std::vector<bool>& refused,
              const std::vector<learn::ChancePosterior>* posteriors = nullptr);
+
+// A decision under unknown profile values, as the simulator and the robot API make it: the open
+// actions of each of `completions` (`open_in` gives a completed situation's, in the phase's
+// order) weighed by the completion's probability. An action is open only where it is open in
+// every completion; its q and reward are their expectations (summed in the completions'
+// order). Empty when `completions` is.
+std::vector<OpenAction>
+expected_open(const std::vector<Completion>& completions,
+              const std::function<std::vector<OpenAction>(const Situation&)>& open_in);
 
 // The greedy tie set: the indices into `open` whose Q is within the planner's tolerance of the
 // best, in order.

@@ -200,31 +200,15 @@ public:
             posteriors_in(s);
             open = plan.untried(space_.state(space_.index(s), phase), tried);
         } else {
-            // As the robot API decides: each completion's values weighed by its probability, an
-            // action open only where it is open in every completion; thompson's posterior is
-            // the likeliest completion's.
+            // As the robot API decides (expected_open); thompson's posterior is the likeliest
+            // completion's.
             const auto completed = completions(schema_, s, beliefs_);
             std::size_t likeliest = 0;
-            for (std::size_t c = 0; c < completed.size(); ++c) {
+            for (std::size_t c = 1; c < completed.size(); ++c)
                 if (completed[c].probability > completed[likeliest].probability) likeliest = c;
-                const auto one =
-                    plan.untried(space_.state(space_.index(completed[c].situation), phase), tried);
-                if (c == 0) {
-                    open = one;
-                    for (auto& o : open)
-                        o.q = o.reward = 0;
-                }
-                std::erase_if(open, [&](const OpenAction& o) {
-                    return std::none_of(one.begin(), one.end(),
-                                        [&](const OpenAction& x) { return x.action == o.action; });
-                });
-                for (auto& o : open)
-                    for (const auto& x : one)
-                        if (x.action == o.action) {
-                            o.q += completed[c].probability * x.q;
-                            o.reward += completed[c].probability * x.reward;
-                        }
-            }
+            open = expected_open(completed, [&](const Situation& in) {
+                return plan.untried(space_.state(space_.index(in), phase), tried);
+            });
             posteriors_in(completed[likeliest].situation);
         }
         if (open.empty()) return std::nullopt;

@@ -251,12 +251,11 @@ struct Robot::Impl {
     std::unique_ptr<learn::Learner> posterior;
     std::int64_t posterior_through = 0;
 
-    // The choice among a decision's open actions; with Thompson, the posterior brought up to
-    // date with the knowledge base first.
-    engine::Choice choose(const engine::PhasePlan& plan, const std::vector<bool>& excluded,
-                          const Situation& situation, std::vector<engine::OpenAction>& open) {
+    // The choice among a decision's open actions (in `situation`); with Thompson, their
+    // posteriors from the learner brought up to date with the knowledge base first.
+    engine::Choice choose(std::vector<engine::OpenAction>& open, const Situation& situation) {
+        if (open.empty()) return {};
         const std::lock_guard lock(random_mutex);
-        std::optional<std::vector<learn::ChancePosterior>> posteriors;
         if (exploration.kind == engine::Exploration::Kind::thompson) {
             if (!posterior) posterior = learn::make_robust_learner(*schema, RuleBase{});
             if (kb) {
@@ -268,10 +267,10 @@ struct Robot::Impl {
                         [&](const FeedbackReward& f) { posterior->consume(f); });
                 posterior_through = through;
             }
-            posteriors = learn::robust_posteriors(*posterior, situation);
+            const auto posteriors = learn::robust_posteriors(*posterior, situation);
+            for (auto& o : open)
+                o.posterior = (*posteriors)[o.action];
         }
-        open = engine::open_actions(plan, excluded, posteriors ? &*posteriors : nullptr);
-        if (open.empty()) return {};
         return engine::choose(exploration, open, random,
                               setup.ties == Ties::random ? engine::Ties::uniform
                                                          : engine::Ties::first);
@@ -527,9 +526,8 @@ struct Interaction::State {
         }
         // The phase in the context as it is now, not as plan_situation would predict it.
         const auto rules = robot->current_rules(); // kept alive: the plan points into it
-        // With unknown profile values, the plan of each completion weighed by its probability:
-        // an action's reward and value are their expectations, an action is open only when no
-        // completion forbids it, and its rule is the likeliest completion's.
+        // With unknown profile values, the plan of each completion weighed by its probability
+        // (engine::expected_open); an action's rule is the likeliest completion's.
         // A whole profile (the usual case) is its own, only completion: no copy on this path.
         const auto completions = has_unknown(situation)
                                      ? engine::completions(schema(), situation, beliefs)
@@ -540,29 +538,19 @@ struct Interaction::State {
         const Situation& decided_in =
             completions.empty() ? situation : completions[likeliest].situation;
         const auto planned = robot->plan(rules, decided_in, *phase, trace.user);
-        engine::PhasePlan expected;
-        if (completions.size() > 1) {
-            expected = *planned;
-            for (std::size_t k = 0; k < expected.actions.size(); ++k) {
-                expected.q[k] = 0;
-                expected.actions[k].reward = 0;
-            }
-            for (const auto& c : completions) {
-                const auto one = robot->plan(rules, c.situation, *phase, trace.user);
-                for (std::size_t k = 0; k < expected.actions.size(); ++k) {
-                    expected.q[k] += c.probability * one->q[k];
-                    expected.actions[k].reward += c.probability * one->actions[k].reward;
-                    expected.actions[k].valid = expected.actions[k].valid && one->actions[k].valid;
-                }
-            }
-        }
-        const engine::PhasePlan& plan = completions.size() > 1 ? expected : *planned;
+        auto open = completions.size() > 1
+                        ? engine::expected_open(completions,
+                                                [&](const Situation& in) {
+                                                    return engine::open_actions(
+                                                        *robot->plan(rules, in, *phase, trace.user),
+                                                        excluded);
+                                                })
+                        : engine::open_actions(*planned, excluded);
         Decision decision;
         decision.phase = activity().phases[*phase].name;
         decided_phase = phase;
         decided.assign(activity().actions.size(), 0.0);
-        std::vector<engine::OpenAction> open;
-        const auto choice = robot->choose(plan, excluded, decided_in, open);
+        const auto choice = robot->choose(open, decided_in);
         if (open.empty()) {
             decision.probability = 0;
             return decision;
@@ -571,7 +559,7 @@ struct Interaction::State {
             decision.ties.push_back(activity().actions[open[k].action].name);
         // Each open action's entry in the plan, by action index.
         std::vector<const engine::ActionReward*> reward_of(activity().actions.size(), nullptr);
-        for (const auto& a : plan.actions)
+        for (const auto& a : planned->actions)
             reward_of[a.action] = &a;
         for (std::size_t k = 0; k < open.size(); ++k) {
             const std::size_t action = open[k].action;
