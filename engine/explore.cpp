@@ -71,33 +71,55 @@ std::vector<OpenAction> open_actions(const PhasePlan& plan, const std::vector<bo
         const auto& a = plan.actions[k];
         if (!a.valid || (a.action < refused.size() && refused[a.action])) continue;
         open.push_back({a.action, plan.q[k], a.reward,
-                        posteriors ? (*posteriors)[a.action] : learn::ChancePosterior{}});
+                        posteriors ? (*posteriors)[a.action] : learn::ChancePosterior{}, 0});
     }
     return open;
 }
 
 std::vector<OpenAction>
 expected_open(const std::vector<Completion>& completions,
-              const std::function<std::vector<OpenAction>(const Situation&)>& open_in) {
+              const std::function<std::vector<OpenAction>(const Situation&)>& open_in,
+              double flip) {
+    // Per action of `open`: the weight of the completions, their chance of a yes, and the
+    // entropy of the answer within each, weighed.
+    struct Answer {
+        double weight = 0, yes = 0, entropy = 0;
+    };
+    const auto entropy = [](double p) {
+        return p <= 0 || p >= 1 ? 0.0 : -p * std::log(p) - (1 - p) * std::log(1 - p);
+    };
     std::vector<OpenAction> open;
+    std::vector<Answer> answers;
     for (std::size_t c = 0; c < completions.size(); ++c) {
+        const double p = completions[c].probability;
         const auto one = open_in(completions[c].situation);
         if (c == 0) {
             open = one;
             for (auto& o : open)
                 o.q = o.reward = 0;
+            answers.assign(open.size(), {});
         }
-        std::erase_if(open, [&](const OpenAction& o) {
-            return std::none_of(one.begin(), one.end(),
-                                [&](const OpenAction& x) { return x.action == o.action; });
-        });
-        for (auto& o : open)
-            for (const auto& x : one)
-                if (x.action == o.action) {
-                    o.q += completions[c].probability * x.q;
-                    o.reward += completions[c].probability * x.reward;
-                }
+        for (std::size_t k = 0; k < open.size();) {
+            const auto x = std::find_if(one.begin(), one.end(), [&](const OpenAction& y) {
+                return y.action == open[k].action;
+            });
+            if (x == one.end()) { // closed in this completion
+                open.erase(open.begin() + static_cast<std::ptrdiff_t>(k));
+                answers.erase(answers.begin() + static_cast<std::ptrdiff_t>(k));
+                continue;
+            }
+            open[k].q += p * x->q;
+            open[k].reward += p * x->reward;
+            const double yes = x->reward == 0 ? 0.5 : x->reward > 0 ? 1 - flip : flip;
+            answers[k].weight += p;
+            answers[k].yes += p * yes;
+            answers[k].entropy += p * entropy(yes);
+            ++k;
+        }
     }
+    for (std::size_t k = 0; k < open.size(); ++k)
+        if (const Answer& a = answers[k]; a.weight > 0)
+            open[k].information = std::max(0.0, entropy(a.yes / a.weight) - a.entropy / a.weight);
     return open;
 }
 
@@ -110,8 +132,13 @@ std::vector<std::size_t> greedy_ties(const std::vector<OpenAction>& open) {
     for (const auto& a : open)
         best = std::max(best, a.q);
     std::vector<std::size_t> ties;
+    double most = 0;
     for (std::size_t k = 0; k < open.size(); ++k)
-        if (tied(open[k].q, best)) ties.push_back(k);
+        if (tied(open[k].q, best)) {
+            ties.push_back(k);
+            most = std::max(most, open[k].information);
+        }
+    std::erase_if(ties, [&](std::size_t k) { return !tied(open[k].information, most); });
     return ties;
 }
 

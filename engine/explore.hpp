@@ -45,6 +45,10 @@ struct OpenAction {
     // (learn::robust_posteriors(...)[action]); the sampled reward is 2p - 1, the robust
     // learner's scale. Ignored by the other policies.
     learn::ChancePosterior posterior;
+    // Under unknown profile values (expected_open): what its answer is expected to tell of
+    // them, in nats; 0 when the profile is whole. Greedy prefers the most informative of its
+    // ties.
+    double information = 0;
 };
 
 // How greedy breaks ties (the planner's tolerance, 1e-9 relative): the first in declaration
@@ -91,13 +95,17 @@ open_actions(const PhasePlan& plan, const std::vector<bool>& refused,
 // actions of each of `completions` (`open_in` gives a completed situation's, in the phase's
 // order) weighed by the completion's probability. An action is open only where it is open in
 // every completion; its q and reward are their expectations (summed in the completions'
-// order). Empty when `completions` is.
+// order); its information is the mutual information between its answer and the completion,
+// each completion predicting a yes with 1 - flip, flip or 1/2 by the sign of its reward there
+// (above, below or at 0), as profile completion reads the answers. Empty when `completions` is.
 std::vector<OpenAction>
 expected_open(const std::vector<Completion>& completions,
-              const std::function<std::vector<OpenAction>(const Situation&)>& open_in);
+              const std::function<std::vector<OpenAction>(const Situation&)>& open_in,
+              double flip = completion_flip);
 
 // The greedy tie set: the indices into `open` whose Q is within the planner's tolerance of the
-// best, in order.
+// best, and of those the most informative (within the same tolerance), in order. Without
+// unknown profile values every information is 0: the Q ties alone.
 std::vector<std::size_t> greedy_ties(const std::vector<OpenAction>& open);
 
 // One draw of the chance of a yes from a posterior (an empty posterior is Beta(1, 1)).

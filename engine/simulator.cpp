@@ -120,7 +120,8 @@ public:
                 open.push_back({a,
                                 choice_value(mdp_, solution_, c),
                                 mdp_.choice_reward[static_cast<std::size_t>(c)],
-                                {}});
+                                {},
+                                0});
         }
         return open;
     }

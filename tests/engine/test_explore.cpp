@@ -104,6 +104,46 @@ TEST_CASE("greedy: the first of the ties with probability 1, or each of k ties w
     CHECK_THROWS_AS(choose({}, {}, random), std::invalid_argument);
 }
 
+TEST_CASE("under unknown values: expectations over the completions, and greedy prefers the tie "
+          "whose answer tells them apart") {
+    // Two completions, 0.75 and 0.25. Action 0 is liked in the first only, action 1 nowhere
+    // ruled (reward 0), action 2 disliked in both, action 3 open in the first only.
+    const std::vector<Completion> completed{{{0}, 0.75}, {{1}, 0.25}};
+    const auto open_in = [](const Situation& s) -> std::vector<OpenAction> {
+        if (s[0] == 0)
+            return {{0, 1, 1, {}, 0}, {1, 0.5, 0, {}, 0}, {2, -1, -1, {}, 0}, {3, 2, 2, {}, 0}};
+        return {{0, -1, -1, {}, 0}, {1, 0.5, 0, {}, 0}, {2, -1, -1, {}, 0}};
+    };
+    const auto open = expected_open(completed, open_in);
+    REQUIRE(open.size() == 3);
+    CHECK(open[0].action == 0);
+    CHECK(open[0].q == doctest::Approx(0.5));
+    CHECK(open[0].reward == doctest::Approx(0.5));
+    CHECK(open[1].q == doctest::Approx(0.5));
+    CHECK(open[1].reward == 0);
+    CHECK(open[2].q == doctest::Approx(-1));
+    // Action 0's answer: a yes with 0.9 in the first, 0.1 in the second (completion_flip):
+    // H(0.75 * 0.9 + 0.25 * 0.1) - H(0.9), in nats. The others predict the same everywhere.
+    const auto h = [](double p) { return -p * std::log(p) - (1 - p) * std::log(1 - p); };
+    CHECK(open[0].information == doctest::Approx(h(0.7) - h(0.9)));
+    CHECK(open[1].information == doctest::Approx(0).epsilon(1e-12));
+    CHECK(open[2].information == doctest::Approx(0).epsilon(1e-12));
+    // Actions 0 and 1 tie on q; 0 tells the completions apart, 1 does not (it comes first
+    // when reordered, so that declaration order alone would pick it).
+    CHECK(greedy_ties(open) == std::vector<std::size_t>{0});
+    std::vector<OpenAction> reordered{open[1], open[0], open[2]};
+    std::mt19937_64 random(1);
+    CHECK(choose({}, reordered, random).index == 1);
+    const auto u = choose({}, reordered, random, Ties::uniform);
+    CHECK(u.index == 1);
+    CHECK(u.probability == 1);
+    // With whole profiles (every information 0) the q ties stay.
+    for (auto& o : reordered)
+        o.information = 0;
+    CHECK(greedy_ties(reordered) == std::vector<std::size_t>{0, 1});
+    CHECK(expected_open({}, open_in).empty());
+}
+
 TEST_CASE("epsilon: p(a) = E/n + (1 - E)[a greedy], and the choices follow it") {
     const auto open = four();
     const Exploration e = parse_exploration("epsilon:0.3");

@@ -562,6 +562,42 @@ reward news when age = child => -0.2
     CHECK(d.empty());
 }
 
+TEST_CASE("with an unknown profile value, of proposals as good as each other the robot makes the "
+          "one whose answer tells the value") {
+    World w;
+    // Under an even belief comedy (no rule: its answer tells nothing) and drama (+1 for a child,
+    // -1 for an adult) both expect 0; comedy comes first, so that the order alone would pick it.
+    const std::string by_age = w.scratch.write("age.rules", R"(rules for watch
+reward drama when age = child => +1
+reward drama when age = adult => -1
+reward news => -1
+)");
+    Setup setup = w.setup(Learning::on_demand);
+    setup.rules = {by_age};
+    Diagnostics d;
+    auto robot = Robot::load(setup, d);
+    REQUIRE(robot);
+    auto talk = robot->start(start_of("cat", {}, {{"noise", "quiet"}}), d);
+    REQUIRE(talk);
+    const auto first = talk->decide("film", d);
+    REQUIRE(first);
+    CHECK(first->action == "drama");
+    CHECK(first->ties == std::vector<std::string>{"drama"});
+    CHECK(first->reward == doctest::Approx(0));
+    REQUIRE(!first->alternatives.empty());
+    CHECK(first->alternatives.front().action == "comedy");
+    CHECK(first->alternatives.front().value == doctest::Approx(first->value));
+    REQUIRE(talk->end(d));
+    // A known adult: comedy (0) before drama and news (-1), by value alone.
+    auto known = robot->start(start_of("dog", {{"age", "adult"}}, {{"noise", "quiet"}}), d);
+    REQUIRE(known);
+    const auto adult = known->decide("film", d);
+    REQUIRE(adult);
+    CHECK(adult->action == "comedy");
+    REQUIRE(known->end(d));
+    CHECK(d.empty());
+}
+
 TEST_CASE("a learning step infers the unknown profile values of the users it learned from") {
     World w;
     Diagnostics d;
