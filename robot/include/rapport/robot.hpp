@@ -106,10 +106,12 @@ struct Option {
 
 struct Decision {
     std::string phase;
-    double probability = 1;           // that the robot's policy chooses `action` (Setup::explore)
-    std::string action;               // the best action; empty when every one is forbidden or
-                                      // refused
-    std::vector<std::string> ties;    // every action as good as it, itself included
+    double probability = 1; // that the robot's policy chooses `action` (Setup::explore)
+    std::string action;     // the best action; empty when every one is forbidden or
+                            // refused
+    // Every action as good as it, itself included; under unknown profile values, of those the
+    // ones whose answer is expected to tell the values apart best (engine::greedy_ties).
+    std::vector<std::string> ties;
     double reward = 0, value = 0;     // the action's
     std::string rule;                 // the rule that decided its reward (as in Option)
     std::vector<Option> alternatives; // every other allowed, unrefused action, best first
