@@ -3,16 +3,8 @@
 #include <algorithm>
 #include <barrier>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
-#include <memory>
-#include <new>
 #include <thread>
-
-#if defined(__linux__)
-#include <sys/mman.h>
-#include <unistd.h>
-#endif
 
 namespace rapport::engine {
 
@@ -245,45 +237,6 @@ namespace {
 // and 5 exact sweeps had to follow (docs/performance.md). The sweeps read the MDP's own arrays.
 // (The rounding of the sweeps' own double sums, some 1e-16 of V, is not accounted for.)
 
-// A cyclic solve's working array of n values, left uninitialised. One of 2 MiB or more is
-// asked for in transparent huge pages where Linux has them (madvise): this VM takes some 20 us
-// to fault in each 4 KiB page first touched (80 MB of a policy's gathered rows at 10^6 states,
-// fresh in every solve: 0.44 s; 10 ms in 2 MiB pages), and V's scattered reads miss the TLB
-// less. Without huge pages it is plain memory.
-template <typename T>
-class Buffer {
-public:
-    Buffer() = default;
-    explicit Buffer(std::size_t n)
-        : size_(n) {
-        constexpr std::size_t huge = std::size_t{2} << 20;
-        const std::size_t bytes = std::max<std::size_t>(n * sizeof(T), 1);
-        void* p = bytes >= huge ? std::aligned_alloc(huge, (bytes + huge - 1) / huge * huge)
-                                : std::malloc(bytes);
-        if (!p) throw std::bad_alloc();
-#if defined(__linux__) && defined(MADV_HUGEPAGE)
-        if (bytes >= huge) madvise(p, (bytes + huge - 1) / huge * huge, MADV_HUGEPAGE);
-#endif
-        data_.reset(static_cast<T*>(p));
-    }
-    T* data() const {
-        return data_.get();
-    }
-    T& operator[](std::size_t i) const {
-        return data_[i];
-    }
-    std::size_t size() const {
-        return size_;
-    }
-
-private:
-    struct Free {
-        void operator()(T* p) const { std::free(p); }
-    };
-    std::unique_ptr<T[], Free> data_;
-    std::size_t size_ = 0;
-};
-
 // The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
 struct Contraction {
     double b0 = 0, b1 = 0;
@@ -344,45 +297,16 @@ struct Bound {
     }
 };
 
-// Whether a sweep prefetches V at the successors it will read: where V outgrows the L2 (the
-// 10^6-state workload: 20-25% faster policy iteration), not where it fits (10^5 states, 0.8 MB
-// of a 1 MiB L2: some 30% slower value iteration, the extra loads for nothing).
-bool prefetching(std::uint64_t states) {
-    static const std::uint64_t l2 = [] {
-#if defined(__linux__) && defined(_SC_LEVEL2_CACHE_SIZE)
-        const long bytes = sysconf(_SC_LEVEL2_CACHE_SIZE);
-        if (bytes > 0) return static_cast<std::uint64_t>(bytes);
-#endif
-        return std::uint64_t{1} << 20;
-    }();
-    return states * sizeof(double) > l2;
-}
-
-// Prefetches V at the successors `prefetch_ahead` entries past [from, to) of a sweep's column
-// stream (the last being entry `last`): the columns are known in advance, so the scattered
-// reads of V, whose latency bounds a sweep once V is out of the L2, can be overlapped. 64 to
-// 1,024 entries ahead measured alike.
-constexpr std::int64_t prefetch_ahead = 64;
-template <typename Column, typename Offset>
-[[gnu::always_inline]] inline void prefetch_values(const double* v, const Column* column,
-                                                   Offset from, Offset to, Offset last) {
-    const auto ahead = static_cast<Offset>(prefetch_ahead);
-    for (Offset k = from + ahead; k < to + ahead; ++k)
-        __builtin_prefetch(v + column[std::min(k, last)]);
-}
-
 // Choices whose Q a sweep computes at once (Rows::q_block).
 constexpr int sweep_block = 4;
 
 // A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
 // choice of each. States without a choice keep V = 0.
 Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
-                     std::uint64_t hi, double discount, std::int64_t* policy, bool prefetch) {
+                     std::uint64_t hi, double discount, std::int64_t* policy) {
     Change out;
-    const Index last = rows.outer[rows.first_choice[hi]] - 1;
     for (std::uint64_t st = lo; st < hi; ++st) {
         const Index c0 = rows.first_choice[st], c1 = rows.first_choice[st + 1];
-        if (prefetch) prefetch_values(v, rows.inner, rows.outer[c0], rows.outer[c1], last);
         if (c0 == c1) continue;
         double best = -std::numeric_limits<double>::infinity();
         Index chosen = c0;
@@ -490,17 +414,11 @@ std::uint64_t full_split(const Mdp& m) {
 void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
     size_for(m, o.keep_q, o.discount, s);
     const Rows rows(m);
-    const bool prefetch = prefetching(m.states);
     const auto part = [&](std::uint64_t lo, std::uint64_t hi) {
-        const Index last = rows.outer[rows.first_choice[hi]] - 1;
-        for (std::uint64_t st = lo; st < hi; ++st) {
-            if (prefetch)
-                prefetch_values(s.values.data(), rows.inner, rows.outer[rows.first_choice[st]],
-                                rows.outer[rows.first_choice[st + 1]], last);
+        for (std::uint64_t st = lo; st < hi; ++st)
             o.keep_q
                 ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
                 : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
-        }
     };
     if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
         return part(0, m.states);
@@ -512,25 +430,22 @@ void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
 
 // The state of a cyclic solve: V and a second buffer, the factors of the bound.
 struct Cyclic {
-    Buffer<double> one, other;
+    std::vector<double> other;
     Values2 at;
     Contraction contraction;
 
     Cyclic(const Mdp& m, const SolverOptions& o, Solution& s)
-        : one(m.states)
-        , other(m.states)
+        : other(m.states, 0)
         , contraction(m, o.discount) {
         s = Solution{};
+        s.values = Values::Zero(static_cast<Index>(m.states));
         s.converged = false;
-        std::fill_n(one.data(), m.states, 0.0);
-        std::fill_n(other.data(), m.states, 0.0); // states without a choice are not swept
-        at = {one.data(), other.data()};
+        at = {s.values.data(), other.data()};
     }
 
-    // Copies the last values into the solution, shifted to the middle of the last bound.
+    // Moves the last values into the solution, shifted to the middle of the last bound.
     void hand_over(const Mdp& m, double shift, Solution& s) {
-        s.values.resize(static_cast<Index>(m.states));
-        std::copy(at.v, at.v + m.states, s.values.data());
+        if (at.v != s.values.data()) std::copy(at.v, at.v + m.states, s.values.data());
         if (shift != 0)
             for (std::uint64_t st = 0; st < m.states; ++st)
                 if (m.first_choice[st] != m.first_choice[st + 1])
@@ -544,12 +459,11 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     Solution s;
     Cyclic run(m, o, s);
     const Rows rows(m);
-    const bool prefetch = prefetching(m.states);
     double shift = 0;
     s.sweeps = s.iterations = run_sweeps(
         m.states, m.transitions.nonZeros(), full_split(m), run.at, o.max_iterations,
         [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep(rows, v, next, lo, hi, o.discount, nullptr, prefetch);
+            return bellman_sweep(rows, v, next, lo, hi, o.discount, nullptr);
         },
         [&](const Change& c) {
             s.residual = c.size();
@@ -577,19 +491,15 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         return s;
     }
     const Rows rows(m);
-    const bool prefetch = prefetching(m.states);
     std::vector<std::int64_t> policy(m.states, -1);
     // The policy's rows: per state, an offset into column and probability (its choice's
     // successors) and its reward (0 and no successors where it has no choice: V stays 0).
     std::vector<std::uint64_t> start(m.states + 1);
-    Buffer<std::int64_t> column;
-    Buffer<double> probability;
-    std::vector<double> reward(m.states, 0);
+    std::vector<std::int64_t> column;
+    std::vector<double> probability, reward(m.states, 0);
     const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
         Change out;
-        const std::uint64_t last = start[hi] - 1; // used only where a row has entries
         for (std::uint64_t st = lo; st < hi; ++st) {
-            if (prefetch) prefetch_values(v, column.data(), start[st], start[st + 1], last);
             double expected = 0;
             for (auto k = start[st]; k < start[st + 1]; ++k)
                 expected += probability[k] * v[column[k]];
@@ -606,20 +516,15 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
             if (policy[st] >= 0) entries += rows.outer[policy[st] + 1] - rows.outer[policy[st]];
         }
         start[m.states] = entries;
-        if (entries > column.size()) { // an eighth more, for the next policies' longer rows
-            column = Buffer<std::int64_t>(entries + entries / 8);
-            probability = Buffer<double>(entries + entries / 8);
-        }
+        column.resize(entries);
+        probability.resize(entries);
         for (std::uint64_t st = 0; st < m.states; ++st) {
             if (policy[st] < 0) continue;
             reward[st] = rows.reward[policy[st]];
-            // A loop, not std::copy: a row is a few entries, and a call to memmove a row cost
-            // more than the copy.
             const auto first = rows.outer[policy[st]], last = rows.outer[policy[st] + 1];
-            for (auto k = first; k < last; ++k) {
-                column[start[st] + (k - first)] = rows.inner[k];
-                probability[start[st] + (k - first)] = rows.probability[k];
-            }
+            std::copy(rows.inner + first, rows.inner + last, column.begin() + start[st]);
+            std::copy(rows.probability + first, rows.probability + last,
+                      probability.begin() + start[st]);
         }
     };
     const std::int64_t entries = m.transitions.nonZeros();
@@ -632,7 +537,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         s.sweeps += run_sweeps(
             m.states, entries, mid, run.at, 1,
             [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(rows, v, next, lo, hi, o.discount, policy.data(), prefetch);
+                return bellman_sweep(rows, v, next, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
                 s.residual = c.size();
@@ -647,7 +552,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         if (s.converged || left == 0) break;
         gather();
         // On two threads where the policy's rows are many, split by them.
-        const auto gathered = static_cast<std::int64_t>(start[m.states]);
+        const auto gathered = static_cast<std::int64_t>(column.size());
         const std::size_t made =
             run_sweeps(m.states, gathered,
                        split_at(m.states, gathered, [&](std::uint64_t st) { return start[st]; }),

@@ -82,8 +82,6 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
     };
     // The 30,000-state MDPs are large enough (1.2 million transitions) for the sweeps to run
     // on two threads; the clustered ones mix slowly (the span falls at about g (1 - leave)).
-    // The 200,000-state one has a V (1.6 MB) beyond an L2 of up to 1.5 MiB, so its sweeps
-    // prefetch V ahead of their reads, and its terminal states leave rows empty.
     const std::vector<Case> cases = {{40, 3, 2, 0.5},
                                      {500, 5, 3, 0.9},
                                      {3000, 10, 5, 0.95},
@@ -96,8 +94,7 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
                                      {600, 4, 3, 0.99, 1u << 30, 4, 0.002},
                                      {600, 4, 3, 0.999, 1u << 30, 6, 0.0005},
                                      {600, 4, 3, 0.99, 9, 4, 0.002},
-                                     {400, 3, 2, 0.999, 1u << 30, 400, 0},
-                                     {200000, 2, 3, 0.9}};
+                                     {400, 3, 2, 0.999, 1u << 30, 400, 0}};
     for (std::uint64_t seed = 1; seed <= 3; ++seed)
         for (const Case& k : cases) {
             if (k.states > 10000 && seed > 1) continue; // one large MDP is enough
