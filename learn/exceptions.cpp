@@ -21,23 +21,25 @@ double group_chance(double value) {
     return std::clamp((1 + value) / 2, exception_clamp, 1 - exception_clamp);
 }
 
-// The posterior probability that a user's chance of a yes is on the other side of 1/2 from the
-// group's chance p, after `yes` and `no` answers of theirs; 0 when it is at most 1/2.
-double opposite(double p, double yes, double no) {
-    const double a = exception_prior_weight * p + yes, b = exception_prior_weight * (1 - p) + no;
-    // A Beta's median is below 1/2 exactly when a < b: on the group's side, the posterior puts
+// The posterior probability, Beta(a, b), that a user's chance of a yes is below 1/2 when
+// `yes_side` (else above it): the other side from a rule's; 0 when it is at most 1/2.
+double other_side(bool yes_side, double a, double b) {
+    // A Beta's median is below 1/2 exactly when a < b: on the rule's side, the posterior puts
     // at most 1/2 on the other (what most cells say, and the incomplete beta is costly).
-    if (p >= 0.5 ? a >= b : a <= b) return 0;
+    if (yes_side ? a >= b : a <= b) return 0;
     const double below = boost::math::ibeta(a, b, 0.5); // P(chance < 1/2)
-    return p >= 0.5 ? below : 1 - below;
+    return yes_side ? below : 1 - below;
 }
 
-// The posterior probability, from an even chance (Beta(1, 1)), that a user's chance of a yes is
-// on the other side of 1/2 from what a rule of value `value` says, after `yes` and `no` answers.
+// The same from the group's chance p as the prior, after `yes` and `no` answers of the user's.
+double opposite(double p, double yes, double no) {
+    return other_side(p >= 0.5, exception_prior_weight * p + yes,
+                      exception_prior_weight * (1 - p) + no);
+}
+
+// The same from an even chance, Beta(1, 1), against a rule of value `value`.
 double opposite_even(double value, double yes, double no) {
-    if (positive(value) ? yes >= no : yes <= no) return 0; // at most 1/2, as in opposite()
-    const double below = boost::math::ibeta(1 + yes, 1 + no, 0.5);
-    return positive(value) ? below : 1 - below;
+    return other_side(positive(value), 1 + yes, 1 + no);
 }
 
 double rounded(double value) {
