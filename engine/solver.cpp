@@ -5,12 +5,35 @@
 #include <cmath>
 #include <limits>
 #include <thread>
+#include <type_traits>
 
 namespace rapport::engine {
 
 namespace {
 
 using Index = std::int64_t;
+
+// row_sums for N rows of L successors each, one after another from at[0]: with L known the
+// loops unroll into N * L independent reads of v, which the processor keeps in flight at once
+// (the general loop below left it waiting on v: 1.9x slower a sweep at 10^6 states).
+template <int N, int L, typename Offset, typename Column>
+[[gnu::always_inline]] inline void fixed_row_sums(Offset at, const Column* column, const double* p,
+                                                  const double* v, double* expected) {
+    double sum[N];
+    for (int j = 0; j < N; ++j)
+        sum[j] = 0;
+#pragma GCC unroll 8
+    for (int t = 0; t < L; ++t)
+#pragma GCC unroll 8
+        for (int j = 0; j < N; ++j)
+            sum[j] += p[at + j * L + t] * v[column[at + j * L + t]];
+    for (int j = 0; j < N; ++j)
+        expected[j] = sum[j];
+}
+
+// Rows of one length up to this take fixed_row_sums (a random MDP of k successors a choice, or
+// a deterministic one).
+constexpr int fixed_row_length = 8;
 
 // The sums of p[k] * v[column[k]] over rows 0, ..., N - 1 (row j being [at[j], at[j + 1]))
 // into expected[0, N). Each row has its own sum, added in row order whatever N is, so a row
@@ -19,6 +42,37 @@ using Index = std::int64_t;
 template <int N, typename Offset, typename Column>
 [[gnu::always_inline]] inline void row_sums(const Offset* at, const Column* column, const double* p,
                                             const double* v, double* expected) {
+    if constexpr (N > 1) {
+        const Offset length = at[1] - at[0];
+        bool same = length <= fixed_row_length;
+        for (int j = 1; j < N; ++j)
+            same &= at[j + 1] - at[j] == length;
+        if (same) {
+            const auto fixed = [&]<int L>(std::integral_constant<int, L>) {
+                fixed_row_sums<N, L>(at[0], column, p, v, expected);
+            };
+            switch (length) {
+            case 1:
+                return fixed(std::integral_constant<int, 1>{});
+            case 2:
+                return fixed(std::integral_constant<int, 2>{});
+            case 3:
+                return fixed(std::integral_constant<int, 3>{});
+            case 4:
+                return fixed(std::integral_constant<int, 4>{});
+            case 5:
+                return fixed(std::integral_constant<int, 5>{});
+            case 6:
+                return fixed(std::integral_constant<int, 6>{});
+            case 7:
+                return fixed(std::integral_constant<int, 7>{});
+            case 8:
+                return fixed(std::integral_constant<int, 8>{});
+            default:
+                break; // no successors, or more than fixed_row_length
+            }
+        }
+    }
     Offset common = at[1] - at[0];
     for (int j = 0; j < N; ++j) {
         expected[j] = 0;
@@ -70,22 +124,49 @@ inline double q_of(const Mdp& m, Index c, const Values& v, double discount) {
     return Rows(m).q(c, v.data(), discount);
 }
 
-// The greedy choice of a state from V (the first best in choice order; -1 if it has none),
-// and its Q (-inf if none); with KeepQ, the Q of each of its choices in q too. Always inlined:
-// g++ 12 called it once a state, which cost the backward pass 15%.
-template <bool KeepQ>
-[[gnu::always_inline]] inline double back_up(const Rows& rows, std::uint64_t st, const double* v,
-                                             double discount, std::int64_t* policy, double* q) {
+// Choices whose Q is computed at once (Rows::q_block).
+constexpr int choice_block = 4;
+
+// The best Q of state st's choices under v (-inf if it has none) and, with Choose, the first
+// choice that has it (-1 if none; without Choose a branchless max); with KeepQ, the Q of each
+// of its choices in q too. Block choices' Q at once: choice_block for the cyclic solvers'
+// full passes; 1 for the backward pass, whose MDPs have few choices of one successor each
+// (blocks made it 1.05-2.7x slower). Always inlined: g++ 12 called back_up once a state, which
+// cost the backward pass 15%.
+template <int Block, bool KeepQ, bool Choose>
+[[gnu::always_inline]] inline std::pair<double, Index>
+best_choice(const Rows& rows, std::uint64_t st, const double* v, double discount, double* q) {
     double best = -std::numeric_limits<double>::infinity();
     Index chosen = -1;
-    for (Index c = rows.first_choice[st]; c < rows.first_choice[st + 1]; ++c) {
-        const double qc = rows.q(c, v, discount);
+    const auto take = [&](Index c, double qc) {
         if constexpr (KeepQ) q[c] = qc;
-        if (qc > best) {
-            best = qc;
-            chosen = c;
+        if constexpr (Choose) {
+            if (qc > best) {
+                best = qc;
+                chosen = c;
+            }
+        } else {
+            best = std::max(best, qc);
         }
+    };
+    const Index c1 = rows.first_choice[st + 1];
+    Index c = rows.first_choice[st];
+    for (; c + Block <= c1; c += Block) {
+        double block[Block];
+        rows.q_block<Block>(c, v, discount, block);
+        for (int j = 0; j < Block; ++j)
+            take(c + j, block[j]);
     }
+    for (; c < c1; ++c)
+        take(c, rows.q(c, v, discount));
+    return {best, chosen};
+}
+
+// The greedy choice of a state from V into policy, and its Q (-inf if none).
+template <int Block, bool KeepQ>
+[[gnu::always_inline]] inline double back_up(const Rows& rows, std::uint64_t st, const double* v,
+                                             double discount, std::int64_t* policy, double* q) {
+    const auto [best, chosen] = best_choice<Block, KeepQ, true>(rows, st, v, discount, q);
     policy[st] = chosen;
     return best;
 }
@@ -147,7 +228,7 @@ void backward_pass(const Mdp& m, double discount, ForEachState for_each_state, S
     std::int64_t* policy = s.policy.data();
     double* q = s.q.data();
     for_each_state([&](std::uint64_t st) {
-        const double best = back_up<KeepQ>(rows, st, v, discount, policy, q);
+        const double best = back_up<1, KeepQ>(rows, st, v, discount, policy, q);
         v[st] = policy[st] >= 0 ? best : 0; // terminal: V = 0
     });
 }
@@ -297,39 +378,17 @@ struct Bound {
     }
 };
 
-// Choices whose Q a sweep computes at once (Rows::q_block).
-constexpr int sweep_block = 4;
-
-// A Bellman sweep of states [lo, hi) from `v` into `next`; with `policy`, the first best
-// choice of each. States without a choice keep V = 0.
+// A Bellman sweep of states [lo, hi) from `v` into `next`; with Choose, the first best choice
+// of each into `policy`. States without a choice keep V = 0.
+template <bool Choose>
 Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
                      std::uint64_t hi, double discount, std::int64_t* policy) {
     Change out;
     for (std::uint64_t st = lo; st < hi; ++st) {
-        const Index c0 = rows.first_choice[st], c1 = rows.first_choice[st + 1];
-        if (c0 == c1) continue;
-        double best = -std::numeric_limits<double>::infinity();
-        Index chosen = c0;
-        const auto take = [&](Index c, double q) {
-            if (policy) {
-                if (q > best) {
-                    best = q;
-                    chosen = c;
-                }
-            } else {
-                best = std::max(best, q); // branchless where no policy is asked for
-            }
-        };
-        Index c = c0;
-        for (; c + sweep_block <= c1; c += sweep_block) {
-            double q[sweep_block];
-            rows.q_block<sweep_block>(c, v, discount, q);
-            for (int j = 0; j < sweep_block; ++j)
-                take(c + j, q[j]);
-        }
-        for (; c < c1; ++c)
-            take(c, rows.q(c, v, discount));
-        if (policy) {
+        if (rows.first_choice[st] == rows.first_choice[st + 1]) continue;
+        const auto [best, chosen] =
+            best_choice<choice_block, false, Choose>(rows, st, v, discount, nullptr);
+        if constexpr (Choose) {
             out.changed += policy[st] != chosen;
             policy[st] = chosen;
         }
@@ -416,9 +475,10 @@ void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
     const Rows rows(m);
     const auto part = [&](std::uint64_t lo, std::uint64_t hi) {
         for (std::uint64_t st = lo; st < hi; ++st)
-            o.keep_q
-                ? back_up<true>(rows, st, s.values.data(), o.discount, s.policy.data(), s.q.data())
-                : back_up<false>(rows, st, s.values.data(), o.discount, s.policy.data(), nullptr);
+            o.keep_q ? back_up<choice_block, true>(rows, st, s.values.data(), o.discount,
+                                                   s.policy.data(), s.q.data())
+                     : back_up<choice_block, false>(rows, st, s.values.data(), o.discount,
+                                                    s.policy.data(), nullptr);
     };
     if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
         return part(0, m.states);
@@ -463,7 +523,7 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     s.sweeps = s.iterations = run_sweeps(
         m.states, m.transitions.nonZeros(), full_split(m), run.at, o.max_iterations,
         [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep(rows, v, next, lo, hi, o.discount, nullptr);
+            return bellman_sweep<false>(rows, v, next, lo, hi, o.discount, nullptr);
         },
         [&](const Change& c) {
             s.residual = c.size();
@@ -498,14 +558,25 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     std::vector<std::int64_t> column;
     std::vector<double> probability, reward(m.states, 0);
     const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+        // Four states' rows at once (row_sums), each summed as it would be alone.
         Change out;
-        for (std::uint64_t st = lo; st < hi; ++st) {
-            double expected = 0;
-            for (auto k = start[st]; k < start[st + 1]; ++k)
-                expected += probability[k] * v[column[k]];
+        const auto store = [&](std::uint64_t st, double expected) {
             const double value = reward[st] + o.discount * expected;
             out.add(value - v[st]);
             next[st] = value;
+        };
+        std::uint64_t st = lo;
+        for (; st + choice_block <= hi; st += choice_block) {
+            double expected[choice_block];
+            row_sums<choice_block>(start.data() + st, column.data(), probability.data(), v,
+                                   expected);
+            for (int j = 0; j < choice_block; ++j)
+                store(st + j, expected[j]);
+        }
+        for (; st < hi; ++st) {
+            double expected;
+            row_sums<1>(start.data() + st, column.data(), probability.data(), v, &expected);
+            store(st, expected);
         }
         return out;
     };
@@ -537,7 +608,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
         s.sweeps += run_sweeps(
             m.states, entries, mid, run.at, 1,
             [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep(rows, v, next, lo, hi, o.discount, policy.data());
+                return bellman_sweep<true>(rows, v, next, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
                 s.residual = c.size();

@@ -11,6 +11,7 @@
 #include <limits>
 #include <random>
 #include <string>
+#include <tuple>
 
 using namespace rapport;
 using namespace rapport::engine;
@@ -20,10 +21,11 @@ namespace {
 // Random successors and probabilities; about one state in `terminal_one_in` without choices.
 // With `clusters` > 1 the states fall into that many blocks and a successor leaves its state's
 // block only with probability `leave`: a chain that mixes slowly, so that the span of a
-// sweep's change falls hardly faster than the discount.
+// sweep's change falls hardly faster than the discount. With `varied`, each choice has 1 to
+// 2 * `successors` of them, so that rows of one length and of several meet in a block.
 Mdp random_cyclic_mdp(std::uint64_t states, std::size_t actions, std::size_t successors,
                       std::uint64_t terminal_one_in, std::mt19937_64& rng,
-                      std::uint64_t clusters = 1, double leave = 1) {
+                      std::uint64_t clusters = 1, double leave = 1, bool varied = false) {
     MdpBuilder b(states, actions);
     std::uniform_real_distribution<double> unit(0, 1);
     std::vector<std::pair<std::uint64_t, double>> next(successors);
@@ -33,6 +35,7 @@ Mdp random_cyclic_mdp(std::uint64_t states, std::size_t actions, std::size_t suc
         const std::uint64_t first = std::min(s / block, clusters - 1) * block;
         const std::uint64_t size = s / block >= clusters - 1 ? states - first : block;
         for (std::size_t a = 0; a < actions; ++a) {
+            if (varied) next.resize(1 + rng() % (2 * successors));
             double total = 0;
             for (auto& [j, p] : next) {
                 j = unit(rng) < leave ? rng() % states : first + rng() % size;
@@ -173,10 +176,22 @@ TEST_CASE("a cyclic solve stops at its sweep budget and says it did not converge
 // k. Rows of unequal length (successors drawn twice are merged) and choice counts that are not
 // a multiple of the block meet every path, the 30,000-state MDP the two threads.
 TEST_CASE("a sweep's Q has the bits of choice_value") {
-    for (const auto& [states, actions] :
-         {std::pair<std::uint64_t, std::size_t>{50, 3}, {300, 6}, {200, 9}, {30000, 8}}) {
+    // Rows of one length (summed by the unrolled path, fixed_row_sums) and of varied lengths,
+    // up to twice the longest the unrolled path takes (the general one).
+    for (const auto& [states, actions, varied] :
+         {std::tuple<std::uint64_t, std::size_t, bool>{50, 3, false},
+          {300, 6, false},
+          {200, 9, false},
+          {30000, 8, false},
+          {300, 9, true},
+          {30000, 8, true}}) {
+        CAPTURE(varied);
         std::mt19937_64 rng(states + actions);
-        const Mdp m = random_cyclic_mdp(states, actions, states < 100 ? 4 : 5, 5, rng);
+        const Mdp m = random_cyclic_mdp(states, actions,
+                                        varied         ? 8
+                                        : states < 100 ? 4
+                                                       : 5,
+                                        5, rng, 1, 1, varied);
         SolverOptions o;
         o.discount = 0.9;
         o.tolerance = 1e-15;
