@@ -433,14 +433,14 @@ void solve_cyclic_vi(benchmark::State& state) {
     }
     if (!solution.converged) state.SkipWithError("value iteration did not converge");
     const double per_solve = total / static_cast<double>(state.iterations());
-    // What its sweeps read, over the whole solve's time (the greedy policy's pass at the end
-    // included, its bytes not).
-    const double bytes = sweep_bytes(mdp) * static_cast<double>(solution.sweeps);
+    // What its passes read, over the whole solve's time: its sweeps and the greedy policy's
+    // pass at the end, which reads what a sweep reads (and writes Q besides).
+    const double bytes = sweep_bytes(mdp) * static_cast<double>(solution.sweeps + 1);
     figure["VI s"] = per_solve;
     figure["VI sweeps"] = static_cast<double>(solution.sweeps);
     figure["VI sweep GB/s"] = bytes / per_solve / 1e9;
     state.counters["sweeps"] = static_cast<double>(solution.sweeps);
-    state.counters["ms_per_sweep"] = per_solve / static_cast<double>(solution.sweeps) * 1e3;
+    state.counters["ms_per_sweep"] = per_solve / static_cast<double>(solution.sweeps + 1) * 1e3;
     state.counters["GB/s"] = figure["VI sweep GB/s"];
 }
 
