@@ -488,19 +488,21 @@ void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
     second.join();
 }
 
-// The state of a cyclic solve: V and a second buffer, the factors of the bound.
+// The state of a cyclic solve: V and a second buffer (both zero at first: states without a
+// choice are never written), the factors of the bound.
 struct Cyclic {
-    std::vector<double> other;
     Values2 at;
     Contraction contraction;
 
     Cyclic(const Mdp& m, const SolverOptions& o, Solution& s)
-        : other(m.states, 0)
-        , contraction(m, o.discount) {
-        s = Solution{};
-        s.values = Values::Zero(static_cast<Index>(m.states));
+        : contraction(m, o.discount) {
+        s.values.resize(static_cast<Index>(m.states));
+        s.values.setZero();
+        s.scratch.values.assign(m.states, 0);
+        s.sweeps = s.iterations = 0;
+        s.residual = 0;
         s.converged = false;
-        at = {s.values.data(), other.data()};
+        at = {s.values.data(), s.scratch.values.data()};
     }
 
     // Moves the last values into the solution, shifted to the middle of the last bound.
@@ -517,6 +519,11 @@ struct Cyclic {
 
 Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     Solution s;
+    value_iteration(m, o, s);
+    return s;
+}
+
+void value_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     Cyclic run(m, o, s);
     const Rows rows(m);
     double shift = 0;
@@ -534,7 +541,6 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
     if (m.states == 0) s.converged = true;
     run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
-    return s;
 }
 
 // Modified policy iteration: each improvement is a full Bellman sweep that also picks the
@@ -542,21 +548,30 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
 // state instead of all, its rows gathered in state order). It stops, as value iteration does,
 // when a full sweep proves V within the tolerance.
 Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
-    constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Solution s;
+    policy_iteration(m, o, s);
+    return s;
+}
+
+void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
+    constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Cyclic run(m, o, s);
     if (m.states == 0) {
         s.converged = true;
         finish(m, o, s);
-        return s;
+        return;
     }
     const Rows rows(m);
-    std::vector<std::int64_t> policy(m.states, -1);
+    auto& policy = s.scratch.policy;
+    policy.assign(m.states, -1);
     // The policy's rows: per state, an offset into column and probability (its choice's
     // successors) and its reward (0 and no successors where it has no choice: V stays 0).
-    std::vector<std::uint64_t> start(m.states + 1);
-    std::vector<std::int64_t> column;
-    std::vector<double> probability, reward(m.states, 0);
+    auto& start = s.scratch.start;
+    start.resize(m.states + 1);
+    auto& column = s.scratch.column;
+    auto& probability = s.scratch.probability;
+    auto& reward = s.scratch.reward;
+    reward.assign(m.states, 0);
     const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
         // Four states' rows at once (row_sums), each summed as it would be alone.
         Change out;
@@ -639,7 +654,6 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
     }
     run.hand_over(m, s.converged ? shift : 0, s);
     finish(m, o, s);
-    return s;
 }
 
 void solve(const Mdp& m, const SolverOptions& o, Solution& into) {
@@ -669,7 +683,7 @@ void solve(const Mdp& m, const SolverOptions& o, Solution& into) {
     else if (const auto order = topological_order(m))
         backward_in(m, *order, o.discount, o.keep_q, into);
     else
-        into = policy_iteration(m, o);
+        policy_iteration(m, o, into);
 }
 
 Solution solve(const Mdp& m, const SolverOptions& o) {

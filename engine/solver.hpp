@@ -32,6 +32,14 @@ struct Solution {
     double residual = 0;
     bool converged = true;
     double discount = default_discount; // solved with; choice_value() computes Q with it
+    // A cyclic solve's working memory (its second buffer of values, the policy's rows gathered
+    // for its evaluation sweeps), kept so that solving into this Solution again touches no new
+    // memory, as the backward pass does. Not part of the result.
+    struct Scratch {
+        std::vector<double> values, probability, reward;
+        std::vector<std::int64_t> policy, column;
+        std::vector<std::uint64_t> start;
+    } scratch;
 };
 
 // States in an order where every successor comes after its state; nullopt if there is a cycle.
@@ -42,8 +50,11 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& mdp);
 Solution solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount);
 void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount,
                     Solution& into);
+// Solving into an earlier Solution reuses its buffers (Solution::scratch among them).
 Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
+void value_iteration(const Mdp& mdp, const SolverOptions& options, Solution& into);
 Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);
+void policy_iteration(const Mdp& mdp, const SolverOptions& options, Solution& into);
 
 // One backward pass when the MDP is acyclic, policy iteration otherwise (the faster of the two
 // cyclic solvers, to the same tolerance). An MDP whose builder

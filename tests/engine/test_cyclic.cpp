@@ -215,3 +215,41 @@ TEST_CASE("a sweep's Q has the bits of choice_value") {
         }
     }
 }
+
+TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the memory it had") {
+    // The reused solution holds another MDP's values, policy and gathered rows, of other sizes
+    // (terminal states among them, whose values no sweep writes); none may leak into the next.
+    std::mt19937_64 rng(11);
+    Solution reused;
+    for (const bool keep_q : {false, true})
+        for (const std::uint64_t states : {300, 40, 1000, 1000, 30000, 30000}) {
+            CAPTURE(states);
+            const Mdp m = random_cyclic_mdp(states, 4, 3, 6, rng);
+            SolverOptions o;
+            o.discount = 0.95;
+            o.tolerance = 1e-8;
+            o.keep_q = keep_q;
+            for (const bool policy : {true, false}) {
+                const Solution fresh = policy ? policy_iteration(m, o) : value_iteration(m, o);
+                const auto* values = reused.values.data();
+                const auto* other = reused.scratch.values.data();
+                const bool same_size = reused.values.size() == static_cast<Eigen::Index>(states);
+                if (policy)
+                    policy_iteration(m, o, reused);
+                else
+                    value_iteration(m, o, reused);
+                CHECK(reused.values == fresh.values);
+                CHECK(reused.q == fresh.q);
+                CHECK(reused.policy == fresh.policy);
+                CHECK(reused.sweeps == fresh.sweeps);
+                CHECK(reused.iterations == fresh.iterations);
+                CHECK(reused.converged);
+                if (same_size) { // solved again at its size: no new memory
+                    CHECK(reused.values.data() == values);
+                    CHECK(reused.scratch.values.data() == other);
+                }
+            }
+            solve(m, o, reused); // solve() takes the same path
+            CHECK(reused.values == policy_iteration(m, o).values);
+        }
+}
