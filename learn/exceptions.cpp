@@ -42,6 +42,16 @@ double opposite_even(double value, double yes, double no) {
     return other_side(positive(value), 1 + yes, 1 + no);
 }
 
+// The log chance of `yes` and `no` answers to one action from a user who, equally likely,
+// likes it or not, whatever the situation: a yes at the chance a rule of value +1 gives, or
+// -1's (kept within the clamp: no taste is certain, an individual's no more than a group's).
+double log_liked_or_not(double yes, double no) {
+    const double likes = yes * std::log(group_chance(1)) + no * std::log(1 - group_chance(1));
+    const double not_ = yes * std::log(group_chance(-1)) + no * std::log(1 - group_chance(-1));
+    const double top = std::max(likes, not_);
+    return top + std::log(0.5 * std::exp(likes - top) + 0.5 * std::exp(not_ - top));
+}
+
 double rounded(double value) {
     return std::round(value * 1e4) / 1e4;
 }
@@ -104,14 +114,20 @@ public:
                 // the user in that cell. Such a cell tells nothing of the group's taste, so it
                 // does not make the phase the user's.
                 std::vector<std::pair<std::size_t, const Statement*>> unsupported;
-                // And the phase as a whole: the user's answers in it, weighed under the group's
-                // chances p (the group's taste) against an even chance (a taste of their own),
-                // equally likely before; a user whose taste is their own says no to what the
-                // group predicts in whichever cell, and no cell need gather enough of it.
-                double log_own = 0; // log of the Bayes factor, own taste against the group's
+                // And the phase as a whole: is the user's taste there the group's or their own?
+                // The group's: each cell's rule at its chance p. Their own (as users.rules has
+                // it, a user's own likes of a phase replace the group's): each action of the
+                // phase liked or not, whatever the situation, either equally likely before. A
+                // user whose taste is their own says no to what the group predicts in whichever
+                // cell, and no cell need gather enough of it; where their own like is also the
+                // group's, their yes answers there are what both tastes predict, and do not
+                // count against their own (as they would against answers at random).
+                double log_group = 0; // the user's answers' log chance under the group rules
+                double log_own = 0;   // and under their own, summed over liked or not
                 for (const std::size_t a : phase.actions) {
                     const auto it = cells.find({user, a});
                     if (it == cells.end()) continue;
+                    Counts all;
                     for (const auto& [rule, n] : it->second) {
                         if (forced(user, a)) {
                             exceptions.emplace_back(a, rule);
@@ -128,13 +144,16 @@ public:
                         const double p = group_chance(rule->value);
                         if (opposite(p, n.yes, n.no) >= exception_confidence)
                             exceptions.emplace_back(a, rule);
-                        log_own += n.yes * std::log(0.5 / p) + n.no * std::log(0.5 / (1 - p));
+                        log_group += n.yes * std::log(p) + n.no * std::log(1 - p);
+                        all.yes += n.yes;
+                        all.no += n.no;
                     }
+                    log_own += log_liked_or_not(all.yes, all.no);
                 }
                 // A taste of one's own is rare before any answer (odds of 1 in 19, the chance
                 // of 1 - exception_confidence): the posterior must reach the same confidence.
                 const double odds = exception_confidence / (1 - exception_confidence);
-                const bool pooled = log_own >= 2 * std::log(odds);
+                const bool pooled = log_own - log_group >= 2 * std::log(odds);
                 if (exceptions.empty() && !pooled) {
                     for (const auto& [a, rule] : unsupported)
                         add(user, a, rule->condition, own_value(cells[{user, a}][rule]));
