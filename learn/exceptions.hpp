@@ -20,8 +20,10 @@ namespace rapport::learn {
 // With the user's yes and no answers in the cell counted in, the cell is an exception when the
 // posterior puts at least exception_confidence on the other side of 1/2 from p. And a whole
 // phase is the user's exception when their answers in it, weighed under the group's chances
-// against an even chance (a taste of their own, its prior odds 1 - exception_confidence to
-// exception_confidence), give the own taste a posterior of at least exception_confidence.
+// against a taste of their own (each action of the phase liked or not whatever the situation,
+// equally likely, a yes at the chance 1 - exception_clamp or exception_clamp; its prior odds
+// 1 - exception_confidence to exception_confidence), give the own taste a posterior of at
+// least exception_confidence.
 // Both count only the cells whose group rule other users' answers support (as an answer is held
 // back): a rule the user's own answers made says their taste, not the group's. In a cell whose
 // rule is not supported (a profile of few users), the user's answers are weighed from an even
