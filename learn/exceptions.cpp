@@ -47,9 +47,9 @@ double opposite_even(double value, double yes, double no) {
 // -1's (kept within the clamp: no taste is certain, an individual's no more than a group's).
 double log_liked_or_not(double yes, double no) {
     const double likes = yes * std::log(group_chance(1)) + no * std::log(1 - group_chance(1));
-    const double not_ = yes * std::log(group_chance(-1)) + no * std::log(1 - group_chance(-1));
-    const double top = std::max(likes, not_);
-    return top + std::log(0.5 * std::exp(likes - top) + 0.5 * std::exp(not_ - top));
+    const double dislikes = yes * std::log(group_chance(-1)) + no * std::log(1 - group_chance(-1));
+    const double top = std::max(likes, dislikes);
+    return top + std::log(0.5 * std::exp(likes - top) + 0.5 * std::exp(dislikes - top));
 }
 
 double rounded(double value) {
