@@ -15,7 +15,8 @@ using Index = std::int64_t;
 
 // row_sums for N rows of L successors each, one after another from at[0]: with L known the
 // loops unroll into N * L independent reads of v, which the processor keeps in flight at once
-// (the general loop below left it waiting on v: 1.9x slower a sweep at 10^6 states).
+// (the general loop below left it waiting on v: policy iteration took 1.1-1.6x as long with
+// it, docs/performance.md).
 template <int N, int L, typename Offset, typename Column>
 [[gnu::always_inline]] inline void fixed_row_sums(Offset at, const Column* column, const double* p,
                                                   const double* v, double* expected) {
