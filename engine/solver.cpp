@@ -596,23 +596,50 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
         }
         return out;
     };
-    const auto gather = [&] {
+    // The policy the rows were gathered for (nothing yet).
+    auto& gathered = s.scratch.gathered;
+    gathered.assign(m.states, -1);
+    bool any_gathered = false;
+    const auto length = [&](std::int64_t c) {
+        return c < 0 ? 0 : rows.outer[c + 1] - rows.outer[c];
+    };
+    const auto copy_row = [&](std::uint64_t st) {
+        if (policy[st] < 0) return;
+        reward[st] = rows.reward[policy[st]];
+        const auto first = rows.outer[policy[st]], last = rows.outer[policy[st] + 1];
+        std::copy(rows.inner + first, rows.inner + last, column.begin() + start[st]);
+        std::copy(rows.probability + first, rows.probability + last,
+                  probability.begin() + start[st]);
+    };
+    // After the first improvements few states change their choice: where each new row has the
+    // old one's length every offset stays, and only those states' rows are copied (each copy
+    // waits on memory: a whole gather took as long as a full sweep's share of the solve).
+    const auto regather = [&] {
+        if (!any_gathered) return false;
+        for (std::uint64_t st = 0; st < m.states; ++st)
+            if (policy[st] != gathered[st] &&
+                length(policy[st]) != static_cast<std::int64_t>(start[st + 1] - start[st]))
+                return false;
+        for (std::uint64_t st = 0; st < m.states; ++st)
+            if (policy[st] != gathered[st]) copy_row(st);
+        return true;
+    };
+    const auto gather_all = [&] {
         std::uint64_t entries = 0;
         for (std::uint64_t st = 0; st < m.states; ++st) {
             start[st] = entries;
-            if (policy[st] >= 0) entries += rows.outer[policy[st] + 1] - rows.outer[policy[st]];
+            entries += length(policy[st]);
         }
         start[m.states] = entries;
         column.resize(entries);
         probability.resize(entries);
-        for (std::uint64_t st = 0; st < m.states; ++st) {
-            if (policy[st] < 0) continue;
-            reward[st] = rows.reward[policy[st]];
-            const auto first = rows.outer[policy[st]], last = rows.outer[policy[st] + 1];
-            std::copy(rows.inner + first, rows.inner + last, column.begin() + start[st]);
-            std::copy(rows.probability + first, rows.probability + last,
-                      probability.begin() + start[st]);
-        }
+        for (std::uint64_t st = 0; st < m.states; ++st)
+            copy_row(st);
+    };
+    const auto gather = [&] {
+        if (!regather()) gather_all();
+        std::copy(policy.begin(), policy.end(), gathered.begin());
+        any_gathered = true;
     };
     const std::int64_t entries = m.transitions.nonZeros();
     const std::uint64_t mid = full_split(m);

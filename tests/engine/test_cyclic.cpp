@@ -253,3 +253,45 @@ TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the mem
             CHECK(reused.values == policy_iteration(m, o).values);
         }
 }
+
+// Policy iteration gathers its policy's rows for the evaluation sweeps and, once few states
+// change their choice, copies only theirs again: whatever it copied, the rows it evaluated
+// with last must be those of the policy it gathered for, state by state.
+TEST_CASE("policy iteration evaluates the rows of the policy it gathered") {
+    for (const bool varied : {false, true})
+        for (const std::uint64_t seed : {1, 2, 3}) {
+            CAPTURE(varied);
+            CAPTURE(seed);
+            std::mt19937_64 rng(seed);
+            const Mdp m = random_cyclic_mdp(varied ? 400 : 30000, 6, 4, 9, rng, 1, 1, varied);
+            SolverOptions o;
+            o.discount = 0.99;
+            o.tolerance = 1e-10;
+            Solution s;
+            for (const std::size_t budget : {2, 20, 60, 100000}) {
+                o.max_iterations = budget;
+                policy_iteration(m, o, s);
+                const auto& k = s.scratch;
+                REQUIRE(k.gathered.size() == m.states);
+                std::uint64_t rows = 0;
+                for (std::uint64_t st = 0; st < m.states; ++st) {
+                    const std::int64_t c = k.gathered[st];
+                    if (c < 0) {
+                        CHECK(k.start[st + 1] == k.start[st]);
+                        continue;
+                    }
+                    ++rows;
+                    CHECK(k.reward[st] == m.choice_reward[static_cast<std::size_t>(c)]);
+                    auto at = k.start[st];
+                    for (Transitions::InnerIterator it(m.transitions, c); it; ++it, ++at) {
+                        CHECK(k.column[at] == it.col());
+                        CHECK(k.probability[at] == it.value());
+                    }
+                    CHECK(at == k.start[st + 1]);
+                }
+                CHECK(rows > m.states / 2);
+            }
+            CHECK(s.converged);
+            CHECK(s.iterations > 3); // improvements after the first gather: rows copied again
+        }
+}
