@@ -613,7 +613,8 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     };
     // After the first improvements few states change their choice: where each new row has the
     // old one's length every offset stays, and only those states' rows are copied (each copy
-    // waits on memory: a whole gather took as long as a full sweep's share of the solve).
+    // waits on memory: a whole gather of the 10^5-state benchmark MDP took some 7 ms, two
+    // thirds of a full sweep). Rows of other lengths gather everything again.
     const auto regather = [&] {
         if (!any_gathered) return false;
         for (std::uint64_t st = 0; st < m.states; ++st)

@@ -37,7 +37,8 @@ struct Solution {
     // memory, as the backward pass does. Not part of the result.
     struct Scratch {
         std::vector<double> values, probability, reward;
-        std::vector<std::int64_t> policy, gathered, column;
+        std::vector<std::int64_t> policy, column;
+        std::vector<std::int64_t> gathered; // the policy whose rows column and probability hold
         std::vector<std::uint64_t> start;
     } scratch;
 };
