@@ -469,24 +469,30 @@ std::uint64_t full_split(const Mdp& m) {
                     [&](std::uint64_t st) { return outer[m.first_choice[st]]; });
 }
 
+// part(0, 0, mid) and part(1, mid, n) on two threads where the MDP is as large as the sweeps
+// need for two; else part(0, 0, n).
+template <typename Part>
+void in_halves(const Mdp& m, std::uint64_t mid, Part part) {
+    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
+        return part(0, 0, m.states);
+    std::thread second(part, 1, mid, m.states);
+    part(0, 0, mid);
+    second.join();
+}
+
 // The greedy policy (and Q, if kept) from V; on two threads, each its half of the states,
 // where the sweeps are (its pass reads all the transitions, as a sweep does).
 void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
     size_for(m, o.keep_q, o.discount, s);
     const Rows rows(m);
-    const auto part = [&](std::uint64_t lo, std::uint64_t hi) {
+    const auto part = [&](int, std::uint64_t lo, std::uint64_t hi) {
         for (std::uint64_t st = lo; st < hi; ++st)
             o.keep_q ? back_up<choice_block, true>(rows, st, s.values.data(), o.discount,
                                                    s.policy.data(), s.q.data())
                      : back_up<choice_block, false>(rows, st, s.values.data(), o.discount,
                                                     s.policy.data(), nullptr);
     };
-    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
-        return part(0, m.states);
-    const std::uint64_t mid = full_split(m);
-    std::thread second(part, mid, m.states);
-    part(0, mid);
-    second.join();
+    in_halves(m, full_split(m), part);
 }
 
 // The state of a cyclic solve: V and a second buffer (both zero at first: states without a
@@ -625,17 +631,31 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
             if (policy[st] != gathered[st]) copy_row(st);
         return true;
     };
+    // On two threads where the sweeps are: reading each row's length waits on memory too.
+    const std::uint64_t mid = full_split(m);
     const auto gather_all = [&] {
-        std::uint64_t entries = 0;
-        for (std::uint64_t st = 0; st < m.states; ++st) {
-            start[st] = entries;
-            entries += length(policy[st]);
-        }
-        start[m.states] = entries;
-        column.resize(entries);
-        probability.resize(entries);
-        for (std::uint64_t st = 0; st < m.states; ++st)
-            copy_row(st);
+        // Each half's offsets from 0, then the second's moved past the first's entries.
+        std::uint64_t entries[2] = {0, 0};
+        bool halved = false;
+        in_halves(m, mid, [&](int half, std::uint64_t lo, std::uint64_t hi) {
+            if (half == 1) halved = true; // only the second thread writes it
+            std::uint64_t counted = 0;
+            for (std::uint64_t st = lo; st < hi; ++st) {
+                start[st] = counted;
+                counted += length(policy[st]);
+            }
+            entries[half] = counted;
+        });
+        if (halved)
+            for (std::uint64_t st = mid; st < m.states; ++st)
+                start[st] += entries[0];
+        start[m.states] = entries[0] + entries[1];
+        column.resize(start[m.states]);
+        probability.resize(start[m.states]);
+        in_halves(m, mid, [&](int, std::uint64_t lo, std::uint64_t hi) {
+            for (std::uint64_t st = lo; st < hi; ++st)
+                copy_row(st);
+        });
     };
     const auto gather = [&] {
         if (!regather()) gather_all();
@@ -643,7 +663,6 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
         any_gathered = true;
     };
     const std::int64_t entries = m.transitions.nonZeros();
-    const std::uint64_t mid = full_split(m);
     double shift = 0;
     std::size_t left = o.max_iterations;
     while (left > 0 && !s.converged) {

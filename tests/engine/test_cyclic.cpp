@@ -254,16 +254,20 @@ TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the mem
         }
 }
 
-// Policy iteration gathers its policy's rows for the evaluation sweeps and, once few states
-// change their choice, copies only theirs again: whatever it copied, the rows it evaluated
-// with last must be those of the policy it gathered for, state by state.
+// Policy iteration gathers its policy's rows for the evaluation sweeps (on two threads where
+// the MDP is large) and, once few states change their choice, copies only theirs again:
+// whatever it copied, the rows it evaluated with last must be those of the policy it gathered
+// for, state by state.
 TEST_CASE("policy iteration evaluates the rows of the policy it gathered") {
     for (const bool varied : {false, true})
         for (const std::uint64_t seed : {1, 2, 3}) {
             CAPTURE(varied);
             CAPTURE(seed);
             std::mt19937_64 rng(seed);
-            const Mdp m = random_cyclic_mdp(varied ? 400 : 30000, 6, 4, 9, rng, 1, 1, varied);
+            // 1.2 million transitions: the rows are gathered on two threads.
+            const Mdp m = varied ? random_cyclic_mdp(400, 6, 4, 9, rng, 1, 1, true)
+                                 : random_cyclic_mdp(30000, 8, 5, 9, rng);
+            REQUIRE((varied || m.transitions.nonZeros() > (1 << 20)));
             SolverOptions o;
             o.discount = 0.99;
             o.tolerance = 1e-10;
