@@ -686,17 +686,17 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
         if (s.converged || left == 0) break;
         gather();
         // On two threads where the policy's rows are many, split by them.
-        const auto gathered = static_cast<std::int64_t>(column.size());
-        const std::size_t made =
-            run_sweeps(m.states, gathered,
-                       split_at(m.states, gathered, [&](std::uint64_t st) { return start[st]; }),
-                       run.at, std::min(evaluation_sweeps, left), evaluate, [&](const Change& c) {
-                           // The bound holds for the policy's own values as well; evaluating it far
-                           // closer than the improvement moved V buys little: the next improvement
-                           // moves it again.
-                           const double d = Bound(c, run.contraction).distance;
-                           return d <= o.tolerance || d <= 0.01 * distance;
-                       });
+        const auto policy_entries = static_cast<std::int64_t>(column.size());
+        const std::size_t made = run_sweeps(
+            m.states, policy_entries,
+            split_at(m.states, policy_entries, [&](std::uint64_t st) { return start[st]; }), run.at,
+            std::min(evaluation_sweeps, left), evaluate, [&](const Change& c) {
+                // The bound holds for the policy's own values as well; evaluating it far
+                // closer than the improvement moved V buys little: the next improvement
+                // moves it again.
+                const double d = Bound(c, run.contraction).distance;
+                return d <= o.tolerance || d <= 0.01 * distance;
+            });
         s.sweeps += made;
         left -= made;
     }

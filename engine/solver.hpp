@@ -38,7 +38,7 @@ struct Solution {
     struct Scratch {
         std::vector<double> values, probability, reward;
         std::vector<std::int64_t> policy, column;
-        std::vector<std::int64_t> gathered; // the policy whose rows column and probability hold
+        std::vector<std::int64_t> gathered; // the policy start, column, probability, reward hold
         std::vector<std::uint64_t> start;
     } scratch;
 };

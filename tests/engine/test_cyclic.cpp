@@ -83,7 +83,7 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
         std::uint64_t clusters = 1;
         double leave = 1;
     };
-    // The 30,000-state MDPs are large enough (1.2 million transitions) for the sweeps to run
+    // The 30,000-state MDPs are large enough (1.0 to 1.2 million transitions) for the sweeps to run
     // on two threads; the clustered ones mix slowly (the span falls at about g (1 - leave)).
     const std::vector<Case> cases = {{40, 3, 2, 0.5},
                                      {500, 5, 3, 0.9},
@@ -264,7 +264,7 @@ TEST_CASE("policy iteration evaluates the rows of the policy it gathered") {
             CAPTURE(varied);
             CAPTURE(seed);
             std::mt19937_64 rng(seed);
-            // 1.2 million transitions: the rows are gathered on two threads.
+            // About 1.07 million transitions (over 1 << 20): the rows are gathered on two threads.
             const Mdp m = varied ? random_cyclic_mdp(400, 6, 4, 9, rng, 1, 1, true)
                                  : random_cyclic_mdp(30000, 8, 5, 9, rng);
             REQUIRE((varied || m.transitions.nonZeros() > (1 << 20)));
