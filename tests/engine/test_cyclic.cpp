@@ -259,40 +259,43 @@ TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the mem
 // whatever it copied, the rows it evaluated with last must be those of the policy it gathered
 // for, state by state.
 TEST_CASE("policy iteration evaluates the rows of the policy it gathered") {
+    Solution s; // re-solved into across MDPs of two sizes
     for (const bool varied : {false, true})
         for (const std::uint64_t seed : {1, 2, 3}) {
             CAPTURE(varied);
             CAPTURE(seed);
             std::mt19937_64 rng(seed);
-            // About 1.07 million transitions (over 1 << 20): the rows are gathered on two threads.
-            const Mdp m = varied ? random_cyclic_mdp(400, 6, 4, 9, rng, 1, 1, true)
+            // Over 1 << 20 transitions (1.07 and some 1.3 million), so the rows are gathered on
+            // two threads; rows of varied length make most gathers whole ones again.
+            const Mdp m = varied ? random_cyclic_mdp(34000, 8, 5, 9, rng, 1, 1, true)
                                  : random_cyclic_mdp(30000, 8, 5, 9, rng);
-            REQUIRE((varied || m.transitions.nonZeros() > (1 << 20)));
+            REQUIRE(m.transitions.nonZeros() > (1 << 20));
             SolverOptions o;
             o.discount = 0.99;
             o.tolerance = 1e-10;
-            Solution s;
             for (const std::size_t budget : {2, 20, 60, 100000}) {
                 o.max_iterations = budget;
                 policy_iteration(m, o, s);
                 const auto& k = s.scratch;
                 REQUIRE(k.gathered.size() == m.states);
-                std::uint64_t rows = 0;
+                // States whose gathered row, offsets or reward are not their choice's (counted,
+                // not checked one by one: a million checks are slow under the sanitizers).
+                std::uint64_t rows = 0, wrong = 0;
                 for (std::uint64_t st = 0; st < m.states; ++st) {
                     const std::int64_t c = k.gathered[st];
                     if (c < 0) {
-                        CHECK(k.start[st + 1] == k.start[st]);
+                        wrong += k.start[st + 1] != k.start[st];
                         continue;
                     }
                     ++rows;
-                    CHECK(k.reward[st] == m.choice_reward[static_cast<std::size_t>(c)]);
+                    bool same = k.reward[st] == m.choice_reward[static_cast<std::size_t>(c)];
                     auto at = k.start[st];
-                    for (Transitions::InnerIterator it(m.transitions, c); it; ++it, ++at) {
-                        CHECK(k.column[at] == it.col());
-                        CHECK(k.probability[at] == it.value());
-                    }
-                    CHECK(at == k.start[st + 1]);
+                    for (Transitions::InnerIterator it(m.transitions, c); it; ++it, ++at)
+                        same &= at < k.start[st + 1] && k.column[at] == it.col() &&
+                                k.probability[at] == it.value();
+                    wrong += !same || at != k.start[st + 1];
                 }
+                CHECK(wrong == 0);
                 CHECK(rows > m.states / 2);
             }
             CHECK(s.converged);
