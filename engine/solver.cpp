@@ -470,14 +470,17 @@ std::uint64_t full_split(const Mdp& m) {
 }
 
 // part(0, 0, mid) and part(1, mid, n) on two threads where the MDP is as large as the sweeps
-// need for two; else part(0, 0, n).
+// need for two (returns true); else part(0, 0, n).
 template <typename Part>
-void in_halves(const Mdp& m, std::uint64_t mid, Part part) {
-    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2)
-        return part(0, 0, m.states);
+bool in_halves(const Mdp& m, std::uint64_t mid, Part part) {
+    if (m.transitions.nonZeros() < two_thread_entries || std::thread::hardware_concurrency() < 2) {
+        part(0, 0, m.states);
+        return false;
+    }
     std::thread second(part, 1, mid, m.states);
     part(0, 0, mid);
     second.join();
+    return true;
 }
 
 // The greedy policy (and Q, if kept) from V; on two threads, each its half of the states,
@@ -636,9 +639,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     const auto gather_all = [&] {
         // Each half's offsets from 0, then the second's moved past the first's entries.
         std::uint64_t entries[2] = {0, 0};
-        bool halved = false;
-        in_halves(m, mid, [&](int half, std::uint64_t lo, std::uint64_t hi) {
-            if (half == 1) halved = true; // only the second thread writes it
+        const bool halved = in_halves(m, mid, [&](int half, std::uint64_t lo, std::uint64_t hi) {
             std::uint64_t counted = 0;
             for (std::uint64_t st = lo; st < hi; ++st) {
                 start[st] = counted;
