@@ -17,9 +17,9 @@ using Index = std::int64_t;
 // loops unroll into N * L independent reads of v, which the processor keeps in flight at once
 // (the general loop below left it waiting on v: policy iteration took 1.1-1.6x as long with
 // it, docs/performance.md).
-template <int N, int L, typename Offset, typename Column>
+template <int N, int L, typename Offset, typename Column, typename Value>
 [[gnu::always_inline]] inline void fixed_row_sums(Offset at, const Column* column, const double* p,
-                                                  const double* v, double* expected) {
+                                                  const Value* v, double* expected) {
     double sum[N];
     for (int j = 0; j < N; ++j)
         sum[j] = 0;
@@ -39,10 +39,11 @@ constexpr int fixed_row_length = 8;
 // The sums of p[k] * v[column[k]] over rows 0, ..., N - 1 (row j being [at[j], at[j + 1]))
 // into expected[0, N). Each row has its own sum, added in row order whatever N is, so a row
 // summed in a block has the bits of one summed alone; N sums at once keep N rows' reads of v
-// in flight where one sum's adds would wait on each other.
-template <int N, typename Offset, typename Column>
+// in flight where one sum's adds would wait on each other. V may be read as floats (policy
+// iteration's coarse sweeps); the sums are doubles either way.
+template <int N, typename Offset, typename Column, typename Value>
 [[gnu::always_inline]] inline void row_sums(const Offset* at, const Column* column, const double* p,
-                                            const double* v, double* expected) {
+                                            const Value* v, double* expected) {
     if constexpr (N > 1) {
         const Offset length = at[1] - at[0];
         bool same = length <= fixed_row_length;
@@ -105,8 +106,8 @@ struct Rows {
     // Q of choices c, ..., c + N - 1 under values v into out[0, N): the one expression every
     // solver and choice_value() use, so that a Q computed after a solve has the bits of one
     // computed during it, whatever N is (row_sums).
-    template <int N>
-    [[gnu::always_inline]] void q_block(Index c, const double* v, double discount,
+    template <int N, typename Value>
+    [[gnu::always_inline]] void q_block(Index c, const Value* v, double discount,
                                         double* out) const {
         double expected[N];
         row_sums<N>(outer + c, inner, probability, v, expected);
@@ -114,7 +115,8 @@ struct Rows {
             out[j] = reward[c + j] + discount * expected[j];
     }
 
-    double q(Index c, const double* v, double discount) const {
+    template <typename Value>
+    double q(Index c, const Value* v, double discount) const {
         double out;
         q_block<1>(c, v, discount, &out);
         return out;
@@ -134,9 +136,9 @@ constexpr int choice_block = 4;
 // full passes; 1 for the backward pass, whose MDPs have few choices of one successor each
 // (blocks made it 1.05-2.7x slower). Always inlined: g++ 12 called back_up once a state, which
 // cost the backward pass 15%.
-template <int Block, bool KeepQ, bool Choose>
+template <int Block, bool KeepQ, bool Choose, typename Value>
 [[gnu::always_inline]] inline std::pair<double, Index>
-best_choice(const Rows& rows, std::uint64_t st, const double* v, double discount, double* q) {
+best_choice(const Rows& rows, std::uint64_t st, const Value* v, double discount, double* q) {
     double best = -std::numeric_limits<double>::infinity();
     Index chosen = -1;
     const auto take = [&](Index c, double qc) {
@@ -316,7 +318,8 @@ namespace {
 // against 16) made the first sweeps cheaper, but with this rule a solve makes some 20-40
 // sweeps, and copying 10^7 entries into fresh memory (page faults included) cost more than the
 // float sweeps saved; they also left V where rounding, not convergence, bounded their change,
-// and 5 exact sweeps had to follow (docs/performance.md). The sweeps read the MDP's own arrays.
+// and 5 exact sweeps had to follow (docs/performance.md). The sweeps read the MDP's own arrays;
+// policy iteration reads V itself as floats while far from V* (coarse_distance).
 // (The rounding of the sweeps' own double sums, some 1e-16 of V, is not accounted for.)
 
 // The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
@@ -379,22 +382,74 @@ struct Bound {
     }
 };
 
-// A Bellman sweep of states [lo, hi) from `v` into `next`; with Choose, the first best choice
-// of each into `policy`. States without a choice keep V = 0.
-template <bool Choose>
-Change bellman_sweep(const Rows& rows, const double* v, double* next, std::uint64_t lo,
-                     std::uint64_t hi, double discount, std::int64_t* policy) {
+// V and the buffer the next sweep writes: after each sweep they change places. A coarse sweep
+// reads V as floats (`coarse`, written beside `next` into `coarse_next`).
+struct Values2 {
+    double* v;
+    double* next;
+    float* coarse = nullptr;
+    float* coarse_next = nullptr;
+
+    void swap() {
+        std::swap(v, next);
+        std::swap(coarse, coarse_next);
+    }
+};
+
+// Stores a swept state's new value (and its float, in a coarse sweep) and its change from the
+// value the sweep read, so that the bound is about the values the sweep did read.
+template <bool Coarse>
+[[gnu::always_inline]] inline void store(const Values2& at, std::uint64_t st, double value,
+                                         Change& out) {
+    if constexpr (Coarse) {
+        out.add(value - at.coarse[st]);
+        at.coarse_next[st] = static_cast<float>(value);
+    } else {
+        out.add(value - at.v[st]);
+    }
+    at.next[st] = value;
+}
+
+// The distance to V* above which policy iteration's sweeps may read V as floats: a thousand
+// times what rounding V to floats can add to the distance a sweep proves. Rounding moves each
+// value read by at most |V| 2^-24, with |V| <= max |r| / (1 - b1), so the change V' - V by as
+// much and the proved distance by b1 / (1 - b1) times that; the evaluation sweeps' targets
+// (a hundredth of the last improvement's distance) stay ten times above it. 0 (never) without
+// a bound, or where V might not fit a float.
+double coarse_distance(const Mdp& m, const Contraction& k) {
+    if (!k.bounded) return 0;
+    double largest = 0;
+    for (const double r : m.choice_reward)
+        largest = std::max(largest, std::abs(r));
+    const double values = largest / (1 - k.b1);
+    if (!(values < 1e30)) return 0;
+    return 1000 * k.b1 / (1 - k.b1) * values * 0x1p-24;
+}
+
+// The values a sweep reads.
+template <bool Coarse>
+[[gnu::always_inline]] inline auto read(const Values2& at) {
+    if constexpr (Coarse)
+        return static_cast<const float*>(at.coarse);
+    else
+        return static_cast<const double*>(at.v);
+}
+
+// A Bellman sweep of states [lo, hi) from `at.v` (or, Coarse, `at.coarse`) into `at.next`; with
+// Choose, the first best choice of each into `policy`. States without a choice keep V = 0.
+template <bool Choose, bool Coarse = false>
+Change bellman_sweep(const Rows& rows, const Values2& at, std::uint64_t lo, std::uint64_t hi,
+                     double discount, std::int64_t* policy) {
     Change out;
     for (std::uint64_t st = lo; st < hi; ++st) {
         if (rows.first_choice[st] == rows.first_choice[st + 1]) continue;
         const auto [best, chosen] =
-            best_choice<choice_block, false, Choose>(rows, st, v, discount, nullptr);
+            best_choice<choice_block, false, Choose>(rows, st, read<Coarse>(at), discount, nullptr);
         if constexpr (Choose) {
             out.changed += policy[st] != chosen;
             policy[st] = chosen;
         }
-        out.add(best - v[st]);
-        next[st] = best;
+        store<Coarse>(at, st, best, out);
     }
     return out;
 }
@@ -418,16 +473,10 @@ std::uint64_t split_at(std::uint64_t states, std::int64_t entries, Offsets first
     return lo;
 }
 
-// V and the buffer the next sweep writes: after each sweep they change places.
-struct Values2 {
-    double* v;
-    double* next;
-};
-
 // Runs sweeps over `n` states, on one thread or on two (each its half, [0, mid) and [mid, n),
 // split so that both have as many of the `entries` transitions to read), until `stop` says so
 // or `budget` sweeps were made; returns how many were, `at.v` then holding the last sweep's
-// values. `sweep(v, next, lo, hi)` sweeps states [lo, hi) from v into next and returns its
+// values. `sweep(at, lo, hi)` sweeps states [lo, hi) from at.v into at.next and returns its
 // Change; `stop` is given the Change of the whole sweep. Each sweep reads only the values of
 // the one before, so two threads give the same bits as one.
 template <typename Sweep, typename Stop>
@@ -436,8 +485,8 @@ std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid,
     if (budget == 0) return 0;
     if (entries < two_thread_entries || std::thread::hardware_concurrency() < 2) {
         for (std::size_t k = 1;; ++k) {
-            const Change c = sweep(at.v, at.next, 0, n);
-            std::swap(at.v, at.next);
+            const Change c = sweep(at, 0, n);
+            at.swap();
             if (stop(c) || k == budget) return k;
         }
     }
@@ -446,14 +495,14 @@ std::size_t run_sweeps(std::uint64_t n, std::int64_t entries, std::uint64_t mid,
     bool done = false;
     const auto decide = [&]() noexcept {
         ++made;
-        std::swap(at.v, at.next);
+        at.swap();
         done = stop(changes[0].merged(changes[1])) || made == budget;
     };
     std::barrier swept(2, decide);
     const auto work = [&](int t) {
         const std::uint64_t lo = t == 0 ? 0 : mid, hi = t == 0 ? mid : n;
         do {
-            changes[t] = sweep(at.v, at.next, lo, hi);
+            changes[t] = sweep(at, lo, hi);
             swept.arrive_and_wait();
         } while (!done);
     };
@@ -539,8 +588,8 @@ void value_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     double shift = 0;
     s.sweeps = s.iterations = run_sweeps(
         m.states, m.transitions.nonZeros(), full_split(m), run.at, o.max_iterations,
-        [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-            return bellman_sweep<false>(rows, v, next, lo, hi, o.discount, nullptr);
+        [&](const Values2& v, std::uint64_t lo, std::uint64_t hi) {
+            return bellman_sweep<false>(rows, v, lo, hi, o.discount, nullptr);
         },
         [&](const Change& c) {
             s.residual = c.size();
@@ -582,26 +631,34 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     auto& probability = s.scratch.probability;
     auto& reward = s.scratch.reward;
     reward.assign(m.states, 0);
-    const auto evaluate = [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
+    // Coarse sweeps while the distance to V* is far above what reading V as floats can blur
+    // (half the bytes of V to fetch at random: at 10^6 states a full sweep took 0.4-0.6x the
+    // time, docs/performance.md); exact ones from the first that proves it is not.
+    const double coarse_above = coarse_distance(m, run.contraction);
+    bool coarse = coarse_above > 0;
+    if (coarse) {
+        s.scratch.coarse.assign(m.states, 0);
+        s.scratch.coarse_next.assign(m.states, 0);
+        run.at.coarse = s.scratch.coarse.data();
+        run.at.coarse_next = s.scratch.coarse_next.data();
+    }
+    const auto evaluate = [&]<bool Coarse>(std::bool_constant<Coarse>, const Values2& at,
+                                           std::uint64_t lo, std::uint64_t hi) {
         // Four states' rows at once (row_sums), each summed as it would be alone.
         Change out;
-        const auto store = [&](std::uint64_t st, double expected) {
-            const double value = reward[st] + o.discount * expected;
-            out.add(value - v[st]);
-            next[st] = value;
-        };
+        const auto* v = read<Coarse>(at);
         std::uint64_t st = lo;
         for (; st + choice_block <= hi; st += choice_block) {
             double expected[choice_block];
             row_sums<choice_block>(start.data() + st, column.data(), probability.data(), v,
                                    expected);
             for (int j = 0; j < choice_block; ++j)
-                store(st + j, expected[j]);
+                store<Coarse>(at, st + j, reward[st + j] + o.discount * expected[j], out);
         }
         for (; st < hi; ++st) {
             double expected;
             row_sums<1>(start.data() + st, column.data(), probability.data(), v, &expected);
-            store(st, expected);
+            store<Coarse>(at, st, reward[st] + o.discount * expected, out);
         }
         return out;
     };
@@ -669,34 +726,50 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     while (left > 0 && !s.converged) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
         double distance = 0;
+        std::uint64_t changed = 0;
         s.sweeps += run_sweeps(
             m.states, entries, mid, run.at, 1,
-            [&](const double* v, double* next, std::uint64_t lo, std::uint64_t hi) {
-                return bellman_sweep<true>(rows, v, next, lo, hi, o.discount, policy.data());
+            [&](const Values2& at, std::uint64_t lo, std::uint64_t hi) {
+                return coarse
+                           ? bellman_sweep<true, true>(rows, at, lo, hi, o.discount, policy.data())
+                           : bellman_sweep<true>(rows, at, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
                 s.residual = c.size();
                 const Bound bound(c, run.contraction);
                 distance = bound.distance;
                 shift = bound.shift;
+                changed = c.changed;
                 s.converged = distance <= o.tolerance;
                 return true;
             });
         ++s.iterations;
         --left;
         if (s.converged || left == 0) break;
+        coarse = coarse && distance > coarse_above;
+        // Where the improvement changed almost no choice the policy is likely the last: its
+        // values evaluated within the tolerance let the next full sweep prove it, where a
+        // hundredth of the distance left one more improvement to make (each full sweep reads
+        // every choice, an evaluation sweep one a state). Not while coarse: floats cannot
+        // reach the tolerance.
+        const bool settled = !coarse && changed * 1000 <= m.states;
         gather();
         // On two threads where the policy's rows are many, split by them.
         const auto policy_entries = static_cast<std::int64_t>(column.size());
         const std::size_t made = run_sweeps(
             m.states, policy_entries,
             split_at(m.states, policy_entries, [&](std::uint64_t st) { return start[st]; }), run.at,
-            std::min(evaluation_sweeps, left), evaluate, [&](const Change& c) {
+            std::min(evaluation_sweeps, left),
+            [&](const Values2& at, std::uint64_t lo, std::uint64_t hi) {
+                return coarse ? evaluate(std::true_type{}, at, lo, hi)
+                              : evaluate(std::false_type{}, at, lo, hi);
+            },
+            [&](const Change& c) {
                 // The bound holds for the policy's own values as well; evaluating it far
-                // closer than the improvement moved V buys little: the next improvement
-                // moves it again.
+                // closer than the improvement moved V buys little while the next
+                // improvement moves it again.
                 const double d = Bound(c, run.contraction).distance;
-                return d <= o.tolerance || d <= 0.01 * distance;
+                return d <= o.tolerance || (!settled && d <= 0.01 * distance);
             });
         s.sweeps += made;
         left -= made;

@@ -40,6 +40,7 @@ struct Solution {
         std::vector<std::int64_t> policy, column;
         std::vector<std::int64_t> gathered; // the policy start, column, probability, reward hold
         std::vector<std::uint64_t> start;
+        std::vector<float> coarse, coarse_next; // V as floats, for policy iteration's coarse sweeps
     } scratch;
 };
 

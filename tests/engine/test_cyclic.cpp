@@ -254,6 +254,42 @@ TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the mem
         }
 }
 
+// Policy iteration's first sweeps read V as floats (coarse sweeps), its last ones as doubles:
+// the values must reach the tolerance all the same, far below what floats can hold, and an MDP
+// whose values do not fit a float must be solved as doubles throughout (value iteration never
+// reads floats). A budget keeps a solver that stayed coarse from running for long.
+TEST_CASE("policy iteration reads V as floats only far from the fixed point and where they fit") {
+    std::mt19937_64 rng(17);
+    const Mdp m = random_cyclic_mdp(3000, 5, 4, 40, rng);
+    SolverOptions o;
+    o.discount = 0.95;
+    o.tolerance = 1e-10;
+    o.max_iterations = 2000;
+    const std::vector<double> ref = reference_values(m, o.discount);
+    const Solution pi = policy_iteration(m, o);
+    REQUIRE(pi.converged);
+    double worst = 0;
+    for (std::uint64_t st = 0; st < m.states; ++st)
+        worst = std::max(worst, std::abs(pi.values[static_cast<Eigen::Index>(st)] - ref[st]));
+    CHECK(worst <= o.tolerance + 1e-12);
+
+    Mdp huge = m; // values up to 2e39: past a float's 3.4e38
+    for (double& r : huge.choice_reward)
+        r *= 1e38;
+    o.tolerance = 1e28;
+    const Solution vi = value_iteration(huge, o), pi_huge = policy_iteration(huge, o);
+    REQUIRE(vi.converged);
+    REQUIRE(pi_huge.converged);
+    worst = 0;
+    for (std::uint64_t st = 0; st < huge.states; ++st) {
+        const auto i = static_cast<Eigen::Index>(st);
+        REQUIRE(std::isfinite(pi_huge.values[i]));
+        worst = std::max(worst, std::abs(pi_huge.values[i] - vi.values[i]));
+    }
+    CHECK(worst <= 2 * o.tolerance);
+    CHECK(pi_huge.policy == vi.policy);
+}
+
 // Policy iteration gathers its policy's rows for the evaluation sweeps (on two threads where
 // the MDP is large) and, once few states change their choice, copies only theirs again:
 // whatever it copied, the rows it evaluated with last must be those of the policy it gathered
