@@ -410,20 +410,22 @@ template <bool Coarse>
     at.next[st] = value;
 }
 
-// The distance to V* above which policy iteration's sweeps may read V as floats: a thousand
+// The distance to V* above which policy iteration's sweeps may read V as floats: five hundred
 // times what rounding V to floats can add to the distance a sweep proves. Rounding moves each
-// value read by at most |V| 2^-24, with |V| <= max |r| / (1 - b1), so the change V' - V by as
-// much and the proved distance by b1 / (1 - b1) times that; the evaluation sweeps' targets
-// (a hundredth of the last improvement's distance) stay ten times above it. 0 (never) without
-// a bound, or where V might not fit a float.
-double coarse_distance(const Mdp& m, const Contraction& k) {
-    if (!k.bounded) return 0;
+// value read by at most e = max(|V| 2^-24, 2^-149) (the second for subnormal floats), with
+// |V| <= max |r| / (1 - b1); the sweep's result then moves by b1 e and its change V' - V by
+// (1 + b1) e, and the proved distance by b1 / (1 - b1) (1 + b1) e. The evaluation sweeps'
+// targets (a hundredth of the last improvement's distance) stay five times above it. 0
+// (never) below `from_states`, without a bound, or where V might not fit a float.
+double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_states) {
+    if (!k.bounded || m.states < from_states) return 0;
     double largest = 0;
     for (const double r : m.choice_reward)
         largest = std::max(largest, std::abs(r));
     const double values = largest / (1 - k.b1);
     if (!(values < 1e30)) return 0;
-    return 1000 * k.b1 / (1 - k.b1) * values * 0x1p-24;
+    const double blur = std::max(values * 0x1p-24, 0x1p-149);
+    return 500 * k.b1 / (1 - k.b1) * (1 + k.b1) * blur;
 }
 
 // The values a sweep reads.
@@ -634,7 +636,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     // Coarse sweeps while the distance to V* is far above what reading V as floats can blur
     // (half the bytes of V to fetch at random: at 10^6 states a full sweep took 0.4-0.6x the
     // time, docs/performance.md); exact ones from the first that proves it is not.
-    const double coarse_above = coarse_distance(m, run.contraction);
+    const double coarse_above = coarse_distance(m, run.contraction, o.coarse_from_states);
     bool coarse = coarse_above > 0;
     if (coarse) {
         s.scratch.coarse.assign(m.states, 0);

@@ -18,6 +18,11 @@ struct SolverOptions {
     // stops once no value changed by more than the tolerance.
     double tolerance = 1e-9;
     std::size_t max_iterations = 100000;
+    // From this many states policy iteration's first sweeps read V as floats (engine/solver.cpp,
+    // coarse_distance): where V is large its reads at random cost less; below, floats gained
+    // little and cost sweeps on slowly mixing MDPs (docs/performance.md). The values are
+    // within the tolerance either way.
+    std::uint64_t coarse_from_states = std::uint64_t{1} << 19;
     // Q per choice in Solution::q. Without it a solve writes V and the policy alone, and
     // choice_value() computes the Q of a choice from V where it is asked for.
     bool keep_q = true;

@@ -112,10 +112,14 @@ TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
                 o.tolerance = tolerance;
                 const Solution vi = value_iteration(m, o), pi = policy_iteration(m, o),
                                chosen = solve(m, o);
-                for (const Solution* s : {&vi, &pi, &chosen}) {
-                    const std::string what = (s == &vi   ? "VI"
-                                              : s == &pi ? "PI"
-                                                         : "solve") +
+                // Policy iteration with coarse sweeps (V read as floats) at every size.
+                o.coarse_from_states = 0;
+                const Solution coarse = policy_iteration(m, o);
+                for (const Solution* s : {&vi, &pi, &chosen, &coarse}) {
+                    const std::string what = (s == &vi       ? "VI"
+                                              : s == &pi     ? "PI"
+                                              : s == &coarse ? "PI, coarse"
+                                                             : "solve") +
                                              std::string(" seed ") + std::to_string(seed) + ", " +
                                              std::to_string(k.states) + " states, g " +
                                              std::to_string(k.discount) + ", clusters " +
@@ -254,40 +258,38 @@ TEST_CASE("a cyclic solve into an earlier solution equals one afresh, in the mem
         }
 }
 
-// Policy iteration's first sweeps read V as floats (coarse sweeps), its last ones as doubles:
-// the values must reach the tolerance all the same, far below what floats can hold, and an MDP
-// whose values do not fit a float must be solved as doubles throughout (value iteration never
-// reads floats). A budget keeps a solver that stayed coarse from running for long.
+// Policy iteration's first sweeps may read V as floats (coarse sweeps), its last ones read
+// doubles: the values must reach the tolerance all the same, far below what floats can hold
+// (the first test case), also where V is so small that floats are subnormal and round by a
+// fixed step, not by a share of the value; an MDP whose values do not fit a float must be
+// solved as doubles throughout. Value iteration never reads floats: the reference here. A
+// budget keeps a solver that stayed coarse from running for long.
 TEST_CASE("policy iteration reads V as floats only far from the fixed point and where they fit") {
     std::mt19937_64 rng(17);
     const Mdp m = random_cyclic_mdp(3000, 5, 4, 40, rng);
-    SolverOptions o;
-    o.discount = 0.95;
-    o.tolerance = 1e-10;
-    o.max_iterations = 2000;
-    const std::vector<double> ref = reference_values(m, o.discount);
-    const Solution pi = policy_iteration(m, o);
-    REQUIRE(pi.converged);
-    double worst = 0;
-    for (std::uint64_t st = 0; st < m.states; ++st)
-        worst = std::max(worst, std::abs(pi.values[static_cast<Eigen::Index>(st)] - ref[st]));
-    CHECK(worst <= o.tolerance + 1e-12);
-
-    Mdp huge = m; // values up to 2e39: past a float's 3.4e38
-    for (double& r : huge.choice_reward)
-        r *= 1e38;
-    o.tolerance = 1e28;
-    const Solution vi = value_iteration(huge, o), pi_huge = policy_iteration(huge, o);
-    REQUIRE(vi.converged);
-    REQUIRE(pi_huge.converged);
-    worst = 0;
-    for (std::uint64_t st = 0; st < huge.states; ++st) {
-        const auto i = static_cast<Eigen::Index>(st);
-        REQUIRE(std::isfinite(pi_huge.values[i]));
-        worst = std::max(worst, std::abs(pi_huge.values[i] - vi.values[i]));
+    for (const auto& [scale, tolerance] : {std::pair{1e38, 1e28},      // V up to 2e39: past 3.4e38
+                                           std::pair{1e-44, 1e-55}}) { // V of subnormal floats
+        CAPTURE(scale);
+        Mdp scaled = m;
+        for (double& r : scaled.choice_reward)
+            r *= scale;
+        SolverOptions o;
+        o.discount = 0.95;
+        o.tolerance = tolerance;
+        o.max_iterations = 2000;
+        o.coarse_from_states = 0;
+        const Solution vi = value_iteration(scaled, o), pi = policy_iteration(scaled, o);
+        REQUIRE(vi.converged);
+        REQUIRE(pi.converged);
+        double worst = 0;
+        for (std::uint64_t st = 0; st < scaled.states; ++st) {
+            const auto i = static_cast<Eigen::Index>(st);
+            REQUIRE(std::isfinite(pi.values[i]));
+            worst = std::max(worst, std::abs(pi.values[i] - vi.values[i]));
+        }
+        CHECK(worst <= 2 * tolerance);
+        CHECK(pi.policy == vi.policy);
     }
-    CHECK(worst <= 2 * o.tolerance);
-    CHECK(pi_huge.policy == vi.policy);
 }
 
 // Policy iteration gathers its policy's rows for the evaluation sweeps (on two threads where
