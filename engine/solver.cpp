@@ -322,10 +322,12 @@ namespace {
 // policy iteration reads V itself as floats while far from V* (coarse_distance).
 // (The rounding of the sweeps' own double sums, some 1e-16 of V, is not accounted for.)
 
-// The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities.
+// The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities, and
+// the largest |reward| (in the same pass over the choices), which bounds |V| with b1.
 struct Contraction {
     double b0 = 0, b1 = 0;
     bool bounded = false; // b1 < 1: the bounds hold
+    double largest_reward = 0;
 
     Contraction(const Mdp& m, double discount) {
         const double* p = m.transitions.valuePtr();
@@ -337,6 +339,8 @@ struct Contraction {
                 mass += p[k];
             lowest = std::min(lowest, mass);
             highest = std::max(highest, mass);
+            largest_reward =
+                std::max(largest_reward, std::abs(m.choice_reward[static_cast<std::size_t>(c)]));
         }
         for (std::uint64_t st = 0; st < m.states; ++st)
             if (m.first_choice[st] == m.first_choice[st + 1]) lowest = 0;
@@ -419,10 +423,7 @@ template <bool Coarse>
 // (never) below `from_states`, without a bound, or where V might not fit a float.
 double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_states) {
     if (!k.bounded || m.states < from_states) return 0;
-    double largest = 0;
-    for (const double r : m.choice_reward)
-        largest = std::max(largest, std::abs(r));
-    const double values = largest / (1 - k.b1);
+    const double values = k.largest_reward / (1 - k.b1);
     if (!(values < 1e30)) return 0;
     const double blur = std::max(values * 0x1p-24, 0x1p-149);
     return 500 * k.b1 / (1 - k.b1) * (1 + k.b1) * blur;
