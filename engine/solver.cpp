@@ -136,17 +136,24 @@ constexpr int choice_block = 4;
 // full passes; 1 for the backward pass, whose MDPs have few choices of one successor each
 // (blocks made it 1.05-2.7x slower). Always inlined: g++ 12 called back_up once a state, which
 // cost the backward pass 15%.
-template <int Block, bool KeepQ, bool Choose, typename Value>
+// With RunnerUp, the best Q of the other choices into *runner_up (-inf if none; the best Q
+// again if two choices share it).
+template <int Block, bool KeepQ, bool Choose, bool RunnerUp = false, typename Value>
 [[gnu::always_inline]] inline std::pair<double, Index>
-best_choice(const Rows& rows, std::uint64_t st, const Value* v, double discount, double* q) {
+best_choice(const Rows& rows, std::uint64_t st, const Value* v, double discount, double* q,
+            double* runner_up = nullptr) {
     double best = -std::numeric_limits<double>::infinity();
+    double second = best;
     Index chosen = -1;
     const auto take = [&](Index c, double qc) {
         if constexpr (KeepQ) q[c] = qc;
         if constexpr (Choose) {
             if (qc > best) {
+                if constexpr (RunnerUp) second = best;
                 best = qc;
                 chosen = c;
+            } else if constexpr (RunnerUp) {
+                second = std::max(second, qc);
             }
         } else {
             best = std::max(best, qc);
@@ -162,6 +169,7 @@ best_choice(const Rows& rows, std::uint64_t st, const Value* v, double discount,
     }
     for (; c < c1; ++c)
         take(c, rows.q(c, v, discount));
+    if constexpr (RunnerUp) *runner_up = second;
     return {best, chosen};
 }
 
@@ -324,29 +332,43 @@ namespace {
 
 // The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities, and
 // the largest |reward| (in the same pass over the choices), which bounds |V| with b1.
+// Also what bounds how a change of V moves the difference of two choices' Q (Decided): the
+// discount times the largest sum of |p| of a choice (`reach`) and times the spread of the
+// choices' masses (`tilt`, 0 up to rounding where every row sums to 1), whether some state
+// has no choice (its value stays 0), and the longest row, which bounds the rounding of a Q.
 struct Contraction {
     double b0 = 0, b1 = 0;
     bool bounded = false; // b1 < 1: the bounds hold
     double largest_reward = 0;
+    double reach = 0, tilt = 0;
+    bool some_without_choice = false;
+    Index longest_row = 0;
 
     Contraction(const Mdp& m, double discount) {
         const double* p = m.transitions.valuePtr();
         const auto* outer = m.transitions.outerIndexPtr();
-        double lowest = std::numeric_limits<double>::infinity(), highest = 0;
+        double lowest = std::numeric_limits<double>::infinity(), highest = 0, absolute = 0;
         for (Index c = 0; c < m.choices(); ++c) {
-            double mass = 0;
-            for (auto k = outer[c]; k < outer[c + 1]; ++k)
+            double mass = 0, abs_mass = 0;
+            for (auto k = outer[c]; k < outer[c + 1]; ++k) {
                 mass += p[k];
+                abs_mass += std::abs(p[k]);
+            }
             lowest = std::min(lowest, mass);
             highest = std::max(highest, mass);
+            absolute = std::max(absolute, abs_mass);
+            longest_row = std::max<Index>(longest_row, outer[c + 1] - outer[c]);
             largest_reward =
                 std::max(largest_reward, std::abs(m.choice_reward[static_cast<std::size_t>(c)]));
         }
+        if (m.choices() > 0) tilt = discount * (highest - lowest);
         for (std::uint64_t st = 0; st < m.states; ++st)
-            if (m.first_choice[st] == m.first_choice[st + 1]) lowest = 0;
+            if (m.first_choice[st] == m.first_choice[st + 1]) some_without_choice = true;
+        if (some_without_choice) lowest = 0;
         b0 = discount * std::min(lowest, highest);
         b1 = discount * highest;
         bounded = b1 < 1 && b0 >= 0;
+        reach = discount * absolute;
     }
 };
 
@@ -414,6 +436,15 @@ template <bool Coarse>
     at.next[st] = value;
 }
 
+// How far rounding V to floats moves a value at most (e below); 0 without a bound on V or
+// where V might not fit a float.
+double float_blur(const Contraction& k) {
+    if (!k.bounded) return 0;
+    const double values = k.largest_reward / (1 - k.b1);
+    if (!(values < 1e30)) return 0;
+    return std::max(values * 0x1p-24, 0x1p-149);
+}
+
 // The distance to V* above which policy iteration's sweeps may read V as floats: five hundred
 // times what rounding V to floats can add to the distance a sweep proves. Rounding moves each
 // value read by at most e = max(|V| 2^-24, 2^-149) (the second for subnormal floats), with
@@ -422,12 +453,89 @@ template <bool Coarse>
 // targets (a hundredth of the last improvement's distance) stay five times above it. 0
 // (never) below `from_states`, without a bound, or where V might not fit a float.
 double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_states) {
-    if (!k.bounded || m.states < from_states) return 0;
-    const double values = k.largest_reward / (1 - k.b1);
-    if (!(values < 1e30)) return 0;
-    const double blur = std::max(values * 0x1p-24, 0x1p-149);
+    const double blur = float_blur(k);
+    if (blur == 0 || m.states < from_states) return 0;
     return 500 * k.b1 / (1 - k.b1) * (1 + k.b1) * blur;
 }
+
+// Policy iteration's decided states. Late in a solve V moves little between full sweeps, and
+// most states' chosen choice leads the others by far more than that can undo: a full backup of
+// such a state computes the chosen choice's Q alone, from the policy's gathered rows (which the
+// evaluation sweeps stream), and gives the bits the whole backup would (the one expression of
+// q_block, the same row order; the best is unique). Action elimination on the choices' own
+// rows, tried in sessions 15 and 17, read the kept rows where they lie and saved no time.
+//
+// Why it is exact. Let a sweep reading values R_s find state st's best choice b with
+// Q_b(R_s) - Q_c(R_s) >= gap for every other c, and let a later sweep read R_t. Where every value
+// of D = R_t - R_s lies in [lo, hi], with mid (lo + hi) / 2 and span hi - lo,
+//   |(Q_b - Q_c)(R_t) - (Q_b - Q_c)(R_s)| = g |sum_j (p_bj - p_cj) D_j| <= tilt |mid| + reach span
+// (split D_j into mid and a rest of at most span / 2; Contraction): a change the same at every
+// state moves every Q alike. Each sweep's Change bounds what it writes against what it read
+// (widened to 0 where some state keeps the value 0, and by float_blur either way where the next
+// sweep reads floats), so D lies within the sums of the sweeps' bounds in between, and
+// `drift`, the sum of tilt |mid| + reach span over the sweeps so far, grows by at least that
+// difference's bound from s to t. A state is decided while
+//   lead = gap - slack + drift(s) > drift(t),
+// slack covering the rounding of the Q compared (each within (row + 2) 2^-53 of
+// max |r| + reach max |V|, with |V| <= max |r| / (1 - reach)). Off where reach >= 1 (no bound
+// on V).
+struct Decided {
+    double* lead = nullptr; // per state; -inf until a full backup of this solve
+    double reach = 0, tilt = 0, slack = 0, blur = 0;
+    bool widen_to_zero = false;
+    double drift = 0;
+
+    bool on() const { return lead != nullptr; }
+    double known() const { return drift * (1 + 0x1p-40); }
+    void backed_up(std::uint64_t st, double best, double runner_up) {
+        lead[st] = best - runner_up - slack + drift;
+    }
+    // After a sweep whose change is c, read next as floats if `coarse` (values of states with a
+    // choice moved; the others stay 0).
+    void moved(const Change& c, bool coarse) {
+        double lo = c.least, hi = c.largest;
+        if (hi < lo) lo = hi = 0; // no state with a choice
+        if (widen_to_zero) {
+            lo = std::min(lo, 0.0);
+            hi = std::max(hi, 0.0);
+        }
+        if (coarse) {
+            lo -= blur;
+            hi += blur;
+        }
+        drift += tilt * std::abs(lo + hi) / 2 + reach * (hi - lo);
+    }
+    // After V' = V + shift at every state with a choice.
+    void shifted(double shift) {
+        Change c;
+        c.add(shift);
+        moved(c, false);
+    }
+};
+
+Decided decided_states(const Mdp& m, const Contraction& k, bool wanted, std::vector<double>& lead) {
+    Decided d;
+    if (!wanted || !(k.reach < 1)) return d;
+    const double values = k.largest_reward / (1 - k.reach);
+    if (!(values < 1e300)) return d;
+    lead.assign(m.states, -std::numeric_limits<double>::infinity());
+    d.lead = lead.data();
+    d.reach = k.reach;
+    d.tilt = k.tilt;
+    d.slack = 16 * static_cast<double>(k.longest_row + 2) * 0x1p-53 *
+              (k.largest_reward + k.reach * values);
+    d.blur = float_blur(k);
+    d.widen_to_zero = k.some_without_choice;
+    return d;
+}
+
+// The rows of the policy policy iteration evaluates (its gathered copy, state by state).
+struct PolicyRows {
+    const std::uint64_t* start;
+    const std::int64_t* column;
+    const double* probability;
+    const double* reward;
+};
 
 // The values a sweep reads.
 template <bool Coarse>
@@ -453,6 +561,49 @@ Change bellman_sweep(const Rows& rows, const Values2& at, std::uint64_t lo, std:
             policy[st] = chosen;
         }
         store<Coarse>(at, st, best, out);
+    }
+    return out;
+}
+
+// Policy iteration's full sweep of states [lo, hi): bellman_sweep choosing, but a decided
+// state's backup reads its chosen row alone (four such states' rows at once), and every other
+// state's backup writes its lead.
+template <bool Coarse>
+Change improvement_sweep(const Rows& rows, const PolicyRows& chosen, Decided& decided,
+                         const Values2& at, std::uint64_t lo, std::uint64_t hi, double discount,
+                         std::int64_t* policy) {
+    Change out;
+    const auto* v = read<Coarse>(at);
+    const double known = decided.known();
+    const auto is_decided = [&](std::uint64_t st) { return decided.lead[st] > known; };
+    for (std::uint64_t st = lo; st < hi;) {
+        if (is_decided(st)) {
+            if (st + choice_block <= hi && is_decided(st + 1) && is_decided(st + 2) &&
+                is_decided(st + 3)) {
+                double expected[choice_block];
+                row_sums<choice_block>(chosen.start + st, chosen.column, chosen.probability, v,
+                                       expected);
+                for (int j = 0; j < choice_block; ++j)
+                    store<Coarse>(at, st + j, chosen.reward[st + j] + discount * expected[j], out);
+                st += choice_block;
+            } else {
+                double expected;
+                row_sums<1>(chosen.start + st, chosen.column, chosen.probability, v, &expected);
+                store<Coarse>(at, st, chosen.reward[st] + discount * expected, out);
+                ++st;
+            }
+            continue;
+        }
+        if (rows.first_choice[st] != rows.first_choice[st + 1]) {
+            double runner_up;
+            const auto [best, choice] = best_choice<choice_block, false, true, true>(
+                rows, st, v, discount, nullptr, &runner_up);
+            out.changed += policy[st] != choice;
+            policy[st] = choice;
+            decided.backed_up(st, best, runner_up);
+            store<Coarse>(at, st, best, out);
+        }
+        ++st;
     }
     return out;
 }
@@ -536,16 +687,25 @@ bool in_halves(const Mdp& m, std::uint64_t mid, Part part) {
 }
 
 // The greedy policy (and Q, if kept) from V; on two threads, each its half of the states,
-// where the sweeps are (its pass reads all the transitions, as a sweep does).
-void finish(const Mdp& m, const SolverOptions& o, Solution& s) {
+// where the sweeps are (its pass reads all the transitions, as a sweep does). Without Q, a
+// state policy iteration left decided (its `decided.drift` then counting the values' last
+// move too) keeps the choice its last full backup made, in `chosen`: the greedy one.
+void finish(const Mdp& m, const SolverOptions& o, Solution& s, const Decided& decided = {},
+            const std::int64_t* chosen = nullptr) {
     size_for(m, o.keep_q, o.discount, s);
     const Rows rows(m);
+    const bool skip = !o.keep_q && decided.on();
+    const double known = decided.known();
     const auto part = [&](int, std::uint64_t lo, std::uint64_t hi) {
         for (std::uint64_t st = lo; st < hi; ++st)
-            o.keep_q ? back_up<choice_block, true>(rows, st, s.values.data(), o.discount,
-                                                   s.policy.data(), s.q.data())
-                     : back_up<choice_block, false>(rows, st, s.values.data(), o.discount,
-                                                    s.policy.data(), nullptr);
+            if (o.keep_q)
+                back_up<choice_block, true>(rows, st, s.values.data(), o.discount, s.policy.data(),
+                                            s.q.data());
+            else if (skip && decided.lead[st] > known)
+                s.policy[st] = chosen[st];
+            else
+                back_up<choice_block, false>(rows, st, s.values.data(), o.discount, s.policy.data(),
+                                             nullptr);
     };
     in_halves(m, full_split(m), part);
 }
@@ -724,20 +884,29 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
         any_gathered = true;
     };
     const std::int64_t entries = m.transitions.nonZeros();
+    Decided decided = decided_states(m, run.contraction, o.skip_decided, s.scratch.lead);
     double shift = 0;
     std::size_t left = o.max_iterations;
     while (left > 0 && !s.converged) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
         double distance = 0;
         std::uint64_t changed = 0;
+        // gather() may have moved the policy's rows.
+        const PolicyRows chosen{start.data(), column.data(), probability.data(), reward.data()};
         s.sweeps += run_sweeps(
             m.states, entries, mid, run.at, 1,
             [&](const Values2& at, std::uint64_t lo, std::uint64_t hi) {
+                if (decided.on())
+                    return coarse ? improvement_sweep<true>(rows, chosen, decided, at, lo, hi,
+                                                            o.discount, policy.data())
+                                  : improvement_sweep<false>(rows, chosen, decided, at, lo, hi,
+                                                             o.discount, policy.data());
                 return coarse
                            ? bellman_sweep<true, true>(rows, at, lo, hi, o.discount, policy.data())
                            : bellman_sweep<true>(rows, at, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
+                if (decided.on()) decided.moved(c, coarse);
                 s.residual = c.size();
                 const Bound bound(c, run.contraction);
                 distance = bound.distance;
@@ -768,6 +937,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
                               : evaluate(std::false_type{}, at, lo, hi);
             },
             [&](const Change& c) {
+                if (decided.on()) decided.moved(c, coarse);
                 // The bound holds for the policy's own values as well; evaluating it far
                 // closer than the improvement moved V buys little while the next
                 // improvement moves it again.
@@ -777,8 +947,10 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
         s.sweeps += made;
         left -= made;
     }
-    run.hand_over(m, s.converged ? shift : 0, s);
-    finish(m, o, s);
+    const double applied = s.converged ? shift : 0;
+    run.hand_over(m, applied, s);
+    if (decided.on()) decided.shifted(applied);
+    finish(m, o, s, decided, policy.data());
 }
 
 void solve(const Mdp& m, const SolverOptions& o, Solution& into) {

@@ -23,6 +23,11 @@ struct SolverOptions {
     // little and cost sweeps on slowly mixing MDPs (docs/performance.md). The values are
     // within the tolerance either way.
     std::uint64_t coarse_from_states = std::uint64_t{1} << 19;
+    // Policy iteration's full sweeps read only the chosen choice of a state whose choice led the
+    // others, at its last full backup, by more than the values have moved since can undo
+    // (engine/solver.cpp, Decided): the same values and policy, fewer transitions read. Off
+    // only to compare against the sweeps that read every choice.
+    bool skip_decided = true;
     // Q per choice in Solution::q. Without it a solve writes V and the policy alone, and
     // choice_value() computes the Q of a choice from V where it is asked for.
     bool keep_q = true;
@@ -46,6 +51,7 @@ struct Solution {
         std::vector<std::int64_t> gathered; // the policy start, column, probability, reward hold
         std::vector<std::uint64_t> start;
         std::vector<float> coarse, coarse_next; // V as floats, for policy iteration's coarse sweeps
+        std::vector<double> lead;               // per state, for policy iteration's decided states
     } scratch;
 };
 

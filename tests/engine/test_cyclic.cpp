@@ -72,6 +72,47 @@ std::vector<double> reference_values(const Mdp& m, double g) {
     }
 }
 
+// Choices whose order changes late, at each state its own sweep, by how far V moved since: a
+// bound on that move must cover it. Two worlds of n states (`rising` false): A's rewards are
+// about 1, B's about 0; each state may stay in its world (3 successors there) or cross to the
+// other at a cost drawn up to 1, and as A's values rise above B's, B's states turn to
+// crossing. One world whose values all rise alike (`rising` true; with `to_end`, n / 10 states
+// without a choice besides): each state may take a reward of 1 for a row that keeps only `kept` of
+// its mass in the world, the rest going to a state without a choice, whose value stays 0 (with
+// `to_end`), or lost; or up to `extra` less for a row that keeps it all. Every state takes the
+// first at first, so V rises alike everywhere (no span a bound could lean on), and each turns
+// to the second once V has risen by what its lower reward costs.
+Mdp late_choices_mdp(std::uint64_t n, bool rising, double kept, bool to_end, double extra,
+                     std::mt19937_64& rng) {
+    const std::uint64_t ends = rising && to_end ? n / 10 : 0;
+    MdpBuilder b(rising ? n + ends : 2 * n, 2);
+    std::uniform_real_distribution<double> unit(0, 1);
+    std::vector<std::pair<std::uint64_t, double>> row;
+    const auto successors = [&](std::uint64_t first, double mass) {
+        row.clear();
+        for (int k = 0; k < 3; ++k)
+            row.emplace_back(first + rng() % n, 0.2 + unit(rng));
+        double total = 0;
+        for (const auto& [j, p] : row)
+            total += p;
+        for (auto& [j, p] : row)
+            p *= mass / total;
+        if (to_end && mass < 1) row.emplace_back(n + rng() % ends, 1 - mass);
+        return row;
+    };
+    for (std::uint64_t s = 0; s < (rising ? n : 2 * n); ++s) {
+        if (rising) {
+            b.add_choice(s, 0, 1 - extra * unit(rng), successors(0, 1));
+            b.add_choice(s, 1, 1, successors(0, kept));
+            continue;
+        }
+        const bool in_a = s < n;
+        b.add_choice(s, 0, (in_a ? 1 : 0) + 0.1 * unit(rng), successors(in_a ? 0 : n, 1));
+        b.add_choice(s, 1, (in_a ? 1 : 0) - unit(rng), successors(in_a ? n : 0, 1));
+    }
+    return b.build();
+}
+
 } // namespace
 
 TEST_CASE("the cyclic solvers are within the tolerance of the fixed point") {
@@ -339,4 +380,93 @@ TEST_CASE("policy iteration evaluates the rows of the policy it gathered") {
             CHECK(s.converged);
             CHECK(s.iterations > 3); // improvements after the first gather: rows copied again
         }
+}
+
+// Policy iteration's full sweeps back up only the chosen choice of a state that is decided (its
+// choice led the others by more than the values have moved since can undo; engine/solver.cpp,
+// Decided), and its final greedy pass without Q keeps a decided state's choice. Values, Q,
+// policy and counts must be those of the sweeps that read every choice, to the bit: on MDPs
+// whose choices keep changing late (rewards on a grid of quarters, so that choices tie or
+// nearly tie; chains that mix slowly), with states without a choice (their value stays 0
+// whatever the others do), rows that sum to less than 1 (a change the same everywhere then
+// moves choices' Q unlike), rows of varied length, V read as floats, two threads, and solves
+// cut short by their budget.
+TEST_CASE("policy iteration's decided states give the bits of the sweeps that read every choice") {
+    struct Case {
+        std::uint64_t states;
+        std::size_t actions, successors;
+        double discount;
+        std::uint64_t terminal_one_in;
+        std::uint64_t clusters = 1;
+        double leave = 1;
+        bool varied = false;
+        double least_mass = 1; // rows scaled to a mass in [least_mass, 1]
+        bool quarters = false; // rewards rounded to quarters
+    };
+    const std::vector<Case> cases = {
+        {3000, 6, 4, 0.95, 9},
+        {3000, 6, 4, 0.99, 1u << 30, 4, 0.01},
+        {3000, 6, 4, 0.95, 1u << 30, 1, 1, false, 0.6},
+        {3000, 6, 4, 0.95, 12, 1, 1, true, 0.8, true},
+        {2000, 8, 3, 0.9, 1u << 30, 1, 1, false, 1, true},
+        {2000, 8, 3, 0.99, 1u << 30, 8, 0.02, false, 0.9, true},
+        {34000, 8, 5, 0.95, 9, 1, 1, true}, // 1.3 million transitions: two threads
+    };
+    std::vector<std::pair<Mdp, double>> mdps; // and the discount
+    for (const Case& k : cases) {
+        std::mt19937_64 rng(k.states + k.actions);
+        Mdp m = random_cyclic_mdp(k.states, k.actions, k.successors, k.terminal_one_in, rng,
+                                  k.clusters, k.leave, k.varied);
+        std::uniform_real_distribution<double> mass(k.least_mass, 1);
+        for (Eigen::Index c = 0; c < m.transitions.outerSize(); ++c) {
+            const double scale = mass(rng);
+            for (Transitions::InnerIterator it(m.transitions, c); it; ++it)
+                it.valueRef() *= scale;
+        }
+        if (k.quarters)
+            for (double& r : m.choice_reward)
+                r = std::round(r * 4) / 4;
+        mdps.emplace_back(std::move(m), k.discount);
+    }
+    // Two worlds; one world whose leaky rows keep 0.8 of their mass (V rising alike everywhere
+    // moves the choices' Q apart); one whose send 0.3 of it to states without a choice. In both
+    // V rises from 1 to about 4 under the leaky rows, and a state turns once 0.2 or 0.3 times
+    // that rise exceeds its cost, drawn up to 0.8.
+    std::mt19937_64 rng(99);
+    mdps.emplace_back(late_choices_mdp(1500, false, 1, false, 0, rng), 0.95);
+    mdps.emplace_back(late_choices_mdp(1500, true, 0.8, false, 0.8, rng), 0.95);
+    mdps.emplace_back(late_choices_mdp(1500, true, 0.7, true, 0.8, rng), 0.95);
+    for (const auto& [m, discount] : mdps) {
+        for (const bool keep_q : {false, true})
+            for (const std::uint64_t coarse_from : {std::uint64_t{1} << 19, std::uint64_t{0}})
+                for (const std::size_t budget : {4, 30, 100000}) {
+                    if (m.states > 10000 && budget != 100000) continue; // the large one once
+                    const std::string what =
+                        std::to_string(m.states) + " states, g " + std::to_string(discount) +
+                        ", keep_q " + std::to_string(keep_q) + ", coarse from " +
+                        std::to_string(coarse_from) + ", budget " + std::to_string(budget);
+                    CAPTURE(what);
+                    SolverOptions o;
+                    o.discount = discount;
+                    o.tolerance = 1e-9;
+                    o.keep_q = keep_q;
+                    o.coarse_from_states = coarse_from;
+                    o.max_iterations = budget;
+                    o.skip_decided = false;
+                    const Solution full = policy_iteration(m, o);
+                    o.skip_decided = true;
+                    const Solution decided = policy_iteration(m, o);
+                    CHECK(decided.values == full.values);
+                    CHECK(decided.q == full.q);
+                    CHECK(decided.policy == full.policy);
+                    CHECK(decided.sweeps == full.sweeps);
+                    CHECK(decided.iterations == full.iterations);
+                    CHECK(decided.residual == full.residual);
+                    CHECK(decided.converged == full.converged);
+                    if (budget == 100000) { // improvements after the first: states decided
+                        CHECK(full.converged);
+                        CHECK(full.iterations >= 3);
+                    }
+                }
+    }
 }
