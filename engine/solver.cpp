@@ -253,6 +253,7 @@ void backward(const Mdp& m, double discount, bool keep_q, ForEachState for_each_
     else
         backward_pass<false>(m, discount, for_each_state, s);
     s.sweeps = s.iterations = 1;
+    s.decided = 0;
     s.residual = 0;
     s.converged = true;
 }
@@ -332,9 +333,9 @@ namespace {
 
 // The contraction factors b0 and b1 of the proof above, from the MDP's own probabilities, and
 // the largest |reward| (in the same pass over the choices), which bounds |V| with b1.
-// Also what bounds how a change of V moves the difference of two choices' Q (Decided): the
-// discount times the largest sum of |p| of a choice (`reach`) and times the spread of the
-// choices' masses (`tilt`, 0 up to rounding where every row sums to 1), whether some state
+// Also what bounds how a change of V moves the difference of two choices' Q (Decided): |g|
+// times the largest sum of |p| of a choice (`reach`) and times the spread of the choices'
+// masses (`tilt`, 0 up to rounding where every row sums to 1), whether some state
 // has no choice (its value stays 0), and the longest row, which bounds the rounding of a Q.
 struct Contraction {
     double b0 = 0, b1 = 0;
@@ -361,14 +362,14 @@ struct Contraction {
             largest_reward =
                 std::max(largest_reward, std::abs(m.choice_reward[static_cast<std::size_t>(c)]));
         }
-        if (m.choices() > 0) tilt = discount * (highest - lowest);
+        if (m.choices() > 0) tilt = std::abs(discount) * (highest - lowest);
         for (std::uint64_t st = 0; st < m.states; ++st)
             if (m.first_choice[st] == m.first_choice[st + 1]) some_without_choice = true;
         if (some_without_choice) lowest = 0;
         b0 = discount * std::min(lowest, highest);
         b1 = discount * highest;
         bounded = b1 < 1 && b0 >= 0;
-        reach = discount * absolute;
+        reach = std::abs(discount) * absolute;
     }
 };
 
@@ -376,6 +377,7 @@ struct Change {
     double least = std::numeric_limits<double>::infinity();    // of V' - V over the states swept
     double largest = -std::numeric_limits<double>::infinity(); // with a choice
     std::uint64_t changed = 0; // states whose chosen choice changed, where one is chosen
+    std::uint64_t decided = 0; // backups of a decided state's chosen choice alone (Decided)
 
     void add(double delta) {
         least = std::min(least, delta);
@@ -383,7 +385,7 @@ struct Change {
     }
     Change merged(const Change& other) const {
         return {std::min(least, other.least), std::max(largest, other.largest),
-                changed + other.changed};
+                changed + other.changed, decided + other.decided};
     }
     double size() const { return largest < least ? 0 : std::max(-least, largest); }
 };
@@ -471,22 +473,25 @@ double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_st
 //   |(Q_b - Q_c)(R_t) - (Q_b - Q_c)(R_s)| = g |sum_j (p_bj - p_cj) D_j| <= tilt |mid| + reach span
 // (split D_j into mid and a rest of at most span / 2; Contraction): a change the same at every
 // state moves every Q alike. Each sweep's Change bounds what it writes against what it read
-// (widened to 0 where some state keeps the value 0, and by float_blur either way where the next
-// sweep reads floats), so D lies within the sums of the sweeps' bounds in between, and
+// (widened to 0 where some state keeps the value 0, and by float_blur either way after a sweep
+// that read floats, whose successor may read them too), so D lies within the sums of the
+// sweeps' bounds in between, and
 // `drift`, the sum of tilt |mid| + reach span over the sweeps so far, grows by at least that
 // difference's bound from s to t. A state is decided while
 //   lead = gap - slack + drift(s) > drift(t),
 // slack covering the rounding of the Q compared (each within (row + 2) 2^-53 of
-// max |r| + reach max |V|, with |V| <= max |r| / (1 - reach)). Off where reach >= 1 (no bound
-// on V).
+// max |r| + reach max |V|, with |V| <= max |r| / (1 - reach), plus (row + 2) 2^-1074 where
+// values are subnormal, whose rounding is absolute), of the leads and of drift's own sum (a
+// share (n + 2) 2^-52 of it after n sweeps). Off where reach >= 1 (no bound on V).
 struct Decided {
     double* lead = nullptr; // per state; -inf until a full backup of this solve
     double reach = 0, tilt = 0, slack = 0, blur = 0;
     bool widen_to_zero = false;
     double drift = 0;
+    double moves = 0; // sweeps summed into drift
 
     bool on() const { return lead != nullptr; }
-    double known() const { return drift * (1 + 0x1p-40); }
+    double known() const { return drift * (1 + (moves + 2) * 0x1p-52); }
     void backed_up(std::uint64_t st, double best, double runner_up) {
         lead[st] = best - runner_up - slack + drift;
     }
@@ -504,6 +509,7 @@ struct Decided {
             hi += blur;
         }
         drift += tilt * std::abs(lo + hi) / 2 + reach * (hi - lo);
+        ++moves;
     }
     // After V' = V + shift at every state with a choice.
     void shifted(double shift) {
@@ -522,8 +528,8 @@ Decided decided_states(const Mdp& m, const Contraction& k, bool wanted, std::vec
     d.lead = lead.data();
     d.reach = k.reach;
     d.tilt = k.tilt;
-    d.slack = 16 * static_cast<double>(k.longest_row + 2) * 0x1p-53 *
-              (k.largest_reward + k.reach * values);
+    d.slack = 16 * static_cast<double>(k.longest_row + 2) *
+              (0x1p-53 * (k.largest_reward + k.reach * values) + 0x1p-1074);
     d.blur = float_blur(k);
     d.widen_to_zero = k.some_without_choice;
     return d;
@@ -585,11 +591,13 @@ Change improvement_sweep(const Rows& rows, const PolicyRows& chosen, Decided& de
                                        expected);
                 for (int j = 0; j < choice_block; ++j)
                     store<Coarse>(at, st + j, chosen.reward[st + j] + discount * expected[j], out);
+                out.decided += choice_block;
                 st += choice_block;
             } else {
                 double expected;
                 row_sums<1>(chosen.start + st, chosen.column, chosen.probability, v, &expected);
                 store<Coarse>(at, st, chosen.reward[st] + discount * expected, out);
+                ++out.decided;
                 ++st;
             }
             continue;
@@ -696,18 +704,22 @@ void finish(const Mdp& m, const SolverOptions& o, Solution& s, const Decided& de
     const Rows rows(m);
     const bool skip = !o.keep_q && decided.on();
     const double known = decided.known();
-    const auto part = [&](int, std::uint64_t lo, std::uint64_t hi) {
+    std::uint64_t kept[2] = {0, 0};
+    const auto part = [&](int half, std::uint64_t lo, std::uint64_t hi) {
         for (std::uint64_t st = lo; st < hi; ++st)
-            if (o.keep_q)
+            if (o.keep_q) {
                 back_up<choice_block, true>(rows, st, s.values.data(), o.discount, s.policy.data(),
                                             s.q.data());
-            else if (skip && decided.lead[st] > known)
+            } else if (skip && decided.lead[st] > known) {
                 s.policy[st] = chosen[st];
-            else
+                ++kept[half];
+            } else {
                 back_up<choice_block, false>(rows, st, s.values.data(), o.discount, s.policy.data(),
                                              nullptr);
+            }
     };
     in_halves(m, full_split(m), part);
+    s.decided += kept[0] + kept[1];
 }
 
 // The state of a cyclic solve: V and a second buffer (both zero at first: states without a
@@ -721,7 +733,7 @@ struct Cyclic {
         s.values.resize(static_cast<Index>(m.states));
         s.values.setZero();
         s.scratch.values.assign(m.states, 0);
-        s.sweeps = s.iterations = 0;
+        s.sweeps = s.iterations = s.decided = 0;
         s.residual = 0;
         s.converged = false;
         at = {s.values.data(), s.scratch.values.data()};
@@ -912,6 +924,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
                 distance = bound.distance;
                 shift = bound.shift;
                 changed = c.changed;
+                s.decided += c.decided;
                 s.converged = distance <= o.tolerance;
                 return true;
             });

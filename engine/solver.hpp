@@ -39,6 +39,9 @@ struct Solution {
     std::vector<std::int64_t> policy; // the chosen choice per state; -1 where there is none
     std::size_t sweeps = 0;           // passes over all states (evaluation sweeps included)
     std::size_t iterations = 0;       // improvement steps (policy iteration) or sweeps
+    // Policy iteration: backups of a decided state that read its chosen choice alone, the
+    // final greedy pass's included (SolverOptions::skip_decided); 0 otherwise.
+    std::uint64_t decided = 0;
     double residual = 0;
     bool converged = true;
     double discount = default_discount; // solved with; choice_value() computes Q with it

@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <random>
 #include <string>
@@ -463,10 +464,121 @@ TEST_CASE("policy iteration's decided states give the bits of the sweeps that re
                     CHECK(decided.iterations == full.iterations);
                     CHECK(decided.residual == full.residual);
                     CHECK(decided.converged == full.converged);
+                    CHECK(full.decided == 0);
                     if (budget == 100000) { // improvements after the first: states decided
                         CHECK(full.converged);
                         CHECK(full.iterations >= 3);
+                        CHECK(decided.decided > m.states / 2);
                     }
                 }
     }
+}
+
+namespace {
+
+// Solves with and without decided states; the values' bits, Q and policy must be the same.
+void same_as_full_sweeps(const Mdp& m, SolverOptions o) {
+    o.skip_decided = false;
+    const Solution full = policy_iteration(m, o);
+    o.skip_decided = true;
+    const Solution decided = policy_iteration(m, o);
+    CHECK(std::memcmp(decided.values.data(), full.values.data(), m.states * sizeof(double)) == 0);
+    CHECK(decided.q == full.q);
+    CHECK(decided.policy == full.policy);
+    CHECK(decided.sweeps == full.sweeps);
+}
+
+// State 0 (W) loops on itself with reward 1; state 1 has no choice. Each of the n other states
+// may go to state 1 with reward 1 or to W with reward 1 - gap, gaps spread over (0, 0.5]: every
+// state with a choice moves by 1 in the first sweep (no span), but W's successors gain g where
+// state 1's gain nothing, so with g = 0.5 every state but the last turns to W.
+Mdp to_a_state_without_choice(int n) {
+    MdpBuilder b(2 + static_cast<std::uint64_t>(n), 2);
+    b.add_choice(0, 0, 1, {{0, 1.0}});
+    for (int i = 0; i < n; ++i) {
+        b.add_choice(2 + static_cast<std::uint64_t>(i), 0, 1, {{1, 1.0}});
+        b.add_choice(2 + static_cast<std::uint64_t>(i), 1, 1 - 0.5 * (i + 1) / n, {{0, 1.0}});
+    }
+    return b.build();
+}
+
+// Each state may take a tiny reward r on a row of half the mass, or nothing on a whole row: the
+// first sweep's change is r everywhere, which proves convergence at once, and the final shift
+// (some r g / (1 - g), far above r) turns every state to the whole row.
+Mdp shifted_at_once(std::uint64_t n, double r, std::mt19937_64& rng) {
+    MdpBuilder b(n, 2);
+    for (std::uint64_t s = 0; s < n; ++s) {
+        b.add_choice(s, 0, r, {{rng() % n, 0.25}, {rng() % n, 0.25}});
+        b.add_choice(s, 1, 0, {{rng() % n, 0.5}, {rng() % n, 0.5}});
+    }
+    return b.build();
+}
+
+// States 0 and 1 loop on themselves with rewards that round to floats downwards and upwards;
+// each of the n others goes to one or the other, at rewards whose difference is spread just
+// around what V read as floats misleads a sweep by.
+Mdp rounded_by_floats(int n) {
+    MdpBuilder b(2 + static_cast<std::uint64_t>(n), 2);
+    const double high = 1 + 0.49 * 0x1p-23, low = 2 + 0.51 * 0x1p-22, r = 1.5 + 0.49 * 0x1p-23;
+    b.add_choice(0, 0, high, {{0, 1.0}});
+    b.add_choice(1, 0, low, {{1, 1.0}});
+    for (int i = 0; i < n; ++i) {
+        const double gap = 0.75 - 4e-7 + 8e-7 * i / (n - 1);
+        b.add_choice(2 + static_cast<std::uint64_t>(i), 0, r, {{0, 1.0}});
+        b.add_choice(2 + static_cast<std::uint64_t>(i), 1, r - gap, {{1, 1.0}});
+    }
+    return b.build();
+}
+
+} // namespace
+
+// Each part of the bound on how far the values moved, where it alone keeps a state undecided
+// (an independent review's MDPs): the widening to 0 for states without a choice, the final
+// shift, the float rounding of coarse sweeps; a negative discount (the bound takes |g|); and
+// subnormal values, whose rounding is absolute, not relative.
+TEST_CASE("policy iteration's decided states: each part of the bound holds where it matters") {
+    SolverOptions o;
+    o.keep_q = false;
+    o.discount = 0.5;
+    for (const std::size_t budget : {1, 3}) {
+        o.max_iterations = budget;
+        same_as_full_sweeps(to_a_state_without_choice(64), o);
+    }
+    std::mt19937_64 rng(1);
+    o = {};
+    o.discount = 0.9;
+    for (const bool keep_q : {false, true}) {
+        o.keep_q = keep_q;
+        same_as_full_sweeps(shifted_at_once(400, 2e-10, rng), o);
+    }
+    o = {};
+    o.discount = 0.5;
+    o.keep_q = false;
+    o.max_iterations = 2;
+    o.coarse_from_states = 0;
+    same_as_full_sweeps(rounded_by_floats(2000), o);
+    for (const double discount : {-0.5, -0.9}) {
+        CAPTURE(discount);
+        std::mt19937_64 again(7);
+        o = {};
+        o.discount = discount;
+        o.keep_q = false;
+        same_as_full_sweeps(random_cyclic_mdp(2000, 6, 4, 1u << 30, again), o);
+    }
+    // Two states loop with reward 8 d (d the least subnormal); a third may take 7 d to reach
+    // both or 8 d to reach one: the full pass finds both choices' Q equal after the shift.
+    const double d = 0x1p-1074;
+    for (const double g : {0.3, 0.45, 0.6, 0.7, 0.8, 0.9})
+        for (const double p : {0.25, 0.5, 0.7})
+            for (int k = 1; k <= 40; ++k) {
+                MdpBuilder b(3, 2);
+                b.add_choice(0, 0, k * d, {{0, 1.0}});
+                b.add_choice(1, 0, k * d, {{1, 1.0}});
+                b.add_choice(2, 0, (k - 1) * d, {{0, p}, {1, 1 - p}});
+                b.add_choice(2, 1, k * d, {{0, 1.0}});
+                o = {};
+                o.discount = g;
+                o.keep_q = false;
+                same_as_full_sweeps(b.build(), o);
+            }
 }
