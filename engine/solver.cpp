@@ -471,8 +471,9 @@ double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_st
 // Q_b(R_s) - Q_c(R_s) >= gap for every other c, and let a later sweep read R_t. Where every value
 // of D = R_t - R_s lies in [lo, hi], with mid (lo + hi) / 2 and span hi - lo,
 //   |(Q_b - Q_c)(R_t) - (Q_b - Q_c)(R_s)| = g |sum_j (p_bj - p_cj) D_j| <= tilt |mid| + reach span
-// (split D_j into mid and a rest of at most span / 2; Contraction): a change the same at every
-// state moves every Q alike. Each sweep's Change bounds what it writes against what it read
+// (split D_j into mid and a rest of at most span / 2; Contraction; the masses' own rounding,
+// some row 2^-53, is within the slack below): a change the same at every state moves every Q
+// alike. Each sweep's Change bounds what it writes against what it read
 // (widened to 0 where some state keeps the value 0, and by float_blur either way after a sweep
 // that read floats, whose successor may read them too), so D lies within the sums of the
 // sweeps' bounds in between, and
