@@ -470,15 +470,14 @@ double coarse_distance(const Mdp& m, const Contraction& k, std::uint64_t from_st
 // Why it is exact. Let a sweep reading values R_s find state st's best choice b with
 // Q_b(R_s) - Q_c(R_s) >= gap for every other c, and let a later sweep read R_t. Where every value
 // of D = R_t - R_s lies in [lo, hi], with mid (lo + hi) / 2 and span hi - lo,
-//   |(Q_b - Q_c)(R_t) - (Q_b - Q_c)(R_s)| = g |sum_j (p_bj - p_cj) D_j| <= tilt |mid| + reach span
+//   |(Q_b - Q_c)(R_t) - (Q_b - Q_c)(R_s)| = |g sum_j (p_bj - p_cj) D_j| <= tilt |mid| + reach span
 // (split D_j into mid and a rest of at most span / 2; Contraction; the masses' own rounding,
 // some row 2^-53, is within the slack below): a change the same at every state moves every Q
-// alike. Each sweep's Change bounds what it writes against what it read
-// (widened to 0 where some state keeps the value 0, and by float_blur either way after a sweep
-// that read floats, whose successor may read them too), so D lies within the sums of the
-// sweeps' bounds in between, and
-// `drift`, the sum of tilt |mid| + reach span over the sweeps so far, grows by at least that
-// difference's bound from s to t. A state is decided while
+// alike. Each sweep's Change bounds what it writes against what it read (widened to 0 where
+// some state keeps the value 0, and by float_blur either way after a sweep that read floats,
+// whose successor may read them too), so D lies within the sums of the sweeps' bounds in
+// between, and `drift`, the sum of tilt |mid| + reach span over the sweeps so far, grows by at
+// least that difference's bound from s to t. A state is decided while
 //   lead = gap - slack + drift(s) > drift(t),
 // slack covering the rounding of the Q compared (each within (row + 2) 2^-53 of
 // max |r| + reach max |V|, with |V| <= max |r| / (1 - reach), plus (row + 2) 2^-1074 where
@@ -496,8 +495,8 @@ struct Decided {
     void backed_up(std::uint64_t st, double best, double runner_up) {
         lead[st] = best - runner_up - slack + drift;
     }
-    // After a sweep whose change is c, read next as floats if `coarse` (values of states with a
-    // choice moved; the others stay 0).
+    // After a sweep whose change is c (over the states with a choice; the others stay 0),
+    // `coarse` if it read floats.
     void moved(const Change& c, bool coarse) {
         double lo = c.least, hi = c.largest;
         if (hi < lo) lo = hi = 0; // no state with a choice
