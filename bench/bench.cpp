@@ -465,6 +465,9 @@ void solve_cyclic(benchmark::State& state) {
     state.counters["states"] = static_cast<double>(mdp.states);
     state.counters["sweeps"] = static_cast<double>(solution.sweeps);
     state.counters["improvements"] = static_cast<double>(solution.iterations);
+    // Backups of decided states, as a share of the full sweeps' and the final pass's.
+    state.counters["decided"] = static_cast<double>(solution.decided) /
+                                static_cast<double>(mdp.states * (solution.iterations + 1));
 }
 
 // Sums [begin, end) with eight independent accumulators: the adds are eight chains, not one,

@@ -571,6 +571,17 @@ Change bellman_sweep(const Rows& rows, const Values2& at, std::uint64_t lo, std:
     return out;
 }
 
+// The chosen choices' Q of states st, ..., st + N - 1, from their gathered rows (row_sums: each
+// summed as it would be alone), stored as their new values.
+template <int N, bool Coarse>
+[[gnu::always_inline]] inline void back_up_chosen(const PolicyRows& chosen, const Values2& at,
+                                                  std::uint64_t st, double discount, Change& out) {
+    double expected[N];
+    row_sums<N>(chosen.start + st, chosen.column, chosen.probability, read<Coarse>(at), expected);
+    for (int j = 0; j < N; ++j)
+        store<Coarse>(at, st + j, chosen.reward[st + j] + discount * expected[j], out);
+}
+
 // Policy iteration's full sweep of states [lo, hi): bellman_sweep choosing, but a decided
 // state's backup reads its chosen row alone (four such states' rows at once), and every other
 // state's backup writes its lead.
@@ -586,17 +597,11 @@ Change improvement_sweep(const Rows& rows, const PolicyRows& chosen, Decided& de
         if (is_decided(st)) {
             if (st + choice_block <= hi && is_decided(st + 1) && is_decided(st + 2) &&
                 is_decided(st + 3)) {
-                double expected[choice_block];
-                row_sums<choice_block>(chosen.start + st, chosen.column, chosen.probability, v,
-                                       expected);
-                for (int j = 0; j < choice_block; ++j)
-                    store<Coarse>(at, st + j, chosen.reward[st + j] + discount * expected[j], out);
+                back_up_chosen<choice_block, Coarse>(chosen, at, st, discount, out);
                 out.decided += choice_block;
                 st += choice_block;
             } else {
-                double expected;
-                row_sums<1>(chosen.start + st, chosen.column, chosen.probability, v, &expected);
-                store<Coarse>(at, st, chosen.reward[st] + discount * expected, out);
+                back_up_chosen<1, Coarse>(chosen, at, st, discount, out);
                 ++out.decided;
                 ++st;
             }
@@ -819,22 +824,14 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     }
     const auto evaluate = [&]<bool Coarse>(std::bool_constant<Coarse>, const Values2& at,
                                            std::uint64_t lo, std::uint64_t hi) {
-        // Four states' rows at once (row_sums), each summed as it would be alone.
+        // Four states' rows at once.
         Change out;
-        const auto* v = read<Coarse>(at);
+        const PolicyRows chosen{start.data(), column.data(), probability.data(), reward.data()};
         std::uint64_t st = lo;
-        for (; st + choice_block <= hi; st += choice_block) {
-            double expected[choice_block];
-            row_sums<choice_block>(start.data() + st, column.data(), probability.data(), v,
-                                   expected);
-            for (int j = 0; j < choice_block; ++j)
-                store<Coarse>(at, st + j, reward[st + j] + o.discount * expected[j], out);
-        }
-        for (; st < hi; ++st) {
-            double expected;
-            row_sums<1>(start.data() + st, column.data(), probability.data(), v, &expected);
-            store<Coarse>(at, st, reward[st] + o.discount * expected, out);
-        }
+        for (; st + choice_block <= hi; st += choice_block)
+            back_up_chosen<choice_block, Coarse>(chosen, at, st, o.discount, out);
+        for (; st < hi; ++st)
+            back_up_chosen<1, Coarse>(chosen, at, st, o.discount, out);
         return out;
     };
     // The policy the rows were gathered for (nothing yet).
