@@ -419,20 +419,81 @@ void solve_cyclic_plain(benchmark::State& state) {
     state.counters["ms_per_sweep"] = figure["plain VI s"] / static_cast<double>(sweeps) * 1e3;
 }
 
+// Sums [begin, end) with eight independent accumulators: the adds are eight chains, not one,
+// so the read bounds the loop, not the latency of an add.
+double sum_of(const double* begin, const double* end) {
+    double a[8] = {};
+    for (; end - begin >= 8; begin += 8)
+        for (int j = 0; j < 8; ++j)
+            a[j] += begin[j];
+    for (; begin != end; ++begin)
+        a[0] += *begin;
+    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+}
+
+// The seconds a read of `data` takes on `threads` threads (each its share), its sum in *sum.
+double read_seconds(const std::vector<double>& data, std::size_t threads, double* sum) {
+    const auto start = Clock::now();
+    std::vector<double> sums(threads);
+    std::vector<std::thread> others;
+    const std::size_t share = data.size() / threads;
+    for (std::size_t t = 1; t < threads; ++t)
+        others.emplace_back([&, t] {
+            sums[t] =
+                sum_of(data.data() + t * share, t + 1 == threads ? data.data() + data.size()
+                                                                 : data.data() + (t + 1) * share);
+        });
+    sums[0] = sum_of(data.data(), threads == 1 ? data.data() + data.size() : data.data() + share);
+    for (auto& t : others)
+        t.join();
+    const double took = seconds_since(start);
+    *sum = 0;
+    for (const double x : sums)
+        *sum += x;
+    return took;
+}
+
+double median_of(std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    const std::size_t n = v.size();
+    return n == 0 ? 0 : n % 2 == 1 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
+}
+
+// Value iteration re-solving into a warmed Solution, each solve followed by a read of a
+// sweep's bytes on one thread and on two: a pair's sweep time over the faster read's, as the
+// median of the pairs, is the figure judged (the machine's speed moves by the minute, so a
+// sweep and a read timed seconds apart compare what the streaming_read benchmarks, minutes
+// away, do not). A fresh Solution's first solve faults in its buffers (Q of every choice
+// among them), which is not a sweep's cost: that solve is not timed.
 void solve_cyclic_vi(benchmark::State& state) {
     const engine::Mdp& mdp = cyclic_mdp();
     engine::SolverOptions options;
     options.tolerance = cyclic_tolerance;
-    double total = 0;
+    const std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)),
+                                   1.0);
     engine::Solution solution;
+    engine::value_iteration(mdp, options, solution);
+    double total = 0;
+    std::vector<double> ratios;
     for (auto _ : state) {
         const auto start = Clock::now();
-        solution = engine::value_iteration(mdp, options);
-        total += seconds_since(start);
+        engine::value_iteration(mdp, options, solution);
+        const double took = seconds_since(start);
+        total += took;
         benchmark::DoNotOptimize(solution.values.data());
+        double sum[2];
+        const double read =
+            std::min(read_seconds(data, 1, &sum[0]), read_seconds(data, 2, &sum[1]));
+        if (sum[0] != static_cast<double>(data.size()) || sum[1] != sum[0])
+            state.SkipWithError("the sum is wrong");
+        ratios.push_back(took / static_cast<double>(solution.sweeps + 1) / read);
     }
     if (!solution.converged) state.SkipWithError("value iteration did not converge");
     const double per_solve = total / static_cast<double>(state.iterations());
+    figure["VI sweep / read"] = median_of(ratios);
+    figure["VI sweep / read least"] = *std::min_element(ratios.begin(), ratios.end());
+    figure["VI sweep / read most"] = *std::max_element(ratios.begin(), ratios.end());
+    state.counters["x_read"] = figure["VI sweep / read"];
     // What its passes read, over the whole solve's time: its sweeps and the greedy policy's
     // pass at the end, which reads what a sweep reads (and writes Q besides).
     const double bytes = sweep_bytes(mdp) * static_cast<double>(solution.sweeps + 1);
@@ -470,16 +531,52 @@ void solve_cyclic(benchmark::State& state) {
                                 static_cast<double>(mdp.states * (solution.iterations + 1));
 }
 
-// Sums [begin, end) with eight independent accumulators: the adds are eight chains, not one,
-// so the read bounds the loop, not the latency of an add.
-double sum_of(const double* begin, const double* end) {
-    double a[8] = {};
-    for (; end - begin >= 8; begin += 8)
-        for (int j = 0; j < 8; ++j)
-            a[j] += begin[j];
-    for (; begin != end; ++begin)
-        a[0] += *begin;
-    return ((a[0] + a[1]) + (a[2] + a[3])) + ((a[4] + a[5]) + (a[6] + a[7]));
+// The 10^6 workload's solve against the 10^5 one's, in pairs: each iteration solves both, the
+// first of the pair alternating, each into its own Solution warmed by a solve before (as a
+// caller re-solving after new rewards does; the cold solves are printed beside). The machine's
+// speed moves by the minute with what shares its L3 and memory: timed minutes apart, as
+// solve_cyclic/0 and /1 time them, the 10^6 solve moved from 1.9 to 5.0 s while the 10^5 one
+// held (docs/performance.md). A pair's two solves are seconds apart; the median of the pairs'
+// ratios is the figure judged.
+void solve_cyclic_growth(benchmark::State& state) {
+    const engine::Mdp& small = cyclic_mdp(false);
+    const engine::Mdp& large = cyclic_mdp(true);
+    engine::SolverOptions options;
+    options.tolerance = cyclic_tolerance;
+    options.keep_q = false;
+    engine::Solution solution[2];
+    const auto timed = [&](int which) {
+        const auto start = Clock::now();
+        engine::solve(which == 0 ? small : large, options, solution[which]);
+        const double took = seconds_since(start);
+        benchmark::DoNotOptimize(solution[which].values.data());
+        return took;
+    };
+    const double cold[2] = {timed(0), timed(1)};
+    std::vector<double> ratios, times[2];
+    for (auto _ : state) {
+        double took[2];
+        const int first = static_cast<int>(ratios.size() % 2);
+        took[first] = timed(first);
+        took[1 - first] = timed(1 - first);
+        times[0].push_back(took[0]);
+        times[1].push_back(took[1]);
+        ratios.push_back(took[1] / took[0]);
+    }
+    if (!solution[0].converged || !solution[1].converged)
+        state.SkipWithError("a solve did not converge");
+    figure["growth pairs"] = static_cast<double>(ratios.size());
+    figure["growth median"] = median_of(ratios);
+    figure["growth least"] = *std::min_element(ratios.begin(), ratios.end());
+    figure["growth most"] = *std::max_element(ratios.begin(), ratios.end());
+    figure["growth cold"] = cold[1] / cold[0];
+    state.counters["ratio"] = figure["growth median"];
+    state.counters["least"] = figure["growth least"];
+    state.counters["most"] = figure["growth most"];
+    state.counters["small_s"] = median_of(times[0]);
+    state.counters["large_s"] = median_of(times[1]);
+    state.counters["cold_small_s"] = cold[0];
+    state.counters["cold_large_s"] = cold[1];
 }
 
 // The bound a value-iteration sweep is judged against: a read of as many bytes as a sweep
@@ -491,24 +588,8 @@ void streaming_read(benchmark::State& state) {
                                    1.0);
     double total = 0;
     for (auto _ : state) {
-        const auto start = Clock::now();
-        std::vector<double> sums(threads);
-        std::vector<std::thread> others;
-        const std::size_t share = data.size() / threads;
-        for (std::size_t t = 1; t < threads; ++t)
-            others.emplace_back([&, t] {
-                sums[t] = sum_of(data.data() + t * share, t + 1 == threads
-                                                              ? data.data() + data.size()
-                                                              : data.data() + (t + 1) * share);
-            });
-        sums[0] =
-            sum_of(data.data(), threads == 1 ? data.data() + data.size() : data.data() + share);
-        for (auto& t : others)
-            t.join();
-        total += seconds_since(start);
-        double sum = 0;
-        for (const double x : sums)
-            sum += x;
+        double sum;
+        total += read_seconds(data, threads, &sum);
         if (sum != static_cast<double>(data.size())) state.SkipWithError("the sum is wrong");
     }
     const double rate = static_cast<double>(data.size() * sizeof(double)) *
@@ -524,9 +605,10 @@ void solve_cyclic_pi(benchmark::State& state) {
     options.tolerance = cyclic_tolerance;
     double total = 0;
     engine::Solution solution;
+    engine::policy_iteration(mdp, options, solution); // warmed, as value iteration's
     for (auto _ : state) {
         const auto start = Clock::now();
-        solution = engine::policy_iteration(mdp, options);
+        engine::policy_iteration(mdp, options, solution);
         total += seconds_since(start);
         benchmark::DoNotOptimize(solution.values.data());
     }
@@ -972,10 +1054,10 @@ void judge(const Collector& collector) {
         std::snprintf(buffer, sizeof buffer, format, x);
         return std::string(buffer);
     };
-    // A sweep's time over the time the faster read of its bytes takes: two threads on an idle
-    // machine; one when the other core is busy and the second thread only slows the read.
-    const double stream = std::max(figure["stream GB/s @1"], figure["stream GB/s @2"]);
-    const double vi_x_stream = stream / figure["VI sweep GB/s"];
+    // A sweep's time over the time the faster read of its bytes takes (two threads on an idle
+    // machine; one when the other core is busy and the second thread only slows the read), in
+    // pairs read seconds apart (solve_cyclic_vi); the streaming_read benchmarks' rates beside.
+    const double vi_x_stream = figure["VI sweep / read"];
     auto acyclic_row = [&](const std::string& path, const std::string& at, const std::string& arg) {
         const double ms = figure["acyclic solve ms" + at], x = figure["acyclic / bare" + at];
         return Row{path,
@@ -1010,9 +1092,14 @@ void judge(const Collector& collector) {
         acyclic_row("solve, acyclic", " @video", "0"),
         acyclic_row("solve, acyclic dyn.", " @dynamics", "1"),
         {"solve, cyclic VI",
-         fmt("sweep %.2fx the faster read", vi_x_stream) + fmt(" (%.1f", figure["stream GB/s @1"]) +
+         fmt("sweep %.2fx the faster read", vi_x_stream) +
+             fmt(" (pairs %.2f-", figure["VI sweep / read least"]) +
+             fmt("%.2fx;", figure["VI sweep / read most"]) +
+             fmt(" apart %.2fx:", std::max(figure["stream GB/s @1"], figure["stream GB/s @2"]) /
+                                      figure["VI sweep GB/s"]) +
+             fmt(" %.1f", figure["stream GB/s @1"]) +
              fmt(" / %.1f GB/s)", figure["stream GB/s @2"]),
-         "<= 1.5x",
+         "<= 1.5x, median",
          vi_x_stream <= 1.5,
          {"solve_cyclic_vi", "streaming_read/2", "streaming_read/1"}},
         {"solve, cyclic",
@@ -1023,11 +1110,14 @@ void judge(const Collector& collector) {
              figure["PI s"] < figure["VI s"],
          {"solve_cyclic_plain", "solve_cyclic/0", "solve_cyclic_vi", "solve_cyclic_pi"}},
         {"solve, cyclic 10x",
-         fmt("%.2fx the time", figure["cyclic solve s @large"] / figure["cyclic solve s @small"]) +
-             fmt(" (%.2f s)", figure["cyclic solve s @large"]),
-         "<= 12x",
-         figure["cyclic solve s @large"] / figure["cyclic solve s @small"] <= 12,
-         {"solve_cyclic/0", "solve_cyclic/1"}},
+         fmt("%.2fx the time", figure["growth median"]) +
+             fmt(" (%.0f pairs", figure["growth pairs"]) + fmt(" %.2f-", figure["growth least"]) +
+             fmt("%.2fx;", figure["growth most"]) + fmt(" cold %.2fx;", figure["growth cold"]) +
+             fmt(" apart %.2fx)",
+                 figure["cyclic solve s @large"] / figure["cyclic solve s @small"]),
+         "<= 12x, median",
+         figure["growth median"] <= 12,
+         {"solve_cyclic/0", "solve_cyclic/1", "solve_cyclic_growth"}},
         {"solve, large",
          fmt("%.2fx bare backward", figure["solve / bare @" + at]) +
              fmt(" (cold %.2fx)", figure["cold solve / bare @" + at]),
@@ -1171,7 +1261,7 @@ int main(int argc, char** argv) {
         ->Iterations(1)
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("solve_cyclic_vi", solve_cyclic_vi)
-        ->Iterations(3)
+        ->Iterations(quick ? 3 : 7)
         ->Unit(benchmark::kMillisecond);
     RegisterBenchmark("streaming_read", streaming_read)
         ->Arg(1)
@@ -1186,6 +1276,10 @@ int main(int argc, char** argv) {
         ->Arg(0)
         ->Arg(1)
         ->Iterations(3)
+        ->UseRealTime()
+        ->Unit(benchmark::kMillisecond);
+    RegisterBenchmark("solve_cyclic_growth", solve_cyclic_growth)
+        ->Iterations(quick ? 3 : 9)
         ->UseRealTime()
         ->Unit(benchmark::kMillisecond);
     for (std::int64_t n = 10'000; n <= big; n *= 10)
