@@ -459,12 +459,12 @@ double median_of(std::vector<double> v) {
     return n == 0 ? 0 : n % 2 == 1 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2;
 }
 
-// Value iteration re-solving into a warmed Solution, each solve followed by a read of a
-// sweep's bytes on one thread and on two: a pair's sweep time over the faster read's, as the
-// median of the pairs, is the figure judged (the machine's speed moves by the minute, so a
-// sweep and a read timed seconds apart compare what the streaming_read benchmarks, minutes
-// away, do not). A fresh Solution's first solve faults in its buffers (Q of every choice
-// among them), which is not a sweep's cost: that solve is not timed.
+// Value iteration re-solving into a warmed Solution, each solve followed at once by a read of
+// a sweep's bytes on one thread and on two: a pair's sweep time over the faster read's, as the
+// median of the pairs, is the figure judged (the machine's speed moves from one second to the
+// next, and the streaming_read benchmarks run a minute away). A fresh Solution's first solve
+// faults in its buffers (Q of every choice among them), which is not a sweep's cost: that
+// solve is not timed.
 void solve_cyclic_vi(benchmark::State& state) {
     const engine::Mdp& mdp = cyclic_mdp();
     engine::SolverOptions options;
@@ -533,11 +533,11 @@ void solve_cyclic(benchmark::State& state) {
 
 // The 10^6 workload's solve against the 10^5 one's, in pairs: each iteration solves both, the
 // first of the pair alternating, each into its own Solution warmed by a solve before (as a
-// caller re-solving after new rewards does; the cold solves are printed beside). The machine's
-// speed moves by the minute with what shares its L3 and memory: timed minutes apart, as
-// solve_cyclic/0 and /1 time them, the 10^6 solve moved from 1.9 to 5.0 s while the 10^5 one
-// held (docs/performance.md). A pair's two solves are seconds apart; the median of the pairs'
-// ratios is the figure judged.
+// caller re-solving after new rewards does, and as solve_large judges; the cold solves' ratio
+// is printed beside). The machine's speed moves from one second to the next with what shares
+// its L3 and memory (between runs the 10^6 solve moved from 1.9 to 5.0 s while the 10^5 one
+// held, docs/performance.md): the median of nine pairs' ratios is the figure judged, where
+// solve_cyclic/1's and /0's means of three, the cold first solve among them, were before.
 void solve_cyclic_growth(benchmark::State& state) {
     const engine::Mdp& small = cyclic_mdp(false);
     const engine::Mdp& large = cyclic_mdp(true);
