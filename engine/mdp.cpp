@@ -3,8 +3,10 @@
 #include "engine/dynamics.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <stdexcept>
+#include <string>
 
 namespace rapport::engine {
 
@@ -33,6 +35,23 @@ void MdpBuilder::add_choice(std::uint64_t state, std::size_t action, double rewa
                             const std::vector<std::pair<std::uint64_t, double>>& successors) {
     if (state < next_state_ || state >= mdp_.states)
         throw std::logic_error("MdpBuilder: states out of order");
+    // Checked before anything is added, so that a choice refused leaves the builder as it was.
+    // The solvers index V by the successors and would read past it.
+    const auto refuse = [&](const std::string& why) {
+        throw std::invalid_argument("MdpBuilder: state " + std::to_string(state) + ", action " +
+                                    std::to_string(action) + ": " + why);
+    };
+    if (action >= mdp_.actions)
+        refuse("no such action (the MDP has " + std::to_string(mdp_.actions) + ")");
+    if (!std::isfinite(reward)) refuse("the reward is not a finite number");
+    for (const auto& [next, p] : successors) {
+        if (next >= mdp_.states)
+            refuse("successor " + std::to_string(next) + " is past the last state, " +
+                   std::to_string(mdp_.states - 1));
+        if (!std::isfinite(p) || p < 0)
+            refuse("the probability of successor " + std::to_string(next) +
+                   " is not a finite number at least 0");
+    }
     while (next_state_ < state) {
         mdp_.first_choice.push_back(mdp_.choices());
         ++next_state_;

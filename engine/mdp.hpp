@@ -35,7 +35,8 @@ struct Mdp {
     std::int64_t choices() const { return static_cast<std::int64_t>(choice_action.size()); }
 };
 
-// Builds an Mdp state by state, choices in order. Probabilities of a choice must sum to 1.
+// Builds an Mdp state by state, choices in order. Probabilities of a choice sum to 1 for a
+// distribution.
 // The transitions are kept as the compressed rows they become (16 bytes a successor, copied
 // once into the matrix by build()), never as triplets.
 class MdpBuilder {
@@ -48,7 +49,10 @@ public:
     // final state (and the MDP does not lead upwards, which solves with better locality).
     void by_phase(std::uint64_t phases);
     // Choices of a state must be added before those of any later state. A successor named
-    // twice has the sum of its probabilities.
+    // twice has the sum of its probabilities. Throws std::invalid_argument, adding nothing, for
+    // an action past `actions`, a reward that is not finite, a successor past the last state or
+    // a probability that is not finite or is negative (their sum is not checked: rows that leak
+    // are solved too, engine/solver.cpp).
     void add_choice(std::uint64_t state, std::size_t action, double reward,
                     const std::vector<std::pair<std::uint64_t, double>>& successors);
     Mdp build();

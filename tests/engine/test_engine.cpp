@@ -14,6 +14,7 @@
 
 #include <cstring>
 #include <fstream>
+#include <limits>
 #include <random>
 
 using namespace rapport;
@@ -515,6 +516,58 @@ TEST_CASE("MdpBuilder: successors in any order, a successor named twice summed, 
             before = it.col();
         }
     }
+}
+
+TEST_CASE("MdpBuilder refuses a choice the solvers cannot read, and adds nothing of it") {
+    const auto nan = std::numeric_limits<double>::quiet_NaN();
+    const auto inf = std::numeric_limits<double>::infinity();
+    struct Case {
+        std::size_t action;
+        double reward;
+        std::vector<std::pair<std::uint64_t, double>> successors;
+        const char* says;
+    };
+    const std::vector<Case> cases = {
+        {2, 0, {{1, 1}}, "state 1, action 2: no such action (the MDP has 2)"},
+        {0, nan, {{1, 1}}, "state 1, action 0: the reward is not a finite number"},
+        {0, -inf, {{1, 1}}, "the reward is not a finite number"},
+        {1, 0, {{0, 0.5}, {3, 0.5}}, "state 1, action 1: successor 3 is past the last state, 2"},
+        {1, 0, {{2, 1.5}, {0, -0.5}}, "the probability of successor 0 is not a finite number"},
+        {1, 0, {{2, nan}}, "the probability of successor 2 is not a finite number at least 0"},
+        {1, 0, {{2, inf}}, "the probability of successor 2 is not a finite number at least 0"},
+    };
+    // Each refused choice comes between the same valid ones: the MDP is the one without it.
+    const auto build = [](const Case* refused) {
+        MdpBuilder b(3, 2);
+        b.add_choice(0, 0, 1, {{1, 1}});
+        if (refused) {
+            try {
+                b.add_choice(1, refused->action, refused->reward, refused->successors);
+                FAIL("accepted");
+            } catch (const std::invalid_argument& e) {
+                CHECK(std::string(e.what()).find(refused->says) != std::string::npos);
+                CHECK(std::string(e.what()).rfind("MdpBuilder: state 1, action ", 0) == 0);
+            }
+        }
+        b.add_choice(1, 1, 2, {{2, 1}});
+        b.add_choice(2, 0, 0, {{0, 1}});
+        return b.build();
+    };
+    const Mdp expected = build(nullptr);
+    for (const Case& c : cases) {
+        CAPTURE(c.says);
+        const Mdp m = build(&c);
+        CHECK(m.first_choice == expected.first_choice);
+        CHECK(m.choice_action == expected.choice_action);
+        CHECK(m.choice_reward == expected.choice_reward);
+        CHECK((Eigen::MatrixXd(m.transitions) - Eigen::MatrixXd(expected.transitions))
+                  .cwiseAbs()
+                  .maxCoeff() == 0);
+    }
+    // What is accepted: a successor named twice, rows that leak or sum past 1, reward 0.
+    MdpBuilder b(2, 1);
+    CHECK_NOTHROW(b.add_choice(0, 0, 0, {{1, 0.25}, {1, 0.25}}));
+    CHECK_NOTHROW(b.add_choice(1, 0, 0, {{0, 0.75}, {1, 0.5}}));
 }
 
 TEST_CASE("dynamics: successors() counts what next() makes, max_successors() bounds it") {
