@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cstdio>
+#include <limits>
 
 namespace rapport::cli {
 
@@ -38,14 +39,15 @@ void add_options(CLI::App& app, Options& o) {
         ->capture_default_str();
     app.add_option("--discount", o.discount, "The MDP's discount factor")
         ->capture_default_str()
-        ->check(CLI::Range(0.0, 1.0));
+        ->check(real_number(0, 1));
     app.add_option("--max-regions", o.max_regions,
                    "At most this many regions of situations are compared")
         ->capture_default_str()
-        ->check(CLI::Range(std::size_t{1}, std::size_t{100'000'000}));
+        ->check(whole_number(1, 100'000'000));
     app.add_option("--max-conditions", o.max_conditions,
                    "Text: at most this many conditions per change, 0 for all (JSON: all)")
-        ->capture_default_str();
+        ->capture_default_str()
+        ->check(whole_number(0, std::numeric_limits<std::uint64_t>::max()));
 }
 
 // The files before and after the `--`. CLI11 hands every file to the command in order (see
