@@ -4,6 +4,8 @@
 #include <barrier>
 #include <cmath>
 #include <limits>
+#include <stdexcept>
+#include <string>
 #include <thread>
 #include <type_traits>
 
@@ -280,10 +282,32 @@ bool leads_upwards(const Mdp& m) {
     return true;
 }
 
+// A discount that is not a number makes every value NaN, and a tolerance that is not one never
+// stops a cyclic solve (it would run max_iterations sweeps): a library caller hears of it.
+void check_discount(double discount) {
+    if (!std::isfinite(discount))
+        throw std::invalid_argument("solver: the discount is not a finite number");
+}
+
+void check_options(const SolverOptions& o) {
+    check_discount(o.discount);
+    if (!(o.tolerance >= 0))
+        throw std::invalid_argument("solver: the tolerance is not a number at least 0");
+}
+
 } // namespace
 
 void solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, double discount,
                     Solution& into) {
+    check_discount(discount);
+    // The pass indexes V and the policy by the order's states.
+    if (order.size() != m.states)
+        throw std::invalid_argument("solve_backward: an order of " + std::to_string(order.size()) +
+                                    " states for an MDP of " + std::to_string(m.states));
+    for (const std::uint64_t st : order)
+        if (st >= m.states)
+            throw std::invalid_argument("solve_backward: state " + std::to_string(st) +
+                                        " of the order is past the last state");
     backward_in(m, order, discount, true, into);
 }
 
@@ -763,6 +787,7 @@ Solution value_iteration(const Mdp& m, const SolverOptions& o) {
 }
 
 void value_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
+    check_options(o);
     Cyclic run(m, o, s);
     const Rows rows(m);
     double shift = 0;
@@ -793,6 +818,7 @@ Solution policy_iteration(const Mdp& m, const SolverOptions& o) {
 }
 
 void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
+    check_options(o);
     constexpr std::size_t evaluation_sweeps = 50; // at most, per improvement
     Cyclic run(m, o, s);
     if (m.states == 0) {
@@ -964,6 +990,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
 }
 
 void solve(const Mdp& m, const SolverOptions& o, Solution& into) {
+    check_options(o);
     const auto downwards = [&](auto visit) {
         for (std::uint64_t st = m.states; st-- > 0;)
             visit(st);

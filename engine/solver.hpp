@@ -63,10 +63,14 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& mdp);
 
 // Exact in one backward pass over a topological order (the paper's phase chain). Solving into
 // an earlier Solution reuses its buffers: re-planning after every trace touches no new memory.
+// Throws std::invalid_argument for an order that does not hold the MDP's number of states, or
+// names one past the last, and for a discount that is not finite.
 Solution solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount);
 void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount,
                     Solution& into);
-// Solving into an earlier Solution reuses its buffers (Solution::scratch among them).
+// Solving into an earlier Solution reuses its buffers (Solution::scratch among them). Each
+// throws std::invalid_argument for a discount that is not finite or a tolerance that is not a
+// number at least 0 (a NaN tolerance would never stop a solve).
 Solution value_iteration(const Mdp& mdp, const SolverOptions& options);
 void value_iteration(const Mdp& mdp, const SolverOptions& options, Solution& into);
 Solution policy_iteration(const Mdp& mdp, const SolverOptions& options);

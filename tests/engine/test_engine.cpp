@@ -570,6 +570,56 @@ TEST_CASE("MdpBuilder refuses a choice the solvers cannot read, and adds nothing
     CHECK_NOTHROW(b.add_choice(1, 0, 0, {{0, 0.75}, {1, 0.5}}));
 }
 
+TEST_CASE("the solvers refuse options and orders they cannot keep their promises with") {
+    std::mt19937_64 rng(7);
+    const Mdp m = random_mdp(20, 3, 2, rng);
+    const auto nan = std::numeric_limits<double>::quiet_NaN();
+    const auto inf = std::numeric_limits<double>::infinity();
+    const auto refused = [&](SolverOptions o, const char* says) {
+        CAPTURE(says);
+        Solution s;
+        for (int k = 0; k < 3; ++k) {
+            try {
+                if (k == 0) solve(m, o, s);
+                if (k == 1) value_iteration(m, o, s);
+                if (k == 2) policy_iteration(m, o, s);
+                FAIL("accepted");
+            } catch (const std::invalid_argument& e) {
+                CHECK(std::string(e.what()) == says);
+            }
+        }
+    };
+    SolverOptions o;
+    o.discount = nan;
+    refused(o, "solver: the discount is not a finite number");
+    o.discount = -inf;
+    refused(o, "solver: the discount is not a finite number");
+    o.discount = 0.9;
+    o.tolerance = nan;
+    refused(o, "solver: the tolerance is not a number at least 0");
+    o.tolerance = -1e-9;
+    refused(o, "solver: the tolerance is not a number at least 0");
+    o.tolerance = 0; // allowed: the solve may run its max_iterations
+    o.max_iterations = 3;
+    CHECK_NOTHROW(solve(m, o));
+
+    const Mdp chain = [] {
+        MdpBuilder b(3, 1);
+        b.add_choice(0, 0, 1, {{1, 1}});
+        b.add_choice(1, 0, 1, {{2, 1}});
+        return b.build();
+    }();
+    CHECK(solve_backward(chain, {0, 1, 2}, 0.5).values[0] == doctest::Approx(1.5));
+    CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1}, 0.5),
+                         "solve_backward: an order of 2 states for an MDP of 3",
+                         std::invalid_argument);
+    CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1, 3}, 0.5),
+                         "solve_backward: state 3 of the order is past the last state",
+                         std::invalid_argument);
+    CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1, 2}, nan),
+                         "solver: the discount is not a finite number", std::invalid_argument);
+}
+
 TEST_CASE("dynamics: successors() counts what next() makes, max_successors() bounds it") {
     const Domain domain =
         read_domain("profile { age: young | old }\nfeedback { yes = +1 }\nactivity a {\n"
