@@ -1,16 +1,26 @@
 #include "engine/planner.hpp"
 
 #include "engine/dynamics.hpp"
+#include "rules/limits.hpp"
 
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <map>
+#include <stdexcept>
 #include <string>
 
 namespace rapport::engine {
 
 namespace {
+
+// What one plan may visit: the situations an action's dynamics lead to (next() makes them all
+// at once) and the (situation, phase) pairs whose values it keeps. A domain file of 7 KB whose
+// dynamics spread five attributes over 64 outcomes each leads to 10^9 situations a step; compile
+// refuses such domains by their memory, and the planner is what answers them one situation at
+// a time, so it refuses them too instead of allocating until the machine runs out.
+constexpr std::uint64_t max_plan_successors = std::uint64_t{1} << 20;
+constexpr std::size_t max_plan_values = std::size_t{1} << 21; // some 250 MB of memo
 
 // V of (situation, phase) over the states its actions reach, memoised.
 class Reachable {
@@ -22,7 +32,19 @@ public:
         , combine_(combine)
         , discount_(discount)
         , user_(user)
-        , dynamics_(schema, rules) {}
+        , dynamics_(schema, rules) {
+        const Activity& activity = schema.activity();
+        // value() recurses once per phase; the domain reader holds files to this limit.
+        if (activity.phases.size() > max_phases_per_activity)
+            throw std::invalid_argument("planner: activity '" + activity.name + "' has more than " +
+                                        std::to_string(max_phases_per_activity) + " phases");
+        for (std::size_t a = 0; a < activity.actions.size(); ++a)
+            if (dynamics_.max_successors(a) > max_plan_successors)
+                throw std::invalid_argument(
+                    "planner: the dynamics after action '" + activity.actions[a].name +
+                    "' can lead to " + std::to_string(dynamics_.max_successors(a)) +
+                    " situations; the limit is " + std::to_string(max_plan_successors));
+    }
 
     const Dynamics& dynamics() const { return dynamics_; }
     std::string_view user() const { return user_; }
@@ -35,6 +57,10 @@ public:
         for (const auto& a : evaluate_phase(schema_, rules_, s, phase, combine_, user_))
             if (a.valid) best = std::max(best, a.reward + discount_ * expected(s, phase, a.action));
         const double v = best == -std::numeric_limits<double>::infinity() ? 0 : best;
+        if (memo_.size() >= max_plan_values)
+            throw std::invalid_argument("planner: the plan reaches more than " +
+                                        std::to_string(max_plan_values) +
+                                        " situations and phases through the dynamics");
         memo_.emplace(key, v);
         return v;
     }

@@ -180,6 +180,13 @@ public:
         std::map<std::string, const ast::Phase*> phases;
         std::map<std::string, const ast::Identifier*> actions;
         for (const auto& p : a.phases) {
+            if (out.phases.size() == max_phases_per_activity) {
+                error(p.name, "activity '" + a.name.name + "' has more than " +
+                                  std::to_string(max_phases_per_activity) +
+                                  " phases; the limit is " +
+                                  std::to_string(max_phases_per_activity));
+                break;
+            }
             check_name(p.name);
             if (!phases.emplace(p.name.name, &p).second) {
                 error(p.name, "phase '" + p.name.name + "' declared twice (line " +

@@ -14,6 +14,10 @@ constexpr std::size_t max_name_bytes = 256;
 // Values are small indices so that a condition is one bit mask per attribute.
 constexpr std::size_t max_values_per_attribute = 64;
 
+// Phases of one activity: the planner (engine/planner.cpp) recurses once per phase, and a
+// domain of 50,000 phases overflowed its stack; real activities have a handful.
+constexpr std::size_t max_phases_per_activity = 1000;
+
 // The discount factor of the MDP when the user names none (`--discount`, Robot::decide, the
 // simulator): how much a reward one phase later is worth.
 constexpr double default_discount = 0.95;

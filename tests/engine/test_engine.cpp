@@ -620,6 +620,38 @@ TEST_CASE("the solvers refuse options and orders they cannot keep their promises
                          "solver: the discount is not a finite number", std::invalid_argument);
 }
 
+TEST_CASE("the planner refuses dynamics that spread past its limit, before making a plan") {
+    // Five attributes of 64 values, each spread over all of them after `go` (2^30 situations
+    // a step, from a domain of some 7 KB), or only the first (64: planned).
+    const auto domain_of = [](int spread) {
+        std::string values, outcomes;
+        for (int v = 0; v < 64; ++v) {
+            values += (v ? " | v" : "v") + std::to_string(v);
+            outcomes += (v ? " | v" : "v") + std::to_string(v) + " 0.015625";
+        }
+        std::string text = "profile { age: child | adult }\nfeedback { yes = +1 }\nactivity a {\n"
+                           " context {\n";
+        for (int c = 0; c < 5; ++c)
+            text += "  c" + std::to_string(c) + ": " + values + "\n";
+        text += " }\n phase p0: go\n phase p1: stop\n after go: ";
+        for (int c = 0; c < spread; ++c)
+            text += (c ? ", c" : "c") + std::to_string(c) + " = " + outcomes;
+        return read_domain(text + "\n}\n");
+    };
+    const RuleBase rules = read_rules("rules for a\nreward stop => +1\n", domain_of(1));
+    const Situation s(6, 0);
+    const Domain narrow = domain_of(1);
+    const Schema fine(narrow, 0);
+    CHECK(plan_situation(fine, rules, s, Combine::most_specific, 0.95).phases[0].value ==
+          doctest::Approx(0.95));
+    const Domain wide = domain_of(5);
+    const Schema spread(wide, 0);
+    CHECK_THROWS_WITH_AS(plan_situation(spread, rules, s, Combine::most_specific, 0.95),
+                         "planner: the dynamics after action 'go' can lead to 1073741824 "
+                         "situations; the limit is 1048576",
+                         std::invalid_argument);
+}
+
 TEST_CASE("dynamics: successors() counts what next() makes, max_successors() bounds it") {
     const Domain domain =
         read_domain("profile { age: young | old }\nfeedback { yes = +1 }\nactivity a {\n"

@@ -67,6 +67,22 @@ TEST_CASE("a 1 MB identifier") {
           "name is 1048576 bytes long; the limit is 256");
 }
 
+TEST_CASE("an activity of more phases than the planner's limit") {
+    const auto domain_of = [](std::size_t phases) {
+        std::string text = "profile { age: child | adult }\nfeedback { yes = +1 }\nactivity a {\n";
+        for (std::size_t p = 0; p < phases; ++p)
+            text += " phase p" + std::to_string(p) + ": a" + std::to_string(p) + "\n";
+        return text + "}\n";
+    };
+    CHECK(first_error(domain_of(max_phases_per_activity), false).empty());
+    Diagnostics d;
+    CHECK_FALSE(grammar::read_domain({"h.domain", domain_of(50'000)}, d).has_value());
+    REQUIRE(d.items().size() == 1);
+    CHECK(d.items().front().message == "activity 'a' has more than 1000 phases; the limit is 1000");
+    CHECK(d.items().front().line == 4 + max_phases_per_activity);
+    CHECK(d.items().front().column == 8);
+}
+
 TEST_CASE("a condition of 10,000 tests") {
     std::string text = "rules for a\nlike go when age = child";
     for (int i = 1; i < 10000; ++i)
