@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <bit>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 namespace rapport::engine {
 
@@ -99,8 +101,16 @@ CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, 
     return out;
 }
 
+void require_activity_of(const Schema& schema, const RuleBase& rules) {
+    if (rules.activity != schema.activity_index())
+        throw std::invalid_argument("rules for activity " + std::to_string(rules.activity) +
+                                    " where the schema is of activity '" + schema.activity().name +
+                                    "' (" + std::to_string(schema.activity_index()) + ")");
+}
+
 void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
                      CompiledRewards& out, std::string_view user) {
+    require_activity_of(space.schema(), rules);
     const Activity& activity = space.schema().activity();
     const auto states = static_cast<Eigen::Index>(space.states());
     const auto actions = static_cast<Eigen::Index>(activity.actions.size());
@@ -184,7 +194,21 @@ void compile_rewards(const StateSpace& space, const RuleBase& rules, Combine com
 std::vector<ActionReward> evaluate_phase(const Schema& schema, const RuleBase& rules,
                                          const Situation& situation, std::size_t phase,
                                          Combine combine, std::string_view user) {
+    require_activity_of(schema, rules);
     const Activity& activity = schema.activity();
+    if (phase >= activity.phases.size())
+        throw std::invalid_argument("phase " + std::to_string(phase) + " of activity '" +
+                                    activity.name + "', which has " +
+                                    std::to_string(activity.phases.size()));
+    if (situation.size() != schema.size())
+        throw std::invalid_argument("a situation of " + std::to_string(situation.size()) +
+                                    " values for a schema of " + std::to_string(schema.size()) +
+                                    " attributes");
+    for (std::size_t i = 0; i < situation.size(); ++i)
+        if (situation[i] >= schema.cardinality(i))
+            throw std::invalid_argument("value " + std::to_string(situation[i]) +
+                                        " of attribute '" + schema.attribute(i).name +
+                                        "', which has " + std::to_string(schema.cardinality(i)));
     std::vector<ActionReward> out;
     for (const std::size_t a : activity.phases[phase].actions) {
         ActionReward r;

@@ -33,7 +33,12 @@ std::uint64_t table_bytes(const StateSpace& space);
 // tables would pass it, before allocating anything.
 inline constexpr std::uint64_t max_table_bytes = 2ULL << 30;
 
-// Walks each rule's own coverage; never tests every rule against every state.
+// Throws std::invalid_argument unless `rules` are for the schema's activity: their actions'
+// indices are into its actions.
+void require_activity_of(const Schema& schema, const RuleBase& rules);
+
+// Walks each rule's own coverage; never tests every rule against every state. The rules must
+// be for the space's activity (require_activity_of).
 CompiledRewards compile_rewards(const StateSpace& space, const RuleBase& rules, Combine combine,
                                 std::string_view user = {});
 // The same into earlier tables: tables of the same shape are overwritten where they are, so
@@ -50,7 +55,9 @@ inline bool applies_to(const Statement& s, std::string_view user) {
 // Whether the rule base holds some rule about `user` (false for an empty id).
 bool has_rules_for(const RuleBase& rules, std::string_view user);
 
-// The reward of every action of one phase in one situation, and why.
+// The reward of every action of one phase in one situation, and why. Throws
+// std::invalid_argument for rules of another activity, a phase past the activity's last, or a
+// situation that is not one of the schema's (its size, or a value past its attribute's).
 struct ActionReward {
     std::size_t action = 0;
     bool valid = true;

@@ -1,5 +1,7 @@
 #include "engine/dynamics.hpp"
 
+#include "engine/compiler.hpp"
+
 #include <algorithm>
 #include <limits>
 
@@ -8,6 +10,7 @@ namespace rapport::engine {
 Dynamics::Dynamics(const Schema& schema, const RuleBase& rules)
     : schema_(schema)
     , by_action_(schema.activity().actions.size()) {
+    require_activity_of(schema, rules);
     for (const auto& s : schema.activity().dynamics)
         by_action_[s.action].push_back(&s);
     for (const auto& s : rules.statements)

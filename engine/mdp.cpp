@@ -27,6 +27,10 @@ void MdpBuilder::reserve(std::uint64_t choices, std::uint64_t successors) {
 
 void MdpBuilder::by_phase(std::uint64_t phases) {
     if (phases == 0) throw std::logic_error("MdpBuilder: no phases");
+    // The order is checked choice by choice as they come: choices added before would go
+    // unchecked, and solve() trusts the order it records.
+    if (mdp_.choices() > 0 || mdp_.phases != 0)
+        throw std::logic_error("MdpBuilder: by_phase() once, before the first choice");
     mdp_.phases = phases;
     phase_ordered_ = true;
 }
@@ -52,23 +56,31 @@ void MdpBuilder::add_choice(std::uint64_t state, std::size_t action, double rewa
             refuse("the probability of successor " + std::to_string(next) +
                    " is not a finite number at least 0");
     }
+    // A compressed row lists its columns in increasing order, each once: merged in the scratch
+    // first, so that a sum refused leaves the builder as it was.
+    sorted_.assign(successors.begin(), successors.end());
+    std::sort(sorted_.begin(), sorted_.end(),
+              [](const auto& a, const auto& b) { return a.first < b.first; });
+    std::size_t kept = 0;
+    for (std::size_t i = 0; i < sorted_.size(); ++i)
+        if (kept > 0 && sorted_[i].first == sorted_[kept - 1].first)
+            sorted_[kept - 1].second += sorted_[i].second;
+        else
+            sorted_[kept++] = sorted_[i];
+    sorted_.resize(kept);
+    for (const auto& [next, p] : sorted_)
+        if (!std::isfinite(p))
+            refuse("the probabilities of successor " + std::to_string(next) +
+                   ", named more than once, sum past a finite number");
     while (next_state_ < state) {
         mdp_.first_choice.push_back(mdp_.choices());
         ++next_state_;
     }
     mdp_.choice_action.push_back(static_cast<std::uint32_t>(action));
     mdp_.choice_reward.push_back(reward);
-    // A compressed row lists its columns in increasing order, each once.
-    sorted_.assign(successors.begin(), successors.end());
-    std::sort(sorted_.begin(), sorted_.end(),
-              [](const auto& a, const auto& b) { return a.first < b.first; });
-    for (std::size_t i = 0; i < sorted_.size(); ++i) {
-        if (i > 0 && sorted_[i].first == sorted_[i - 1].first) {
-            probability_.back() += sorted_[i].second;
-            continue;
-        }
-        next_.push_back(static_cast<std::int64_t>(sorted_[i].first));
-        probability_.push_back(sorted_[i].second);
+    for (const auto& [next, p] : sorted_) {
+        next_.push_back(static_cast<std::int64_t>(next));
+        probability_.push_back(p);
     }
     // Checked here, where the successors are at hand, instead of by a pass of the solver.
     if (!sorted_.empty()) upwards_ = upwards_ && sorted_.front().first > state;

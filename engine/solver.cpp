@@ -304,10 +304,17 @@ void solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, doubl
     if (order.size() != m.states)
         throw std::invalid_argument("solve_backward: an order of " + std::to_string(order.size()) +
                                     " states for an MDP of " + std::to_string(m.states));
-    for (const std::uint64_t st : order)
+    // Each state once: a state left out would keep what an earlier solve wrote.
+    std::vector<bool> seen(m.states, false);
+    for (const std::uint64_t st : order) {
         if (st >= m.states)
             throw std::invalid_argument("solve_backward: state " + std::to_string(st) +
                                         " of the order is past the last state");
+        if (seen[st])
+            throw std::invalid_argument("solve_backward: state " + std::to_string(st) +
+                                        " is twice in the order");
+        seen[st] = true;
+    }
     backward_in(m, order, discount, true, into);
 }
 

@@ -63,8 +63,8 @@ std::optional<std::vector<std::uint64_t>> topological_order(const Mdp& mdp);
 
 // Exact in one backward pass over a topological order (the paper's phase chain). Solving into
 // an earlier Solution reuses its buffers: re-planning after every trace touches no new memory.
-// Throws std::invalid_argument for an order that does not hold the MDP's number of states, or
-// names one past the last, and for a discount that is not finite.
+// Throws std::invalid_argument for an order that is not of the MDP's states, each once, and for
+// a discount that is not finite. (That successors come first is the caller's to keep.)
 Solution solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount);
 void solve_backward(const Mdp& mdp, const std::vector<std::uint64_t>& order, double discount,
                     Solution& into);

@@ -564,6 +564,24 @@ TEST_CASE("MdpBuilder refuses a choice the solvers cannot read, and adds nothing
                   .cwiseAbs()
                   .maxCoeff() == 0);
     }
+    {
+        MdpBuilder b(3, 1);
+        b.add_choice(0, 0, 1, {{1, 1}});
+        const double huge = std::numeric_limits<double>::max();
+        CHECK_THROWS_WITH_AS(b.add_choice(1, 0, 1, {{2, huge}, {2, huge}}),
+                             "MdpBuilder: state 1, action 0: the probabilities of successor 2, "
+                             "named more than once, sum past a finite number",
+                             std::invalid_argument);
+        CHECK_THROWS_WITH_AS(b.by_phase(2), "MdpBuilder: by_phase() once, before the first choice",
+                             std::logic_error);
+        const Mdp m = b.build();
+        CHECK(m.choices() == 1);
+        CHECK(m.transitions.nonZeros() == 1);
+        CHECK(m.first_choice == std::vector<std::int64_t>{0, 1, 1, 1});
+        MdpBuilder twice(3, 1);
+        twice.by_phase(3);
+        CHECK_THROWS_AS(twice.by_phase(2), std::logic_error);
+    }
     // What is accepted: a successor named twice, rows that leak or sum past 1, reward 0.
     MdpBuilder b(2, 1);
     CHECK_NOTHROW(b.add_choice(0, 0, 0, {{1, 0.25}, {1, 0.25}}));
@@ -616,8 +634,35 @@ TEST_CASE("the solvers refuse options and orders they cannot keep their promises
     CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1, 3}, 0.5),
                          "solve_backward: state 3 of the order is past the last state",
                          std::invalid_argument);
+    CHECK_THROWS_WITH_AS(solve_backward(chain, {1, 1, 2}, 0.5),
+                         "solve_backward: state 1 is twice in the order", std::invalid_argument);
     CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1, 2}, nan),
                          "solver: the discount is not a finite number", std::invalid_argument);
+}
+
+TEST_CASE("rewards and plans refuse rules of another activity and situations not of the schema") {
+    const Domain two =
+        read_domain("profile { age: child | adult }\nfeedback { yes = +1 }\n"
+                    "activity a {\n phase p: go\n}\n"
+                    "activity b {\n context { noise: low | high }\n phase q: s0 | s1 | s2\n"
+                    " phase r: s3 | s4 | s5 | s6\n}\n");
+    const Schema a(two, 0), b(two, 1);
+    const RuleBase for_b = read_rules("rules for b\nreward s6 => +1\n", two);
+    const std::string other = "rules for activity 1 where the schema is of activity 'a' (0)";
+    CHECK_THROWS_WITH_AS(compile_rewards(StateSpace(a), for_b, Combine::most_specific),
+                         other.c_str(), std::invalid_argument);
+    CHECK_THROWS_WITH_AS(Dynamics(a, for_b), other.c_str(), std::invalid_argument);
+    CHECK_THROWS_WITH_AS(plan_phase(a, for_b, {1}, 0, Combine::most_specific, 0.95), other.c_str(),
+                         std::invalid_argument);
+    CHECK(plan_phase(b, for_b, {1, 0}, 1, Combine::most_specific, 0.95).best ==
+          std::vector<std::size_t>{6});
+    CHECK_THROWS_WITH_AS(plan_phase(b, for_b, {1, 0}, 2, Combine::most_specific, 0.95),
+                         "phase 2 of activity 'b', which has 2", std::invalid_argument);
+    CHECK_THROWS_WITH_AS(plan_situation(b, for_b, {1}, Combine::most_specific, 0.95),
+                         "a situation of 1 values for a schema of 2 attributes",
+                         std::invalid_argument);
+    CHECK_THROWS_WITH_AS(plan_situation(b, for_b, {1, 2}, Combine::most_specific, 0.95),
+                         "value 2 of attribute 'noise', which has 2", std::invalid_argument);
 }
 
 TEST_CASE("the planner refuses dynamics that spread past its limit, before making a plan") {
