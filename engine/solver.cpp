@@ -409,14 +409,18 @@ struct Change {
     double largest = -std::numeric_limits<double>::infinity(); // with a choice
     std::uint64_t changed = 0; // states whose chosen choice changed, where one is chosen
     std::uint64_t decided = 0; // backups of a decided state's chosen choice alone (Decided)
+    // Some change was NaN: values past the largest double (inf - inf), which min and max would
+    // drop, so that the sweep looked as if nothing changed and the solve converged.
+    bool overflowed = false;
 
     void add(double delta) {
         least = std::min(least, delta);
         largest = std::max(largest, delta);
+        overflowed |= delta != delta;
     }
     Change merged(const Change& other) const {
         return {std::min(least, other.least), std::max(largest, other.largest),
-                changed + other.changed, decided + other.decided};
+                changed + other.changed, decided + other.decided, overflowed || other.overflowed};
     }
     double size() const { return largest < least ? 0 : std::max(-least, largest); }
 };
@@ -804,6 +808,10 @@ void value_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
             return bellman_sweep<false>(rows, v, lo, hi, o.discount, nullptr);
         },
         [&](const Change& c) {
+            if (c.overflowed) {
+                s.residual = std::numeric_limits<double>::infinity();
+                return true; // not converged
+            }
             s.residual = c.size();
             const Bound bound(c, run.contraction);
             shift = bound.shift;
@@ -928,6 +936,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
     const std::int64_t entries = m.transitions.nonZeros();
     Decided decided = decided_states(m, run.contraction, o.skip_decided, s.scratch.lead);
     double shift = 0;
+    bool overflowed = false;
     std::size_t left = o.max_iterations;
     while (left > 0 && !s.converged) {
         // One full sweep, then (unless it proves convergence) the evaluation of its policy.
@@ -948,6 +957,11 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
                            : bellman_sweep<true>(rows, at, lo, hi, o.discount, policy.data());
             },
             [&](const Change& c) {
+                if (c.overflowed) {
+                    overflowed = true;
+                    s.residual = std::numeric_limits<double>::infinity();
+                    return true;
+                }
                 if (decided.on()) decided.moved(c, coarse);
                 s.residual = c.size();
                 const Bound bound(c, run.contraction);
@@ -960,7 +974,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
             });
         ++s.iterations;
         --left;
-        if (s.converged || left == 0) break;
+        if (s.converged || overflowed || left == 0) break;
         coarse = coarse && distance > coarse_above;
         // Where the improvement changed almost no choice the policy is likely the last: its
         // values evaluated within the tolerance let the next full sweep prove it, where a
@@ -980,6 +994,7 @@ void policy_iteration(const Mdp& m, const SolverOptions& o, Solution& s) {
                               : evaluate(std::false_type{}, at, lo, hi);
             },
             [&](const Change& c) {
+                if (c.overflowed) return true; // the next full sweep stops the solve
                 if (decided.on()) decided.moved(c, coarse);
                 // The bound holds for the policy's own values as well; evaluating it far
                 // closer than the improvement moved V buys little while the next
@@ -1033,12 +1048,33 @@ Solution solve(const Mdp& m, const SolverOptions& o) {
     return s;
 }
 
+namespace {
+
+// A Solution of this MDP: its values and policy (and Q, if kept) have the MDP's sizes.
+void require_solution_of(const Mdp& m, const Solution& s) {
+    if (static_cast<std::uint64_t>(s.values.size()) != m.states || s.policy.size() != m.states ||
+        (s.q.size() != 0 && s.q.size() != m.choices()))
+        throw std::invalid_argument("a Solution of " + std::to_string(s.values.size()) +
+                                    " states for an MDP of " + std::to_string(m.states) +
+                                    ": not a solution of this MDP");
+}
+
+} // namespace
+
 double choice_value(const Mdp& m, const Solution& s, std::int64_t c) {
+    require_solution_of(m, s);
+    if (c < 0 || c >= m.choices())
+        throw std::out_of_range("choice " + std::to_string(c) + " of an MDP of " +
+                                std::to_string(m.choices()) + " choices");
     return s.q.size() > 0 ? s.q[c] : q_of(m, c, s.values, s.discount);
 }
 
 std::vector<std::size_t> best_actions(const Mdp& m, const Solution& s, std::uint64_t state,
                                       double tolerance) {
+    require_solution_of(m, s);
+    if (state >= m.states)
+        throw std::out_of_range("state " + std::to_string(state) + " of an MDP of " +
+                                std::to_string(m.states) + " states");
     std::vector<std::size_t> out;
     if (s.policy[state] < 0) return out;
     double best = -std::numeric_limits<double>::infinity();

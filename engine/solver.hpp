@@ -43,7 +43,7 @@ struct Solution {
     // final greedy pass's included (SolverOptions::skip_decided); 0 otherwise.
     std::uint64_t decided = 0;
     double residual = 0;
-    bool converged = true;
+    bool converged = true;              // false too where the values passed the largest double
     double discount = default_discount; // solved with; choice_value() computes Q with it
     // A cyclic solve's working memory (its second buffer of values, the policy's rows gathered
     // for its evaluation sweeps), kept so that solving into this Solution again touches no new
@@ -83,7 +83,9 @@ Solution solve(const Mdp& mdp, const SolverOptions& options);
 void solve(const Mdp& mdp, const SolverOptions& options, Solution& into);
 
 // Q of a choice: Solution::q's if it was kept, else computed from V with the same arithmetic
-// as the solver's (so the same bits).
+// as the solver's (so the same bits). Throws std::out_of_range for a choice the MDP does not
+// have and std::invalid_argument for a Solution of another MDP (best_actions too, and
+// out_of_range for a state past the last).
 double choice_value(const Mdp& mdp, const Solution& solution, std::int64_t choice);
 
 // The actions whose Q is within `tolerance` of the best in a state, in declaration order:

@@ -12,6 +12,7 @@
 
 #include <doctest/doctest.h>
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <limits>
@@ -638,6 +639,50 @@ TEST_CASE("the solvers refuse options and orders they cannot keep their promises
                          "solve_backward: state 1 is twice in the order", std::invalid_argument);
     CHECK_THROWS_WITH_AS(solve_backward(chain, {0, 1, 2}, nan),
                          "solver: the discount is not a finite number", std::invalid_argument);
+}
+
+TEST_CASE("a cyclic solve whose values pass the largest double does not say it converged") {
+    // A row of mass 2 (the library takes rows of any mass) doubles V each sweep: no bound, and
+    // once V is infinite every change is inf - inf.
+    MdpBuilder b(2, 1);
+    b.add_choice(0, 0, 1, {{0, 2.0}});
+    b.add_choice(1, 0, -1, {{1, 1.0}});
+    const Mdp m = b.build();
+    SolverOptions o;
+    for (const bool pi : {false, true}) {
+        CAPTURE(pi);
+        const Solution s = pi ? policy_iteration(m, o) : value_iteration(m, o);
+        CHECK_FALSE(s.converged);
+        CHECK(s.residual == std::numeric_limits<double>::infinity());
+        CHECK(s.sweeps < 5000); // stopped at the overflow, not after max_iterations
+        CHECK(std::isinf(s.values[0]));
+    }
+    CHECK_FALSE(solve(m, o).converged);
+    // A discount of 2 on a loop of mass 1 does the same.
+    MdpBuilder loop(1, 1);
+    loop.add_choice(0, 0, 1, {{0, 1.0}});
+    o.discount = 2;
+    CHECK_FALSE(solve(loop.build(), o).converged);
+}
+
+TEST_CASE("choice_value and best_actions refuse a choice, a state or a Solution not of the MDP") {
+    std::mt19937_64 rng(3);
+    const Mdp m = random_mdp(10, 2, 2, rng), other = random_mdp(12, 2, 2, rng);
+    SolverOptions o;
+    o.keep_q = false;
+    const Solution s = solve(m, o);
+    CHECK(best_actions(m, s, 9).size() >= 1);
+    CHECK_NOTHROW(choice_value(m, s, m.choices() - 1));
+    CHECK_THROWS_WITH_AS(choice_value(m, s, m.choices()), "choice 20 of an MDP of 20 choices",
+                         std::out_of_range);
+    CHECK_THROWS_AS(choice_value(m, s, -1), std::out_of_range);
+    CHECK_THROWS_WITH_AS(best_actions(m, s, 10), "state 10 of an MDP of 10 states",
+                         std::out_of_range);
+    CHECK_THROWS_WITH_AS(best_actions(other, s, 0),
+                         "a Solution of 10 states for an MDP of 12: not a solution of this MDP",
+                         std::invalid_argument);
+    CHECK_THROWS_AS(best_actions(m, Solution{}, 0), std::invalid_argument);
+    CHECK_THROWS_AS(choice_value(other, s, 0), std::invalid_argument);
 }
 
 TEST_CASE("rewards and plans refuse rules of another activity and situations not of the schema") {
