@@ -304,16 +304,19 @@ void solve_backward(const Mdp& m, const std::vector<std::uint64_t>& order, doubl
     if (order.size() != m.states)
         throw std::invalid_argument("solve_backward: an order of " + std::to_string(order.size()) +
                                     " states for an MDP of " + std::to_string(m.states));
-    // Each state once: a state left out would keep what an earlier solve wrote.
-    std::vector<bool> seen(m.states, false);
+    // Each state once: a state left out would keep what an earlier solve wrote. Marked in the
+    // Solution's scratch (not part of a result, so a refusal leaves the result as it was), so
+    // that re-solving still touches no new memory.
+    auto& seen = into.scratch.gathered;
+    seen.assign(m.states, 0);
     for (const std::uint64_t st : order) {
         if (st >= m.states)
             throw std::invalid_argument("solve_backward: state " + std::to_string(st) +
                                         " of the order is past the last state");
-        if (seen[st])
+        if (seen[st] != 0)
             throw std::invalid_argument("solve_backward: state " + std::to_string(st) +
                                         " is twice in the order");
-        seen[st] = true;
+        seen[st] = 1;
     }
     backward_in(m, order, discount, true, into);
 }
@@ -1059,6 +1062,11 @@ void require_solution_of(const Mdp& m, const Solution& s) {
                                     ": not a solution of this MDP");
 }
 
+// choice_value once the Solution and the choice are known to be the MDP's.
+double value_of_choice(const Mdp& m, const Solution& s, std::int64_t c) {
+    return s.q.size() > 0 ? s.q[c] : q_of(m, c, s.values, s.discount);
+}
+
 } // namespace
 
 double choice_value(const Mdp& m, const Solution& s, std::int64_t c) {
@@ -1066,7 +1074,7 @@ double choice_value(const Mdp& m, const Solution& s, std::int64_t c) {
     if (c < 0 || c >= m.choices())
         throw std::out_of_range("choice " + std::to_string(c) + " of an MDP of " +
                                 std::to_string(m.choices()) + " choices");
-    return s.q.size() > 0 ? s.q[c] : q_of(m, c, s.values, s.discount);
+    return value_of_choice(m, s, c);
 }
 
 std::vector<std::size_t> best_actions(const Mdp& m, const Solution& s, std::uint64_t state,
@@ -1079,9 +1087,9 @@ std::vector<std::size_t> best_actions(const Mdp& m, const Solution& s, std::uint
     if (s.policy[state] < 0) return out;
     double best = -std::numeric_limits<double>::infinity();
     for (Index c = m.first_choice[state]; c < m.first_choice[state + 1]; ++c)
-        best = std::max(best, choice_value(m, s, c));
+        best = std::max(best, value_of_choice(m, s, c));
     for (Index c = m.first_choice[state]; c < m.first_choice[state + 1]; ++c)
-        if (choice_value(m, s, c) >= best - tolerance * (1 + std::abs(best)))
+        if (value_of_choice(m, s, c) >= best - tolerance * (1 + std::abs(best)))
             out.push_back(m.choice_action[static_cast<std::size_t>(c)]);
     std::sort(out.begin(), out.end());
     return out;
