@@ -22,6 +22,9 @@ add_test(NAME install_and_consume
          COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/consumer/run.sh ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
                  "${CMAKE_CXX_FLAGS}")
 
+# Every script answers --help at once (tests/scripts/help.sh).
+add_test(NAME scripts/help COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/help.sh ${PROJECT_SOURCE_DIR})
+
 # The HTTP service, driven through the Python client (clients/python/) against a real server.
 find_package(Python3 COMPONENTS Interpreter)
 if(Python3_Interpreter_FOUND)
