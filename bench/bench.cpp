@@ -357,6 +357,16 @@ const engine::Mdp& cyclic_mdp(bool large = false) {
     return big;
 }
 
+// The small cyclic workload's shape with every successor among its first 1,024 states: its
+// sweeps read the same bytes in the same order, but V's reads hit the L1 cache. A sweep of it
+// over the read is what the solver's sweep costs without V's scattered reads.
+constexpr std::uint64_t local_successors = 1024;
+const engine::Mdp& cyclic_local_mdp() {
+    static const engine::Mdp local =
+        bench::make_random_mdp(quick ? 10'000 : 100'000, 20, 5, 3, local_successors);
+    return local;
+}
+
 constexpr double cyclic_tolerance = 1e-6;
 
 // The bound for a cyclic solve: the plain value-iteration loop over the CSR arrays (Jacobi
@@ -464,36 +474,49 @@ double median_of(std::vector<double> v) {
 // median of the pairs, is the figure judged (the machine's speed moves from one second to the
 // next, and the streaming_read benchmarks run a minute away). A fresh Solution's first solve
 // faults in its buffers (Q of every choice among them), which is not a sweep's cost: that
-// solve is not timed.
+// solve is not timed. After the read, the same for the local workload (cyclic_local_mdp),
+// printed beside: the part of the ratio that V's scattered reads cost.
 void solve_cyclic_vi(benchmark::State& state) {
     const engine::Mdp& mdp = cyclic_mdp();
+    const engine::Mdp& local = cyclic_local_mdp();
     engine::SolverOptions options;
     options.tolerance = cyclic_tolerance;
     const std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)),
                                    1.0);
-    engine::Solution solution;
+    if (sweep_bytes(local) != sweep_bytes(mdp))
+        state.SkipWithError("the local workload reads other bytes");
+    engine::Solution solution, local_solution;
     engine::value_iteration(mdp, options, solution);
-    double total = 0;
-    std::vector<double> ratios;
-    for (auto _ : state) {
+    engine::value_iteration(local, options, local_solution);
+    const auto per_pass = [&](const engine::Mdp& m, engine::Solution& s) {
         const auto start = Clock::now();
-        engine::value_iteration(mdp, options, solution);
+        engine::value_iteration(m, options, s);
         const double took = seconds_since(start);
+        benchmark::DoNotOptimize(s.values.data());
+        return std::pair{took, took / static_cast<double>(s.sweeps + 1)};
+    };
+    double total = 0;
+    std::vector<double> ratios, local_ratios;
+    for (auto _ : state) {
+        const auto [took, pass] = per_pass(mdp, solution);
         total += took;
-        benchmark::DoNotOptimize(solution.values.data());
         double sum[2];
         const double read =
             std::min(read_seconds(data, 1, &sum[0]), read_seconds(data, 2, &sum[1]));
         if (sum[0] != static_cast<double>(data.size()) || sum[1] != sum[0])
             state.SkipWithError("the sum is wrong");
-        ratios.push_back(took / static_cast<double>(solution.sweeps + 1) / read);
+        ratios.push_back(pass / read);
+        local_ratios.push_back(per_pass(local, local_solution).second / read);
     }
-    if (!solution.converged) state.SkipWithError("value iteration did not converge");
+    if (!solution.converged || !local_solution.converged)
+        state.SkipWithError("value iteration did not converge");
     const double per_solve = total / static_cast<double>(state.iterations());
     figure["VI sweep / read"] = median_of(ratios);
     figure["VI sweep / read least"] = *std::min_element(ratios.begin(), ratios.end());
     figure["VI sweep / read most"] = *std::max_element(ratios.begin(), ratios.end());
+    figure["VI sweep / read, V in L1"] = median_of(local_ratios);
     state.counters["x_read"] = figure["VI sweep / read"];
+    state.counters["x_read_V_in_L1"] = figure["VI sweep / read, V in L1"];
     // What its passes read, over the whole solve's time: its sweeps and the greedy policy's
     // pass at the end, which reads what a sweep reads (and writes Q besides).
     const double bytes = sweep_bytes(mdp) * static_cast<double>(solution.sweeps + 1);
@@ -1095,6 +1118,7 @@ void judge(const Collector& collector) {
          fmt("sweep %.2fx the faster read", vi_x_stream) +
              fmt(" (pairs %.2f-", figure["VI sweep / read least"]) +
              fmt("%.2fx;", figure["VI sweep / read most"]) +
+             fmt(" V in L1 %.2fx;", figure["VI sweep / read, V in L1"]) +
              fmt(" apart %.2fx:", std::max(figure["stream GB/s @1"], figure["stream GB/s @2"]) /
                                       figure["VI sweep GB/s"]) +
              fmt(" %.1f", figure["stream GB/s @1"]) +

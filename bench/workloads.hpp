@@ -83,11 +83,16 @@ inline RuleBase make_rules(const Schema& schema, std::size_t n, std::size_t max_
 }
 
 // A random sparse MDP: every state has `actions` choices, each with `successors` distinct
-// random successors of random probabilities, and a reward in [-1, 1].
+// random successors of random probabilities, and a reward in [-1, 1]. The successors are drawn
+// from the first `successor_states` states (all of them if 0).
 inline engine::Mdp make_random_mdp(std::uint64_t states, std::size_t actions,
-                                   std::size_t successors, std::uint64_t seed) {
+                                   std::size_t successors, std::uint64_t seed,
+                                   std::uint64_t successor_states = 0) {
+    if (successor_states == 0) successor_states = states;
+    if (successor_states > states || successor_states < successors)
+        throw std::invalid_argument("make_random_mdp: successor_states out of range");
     std::mt19937_64 rng(seed);
-    std::uniform_int_distribution<std::uint64_t> next(0, states - 1);
+    std::uniform_int_distribution<std::uint64_t> next(0, successor_states - 1);
     std::uniform_real_distribution<double> unit(0, 1);
     engine::MdpBuilder builder(states, actions);
     std::vector<std::pair<std::uint64_t, double>> row(successors);
