@@ -483,8 +483,10 @@ void solve_cyclic_vi(benchmark::State& state) {
     options.tolerance = cyclic_tolerance;
     const std::vector<double> data(static_cast<std::size_t>(sweep_bytes(mdp) / sizeof(double)),
                                    1.0);
-    if (sweep_bytes(local) != sweep_bytes(mdp))
+    if (sweep_bytes(local) != sweep_bytes(mdp)) {
         state.SkipWithError("the local workload reads other bytes");
+        return; // the loop would not run: no ratios to take the median of
+    }
     engine::Solution solution, local_solution;
     engine::value_iteration(mdp, options, solution);
     engine::value_iteration(local, options, local_solution);
