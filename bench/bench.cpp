@@ -358,8 +358,9 @@ const engine::Mdp& cyclic_mdp(bool large = false) {
 }
 
 // The small cyclic workload's shape with every successor among its first 1,024 states: its
-// sweeps read the same bytes in the same order, but V's reads hit the L1 cache. A sweep of it
-// over the read is what the solver's sweep costs without V's scattered reads.
+// sweeps read the same bytes in the same order, but V's reads stay within 8 KB, which the L1
+// cache holds. A sweep of it over the read is what the solver's sweep costs without V's
+// scattered reads.
 constexpr std::uint64_t local_successors = 1024;
 const engine::Mdp& cyclic_local_mdp() {
     static const engine::Mdp local =

@@ -10,12 +10,13 @@ fail() { echo "FAIL: $*" >&2; status=1; }
 scratch=$(mktemp -d)
 trap 'rm -rf "$scratch"' EXIT
 help_check='[[ ${1:-} == -h || ${1:-} == --help ]]'
-# The first line after the leading comment, which must start with the check.
-first_command() { sed -n '2,$p' "$1" | grep -v -m 1 '^#'; }
+# Line N of a script's commands, after its leading comment: the first must be the --help
+# check, and in a script without arguments the second their refusal.
+command_line() { sed -n '2,$p' "$1" | grep -v '^#' | sed -n "$2p"; }
 for script in "$source_dir"/scripts/*; do
     name=scripts/$(basename "$script")
     [[ -x $script ]] || { fail "$name is not executable"; continue; }
-    if [[ $(first_command "$script") != "$help_check"* ]]; then
+    if [[ $(command_line "$script" 1) != "$help_check"* ]]; then
         fail "$name does not check for --help before anything else"
         continue
     fi
@@ -28,8 +29,7 @@ for script in "$source_dir"/scripts/*; do
 done
 for name in test example setup; do
     script=$source_dir/scripts/$name
-    # The refusal must come right after the --help check, before setup or ctest could run.
-    if ! sed -n '2,$p' "$script" | grep -v '^#' | sed -n 2p | grep -q 'takes no arguments'; then
+    if [[ $(command_line "$script" 2) != *"takes no arguments"* ]]; then
         fail "scripts/$name does not refuse arguments before anything else"
         continue
     fi
