@@ -809,6 +809,7 @@ int run_simulate(const Options& o) {
         refuse(!o.rules_out.empty(), "--rules-out");
         refuse(o.sim.learn_dynamics, "--learn-dynamics");
         refuse(o.sim.exceptions, "--exceptions");
+        refuse(o.sim.learn_true_profile, "--learn-true-profile");
         refuse(!o.via.empty(), "--via");
         follow = load_rule_base(o.follow, *domain, diagnostics);
         print(diagnostics);
@@ -824,6 +825,9 @@ int run_simulate(const Options& o) {
                          "--population N");
     if (!o.inferred_csv.empty() && o.sim.population == 0)
         throw UsageError("--inferred-csv follows each user of a population: give --population N");
+    if (o.sim.learn_true_profile && o.sim.hide_profile == 0)
+        throw UsageError("--learn-true-profile gives the learners the values --hide-profile hides: "
+                         "give --hide-profile P above 0");
     if (!o.inferred_csv.empty() && o.sim.hide_profile == 0)
         throw UsageError("--inferred-csv writes what the robot inferred of hidden profile values: "
                          "give --hide-profile P above 0");
@@ -1128,6 +1132,9 @@ void add_simulate(CLI::App& app, int& exit_code) {
                     "Hide each profile value from the robot with chance P (once per user of "
                     "--population, else per trace); the robot infers them from the answers")
         ->check(real_number(0, 1));
+    cmd->add_flag("--learn-true-profile", o->sim.learn_true_profile,
+                  "With --hide-profile: the learners learn each answer at once with the user's "
+                  "true values (the robot still decides without them): a bound, not a robot");
     cmd->add_option(
         "--inferred-csv", o->inferred_csv,
         "Write, after each trace of a user with hidden values, the robot's likeliest "

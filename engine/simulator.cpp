@@ -240,7 +240,11 @@ public:
             mine.insert(mine.end(), rewards.begin(), rewards.end());
         }
         if (options_.follow) return; // a fixed rule base: nothing to learn, nothing to re-plan
-        if (!unknown_.empty()) {
+        if (!unknown_.empty() && options_.learn_true_profile) {
+            for (auto& fr : rewards)
+                for (const std::size_t a : unknown_)
+                    fr.situation[a] = truth_[a];
+        } else if (!unknown_.empty()) {
             // Rewards with hidden values wait until the user's belief (this trace's answers
             // included) reaches known_probability for every one; then they are all learned
             // from, the oldest first, with the inferred values.
@@ -276,6 +280,8 @@ public:
         }
         replan(session_.learner().rule_base(learn::Learner::Order::any));
     }
+
+    void told_profile(const Situation& truth) override { truth_ = truth; }
 
     RuleBase learned() const override { return session_.learner().rule_base(); }
 
@@ -360,7 +366,8 @@ private:
     std::string user_;
     std::vector<std::size_t> unknown_;
     std::vector<AttributeBelief> beliefs_;
-    Trace current_; // the trace so far, when it leaves values unknown
+    Situation truth_; // the user's true values (told_profile), with learn_true_profile
+    Trace current_;   // the trace so far, when it leaves values unknown
     // Per user, the feedback rewards not learned from yet for their hidden values.
     std::map<std::string, std::vector<FeedbackReward>, std::less<>> waiting_;
     // With hidden profile values: every user's feedback rewards so far, as the robot saw them.
@@ -554,6 +561,8 @@ SimulationResult simulate(const Schema& schema, const RuleBase& users, learn::Me
         }
         block.positive_traces += positive_trace;
         ++block.traces;
+        if (options.learn_true_profile)
+            robot.told_profile(s); // its profile values are the true ones
         robot.end(trace);
         const std::size_t n = options.record_inferred ? ++user_traces[trace.user] : 0;
         if (options.record_inferred && !hidden_attributes.empty()) {

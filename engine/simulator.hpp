@@ -54,6 +54,11 @@ struct SimulationOptions {
     // kb::known_probability for each hidden value, then learned from with the inferred values.
     // Without a population, a trace with a hidden value is a user of its own (`sim-tN`).
     double hide_profile = 0;
+    // With hide_profile: each feedback reward is learned from at once, with the user's true
+    // values in place of the hidden ones (SimulatedRobot::told_profile). The decisions still
+    // weigh the completions, and the beliefs still come from the answers as the robot saw them:
+    // a bound on what learning from a hidden user's answers early can gain (docs/experiment.md).
+    bool learn_true_profile = false;
     // Whether SimulationResult::inferred is filled in.
     bool record_inferred = false;
     // The learner (direct, generalised or robust) learns each user's exceptions on top of the
@@ -142,6 +147,9 @@ public:
     // The trace, complete, is over; the robot learns from it (re-planning every
     // SimulationOptions::replan_every traces).
     virtual void end(const Trace& trace) = 0;
+    // With SimulationOptions::learn_true_profile, before end(): a situation whose profile values
+    // are the user's true ones, hidden ones included.
+    virtual void told_profile(const Situation& truth) { (void)truth; }
     // The rules learned so far, when this side holds them (empty otherwise).
     virtual RuleBase learned() const = 0;
     // What the robot infers now of `user`'s `unknown` profile values (schema indices), from

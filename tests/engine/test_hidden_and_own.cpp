@@ -109,6 +109,51 @@ TEST_CASE("hidden profile values are inferred from the user's answers") {
     CHECK(r.blocks.back().negative_actions == 0);
 }
 
+TEST_CASE("learn_true_profile: the learners are told the hidden values, the robot is not") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 300;
+    o.population = 20;
+    // Without hidden values there is nothing to tell: the run without it.
+    const auto plain = traces_of(schema, w.users, learn::Method::oracle, o);
+    o.learn_true_profile = true;
+    CHECK(traces_of(schema, w.users, learn::Method::oracle, o) == plain);
+    // With every value hidden, no reward's situation is ever whole: no reward is learned (the
+    // oracle's `important` lines are what it is told), unless the learner is told the values.
+    o.hide_profile = 1;
+    o.learn_true_profile = false;
+    const auto blind = simulate(schema, w.users, learn::Method::oracle, o);
+    o.learn_true_profile = true;
+    const auto told = simulate(schema, w.users, learn::Method::oracle, o);
+    const auto rewards = [](const SimulationResult& r) {
+        return std::count_if(r.learned.statements.begin(), r.learned.statements.end(),
+                             [](const Statement& s) { return s.kind == StatementKind::reward; });
+    };
+    CHECK(rewards(blind) == 0);
+    CHECK(rewards(told) > 0);
+    // The robot's traces still leave every value out, and its first trace is decided alike
+    // (what the learner is told reaches the robot's plan only after a trace ends).
+    std::vector<std::string> first[2];
+    std::size_t given = 0;
+    for (const bool tell : {false, true}) {
+        o.learn_true_profile = tell;
+        o.traces = 1;
+        first[tell] = traces_of(schema, w.users, learn::Method::oracle, o);
+        o.traces = 300;
+    }
+    CHECK(first[0] == first[1]);
+    simulate(schema, w.users, learn::Method::oracle, o,
+             [&](const Trace& t) { given += t.profile.size(); });
+    CHECK(given == 0);
+    // Told, the robot's rules and beliefs get to where it decides well.
+    const auto negatives = [](const SimulationResult& r, std::size_t b) {
+        return r.blocks.at(b).negative_actions;
+    };
+    CHECK(negatives(told, told.blocks.size() - 1) < negatives(told, 0));
+    CHECK(negatives(told, told.blocks.size() - 1) < negatives(blind, blind.blocks.size() - 1));
+}
+
 TEST_CASE("gen world --exceptions: K users of N with one or two likes of their own") {
     WorldOptions o;
     o.seed = 4;
