@@ -24,6 +24,9 @@ add_test(NAME install_and_consume
 
 # Every script answers --help at once (tests/scripts/help.sh).
 add_test(NAME scripts/help COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/help.sh ${PROJECT_SOURCE_DIR})
+# scripts/personal hidden on a small run, with and without --learn-true-profile.
+add_test(NAME scripts/personal COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/scripts/personal.sh
+                                       ${PROJECT_SOURCE_DIR} $<TARGET_FILE:rapport>)
 
 # The HTTP service, driven through the Python client (clients/python/) against a real server.
 find_package(Python3 COMPONENTS Interpreter)
