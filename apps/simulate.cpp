@@ -644,6 +644,8 @@ void refuse_for_via(const Options& o, const std::vector<learn::Method>& algorith
     if (o.sim.hide_profile > 0)
         refused("--hide-profile", "values are hidden from the in-process robot only (the "
                                   "beliefs --inferred-csv reports are not the server's)");
+    if (o.sim.learn_true_profile)
+        refused("--learn-true-profile", "the server learns from the traces as it gets them");
     if (o.sim.exceptions)
         refused("--exceptions", "the server's rule file says whether it learns exceptions (its "
                                 "`learned by` line)");

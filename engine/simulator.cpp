@@ -241,9 +241,12 @@ public:
         }
         if (options_.follow) return; // a fixed rule base: nothing to learn, nothing to re-plan
         if (!unknown_.empty() && options_.learn_true_profile) {
+            // The bound: learned from at once, as if the profile were whole. answers_ above
+            // keeps them as seen, so that the beliefs are formed as without it.
             for (auto& fr : rewards)
                 for (const std::size_t a : unknown_)
-                    fr.situation[a] = truth_[a];
+                    fr.situation[a] = truth_.at(a);
+            truth_.clear(); // told again before the next trace's end
         } else if (!unknown_.empty()) {
             // Rewards with hidden values wait until the user's belief (this trace's answers
             // included) reaches known_probability for every one; then they are all learned

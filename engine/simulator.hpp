@@ -149,7 +149,7 @@ public:
     virtual void end(const Trace& trace) = 0;
     // With SimulationOptions::learn_true_profile, before end(): a situation whose profile values
     // are the user's true ones, hidden ones included.
-    virtual void told_profile(const Situation& truth) { (void)truth; }
+    virtual void told_profile(const Situation& /*truth*/) {}
     // The rules learned so far, when this side holds them (empty otherwise).
     virtual RuleBase learned() const = 0;
     // What the robot infers now of `user`'s `unknown` profile values (schema indices), from

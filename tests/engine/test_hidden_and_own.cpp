@@ -13,6 +13,7 @@
 #include <algorithm>
 #include <map>
 #include <set>
+#include <tuple>
 
 using namespace rapport;
 using namespace rapport::engine;
@@ -132,17 +133,8 @@ TEST_CASE("learn_true_profile: the learners are told the hidden values, the robo
     };
     CHECK(rewards(blind) == 0);
     CHECK(rewards(told) > 0);
-    // The robot's traces still leave every value out, and its first trace is decided alike
-    // (what the learner is told reaches the robot's plan only after a trace ends).
-    std::vector<std::string> first[2];
+    // The robot's traces still leave every value out.
     std::size_t given = 0;
-    for (const bool tell : {false, true}) {
-        o.learn_true_profile = tell;
-        o.traces = 1;
-        first[tell] = traces_of(schema, w.users, learn::Method::oracle, o);
-        o.traces = 300;
-    }
-    CHECK(first[0] == first[1]);
     simulate(schema, w.users, learn::Method::oracle, o,
              [&](const Trace& t) { given += t.profile.size(); });
     CHECK(given == 0);
@@ -152,6 +144,36 @@ TEST_CASE("learn_true_profile: the learners are told the hidden values, the robo
     };
     CHECK(negatives(told, told.blocks.size() - 1) < negatives(told, 0));
     CHECK(negatives(told, told.blocks.size() - 1) < negatives(blind, blind.blocks.size() - 1));
+}
+
+TEST_CASE("learn_true_profile reaches the learner only: decisions and beliefs as without it") {
+    const VideoWorld w;
+    const Schema schema(w.domain, 0);
+    SimulationOptions o;
+    o.traces = 300;
+    o.population = 20;
+    o.hide_profile = 0.5;
+    o.record_inferred = true;
+    const auto inferred = [&](learn::Method m) {
+        std::vector<std::tuple<std::string, std::size_t, std::uint8_t, double>> out;
+        for (const auto& i : simulate(schema, w.users, m, o).inferred)
+            out.emplace_back(i.user, i.user_trace, i.likeliest, i.probability);
+        return out;
+    };
+    // The omniscient robot learns nothing: told or not, the same run, beliefs included.
+    const auto blind = traces_of(schema, w.users, learn::Method::omniscient, o);
+    const auto blind_inferred = inferred(learn::Method::omniscient);
+    o.learn_true_profile = true;
+    CHECK(traces_of(schema, w.users, learn::Method::omniscient, o) == blind);
+    CHECK(inferred(learn::Method::omniscient) == blind_inferred);
+    // A learner that never re-plans decides and infers by its first rules: the same run too.
+    o.replan_every = o.traces + 1;
+    for (const auto m : {learn::Method::generalised, learn::Method::robust}) {
+        o.learn_true_profile = false;
+        const auto plain = traces_of(schema, w.users, m, o);
+        o.learn_true_profile = true;
+        CHECK(traces_of(schema, w.users, m, o) == plain);
+    }
 }
 
 TEST_CASE("gen world --exceptions: K users of N with one or two likes of their own") {
