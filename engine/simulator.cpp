@@ -13,6 +13,7 @@
 #include <ctime>
 #include <memory>
 #include <set>
+#include <stdexcept>
 
 namespace rapport::engine {
 
@@ -243,9 +244,12 @@ public:
         if (!unknown_.empty() && options_.learn_true_profile) {
             // The bound: learned from at once, as if the profile were whole. answers_ above
             // keeps them as seen, so that the beliefs are formed as without it.
+            if (truth_.size() != schema_.size())
+                throw std::logic_error("learn_true_profile: the trace ended without "
+                                       "told_profile() giving the user's true values");
             for (auto& fr : rewards)
                 for (const std::size_t a : unknown_)
-                    fr.situation[a] = truth_.at(a);
+                    fr.situation[a] = truth_[a];
             truth_.clear(); // told again before the next trace's end
         } else if (!unknown_.empty()) {
             // Rewards with hidden values wait until the user's belief (this trace's answers

@@ -339,3 +339,29 @@ activity watch {
     interact(*robot, schema, "h", "", "quiet", {{"sports", "yes"}});
     CHECK(loud_male());
 }
+
+TEST_CASE("learn_true_profile: a trace with hidden values that ends untold is refused") {
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
+feedback { yes = +1  no = -1 }
+activity watch {
+    context { noise: quiet | loud }
+    phase film: sports | drama
+}
+)"},
+                                             d);
+    REQUIRE(domain);
+    const Schema schema(*domain, 0);
+    SimulationOptions o;
+    o.population = 3;
+    o.hide_profile = 0.5;
+    o.learn_true_profile = true;
+    auto robot = in_process_robot(schema, RuleBase{}, learn::Method::direct, o);
+    // A whole profile needs no telling.
+    CHECK_NOTHROW(interact(*robot, schema, "k1", "male", "quiet", {{"sports", "yes"}}));
+    // A hidden one does, before each trace's end: told once, then not.
+    robot->told_profile({1, 0});
+    CHECK_NOTHROW(interact(*robot, schema, "h", "", "quiet", {{"sports", "no"}}));
+    CHECK_THROWS_WITH_AS(interact(*robot, schema, "h", "", "quiet", {{"sports", "no"}}),
+                         doctest::Contains("told_profile"), std::logic_error);
+}
