@@ -265,6 +265,21 @@ TEST_CASE("the oracle told the exceptions beats the plain oracle for an exceptio
 
 namespace {
 
+// Two genders, two noise levels, one phase of two films: small enough to follow each answer.
+Domain tv_domain() {
+    Diagnostics d;
+    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
+feedback { yes = +1  no = -1 }
+activity watch {
+    context { noise: quiet | loud }
+    phase film: sports | drama
+}
+)"},
+                                             d);
+    REQUIRE(domain);
+    return *domain;
+}
+
 // The robot's side of one trace: begin with the context, each obsel observed, then end.
 void interact(SimulatedRobot& robot, const Schema& schema, const std::string& user,
               const std::string& gender, const std::string& noise,
@@ -301,17 +316,8 @@ void interact(SimulatedRobot& robot, const Schema& schema, const std::string& us
 } // namespace
 
 TEST_CASE("a hidden user's rewards wait until their values are inferred, then are learned from") {
-    Diagnostics d;
-    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
-feedback { yes = +1  no = -1 }
-activity watch {
-    context { noise: quiet | loud }
-    phase film: sports | drama
-}
-)"},
-                                             d);
-    REQUIRE(domain);
-    const Schema schema(*domain, 0);
+    const Domain domain = tv_domain();
+    const Schema schema(domain, 0);
     SimulationOptions o;
     o.population = 3;
     o.hide_profile =
@@ -341,17 +347,8 @@ activity watch {
 }
 
 TEST_CASE("learn_true_profile: a trace with hidden values that ends untold is refused") {
-    Diagnostics d;
-    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
-feedback { yes = +1  no = -1 }
-activity watch {
-    context { noise: quiet | loud }
-    phase film: sports | drama
-}
-)"},
-                                             d);
-    REQUIRE(domain);
-    const Schema schema(*domain, 0);
+    const Domain domain = tv_domain();
+    const Schema schema(domain, 0);
     SimulationOptions o;
     o.population = 3;
     o.hide_profile = 0.5;
