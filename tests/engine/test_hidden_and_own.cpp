@@ -6,6 +6,7 @@
 #include "grammar/printer.hpp"
 #include "grammar/reader.hpp"
 #include "rules/generate.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/video_world.hpp"
 
 #include <doctest/doctest.h>
@@ -267,17 +268,13 @@ namespace {
 
 // Two genders, two noise levels, one phase of two films: small enough to follow each answer.
 Domain tv_domain() {
-    Diagnostics d;
-    const auto domain = grammar::read_domain({"tv.domain", R"(profile { gender: male | female }
+    return testing::read_domain(R"(profile { gender: male | female }
 feedback { yes = +1  no = -1 }
 activity watch {
     context { noise: quiet | loud }
     phase film: sports | drama
 }
-)"},
-                                             d);
-    REQUIRE(domain);
-    return *domain;
+)");
 }
 
 // The robot's side of one trace: begin with the context, each obsel observed, then end.
