@@ -5,6 +5,7 @@
 #include "engine/evaluate.hpp"
 #include "engine/simulator.hpp"
 #include "grammar/reader.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/video_world.hpp"
 
 #include <doctest/doctest.h>
@@ -18,10 +19,7 @@ using namespace rapport::engine;
 namespace {
 
 Domain domain_of(const std::string& text) {
-    Diagnostics d;
-    auto domain = grammar::read_domain({"test.domain", text}, d);
-    REQUIRE_FALSE(d.has_errors());
-    return *domain;
+    return testing::read_domain(text);
 }
 
 RuleBase rules_of(const std::string& text, const Domain& domain) {

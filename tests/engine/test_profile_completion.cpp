@@ -4,6 +4,7 @@
 #include "engine/profile_completion.hpp"
 #include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
@@ -26,15 +27,9 @@ activity watch {
 struct World {
     Domain domain;
     RuleBase rules;
-    World(const std::string& rules_text) {
-        Diagnostics d;
-        auto read = grammar::read_domain({"w.domain", world}, d);
-        REQUIRE(read);
-        domain = *read;
-        auto r = grammar::read_rules({"g.rules", rules_text}, domain, d);
-        REQUIRE(r);
-        rules = *r;
-    }
+    World(const std::string& rules_text)
+        : domain(testing::read_domain(world))
+        , rules(testing::read_rules(rules_text, domain)) {}
 };
 
 // An answer to `action` in a situation (age, gender, noise; unknown_value where unknown).

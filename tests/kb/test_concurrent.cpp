@@ -1,12 +1,12 @@
 // Several `rapport` processes on one knowledge base or one folder at once: ingests creating the
 // same new knowledge base all land, and learns writing rule files of one folder wait for each
 // other instead of refusing.
-#include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/process.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
 
@@ -34,9 +34,7 @@ TEST_CASE("ingests creating one new knowledge base at the same moment all land, 
     const fs::path dir =
         fs::temp_directory_path() / ("rapport-concurrent-" + std::to_string(::getpid()));
     fs::create_directories(dir);
-    Diagnostics d;
-    const auto domain = grammar::read_domain(*grammar::load_source(domain_path, d), d);
-    REQUIRE(domain);
+    const auto domain = testing::read_domain_file(domain_path);
     constexpr int writers = 4;
     constexpr int per_writer = 25;
     std::vector<std::string> files;
@@ -46,7 +44,7 @@ TEST_CASE("ingests creating one new knowledge base at the same moment all land, 
         std::ofstream out(files.back());
         for (int i = 0; i < per_writer; ++i)
             out << kb::to_json_line(testing::random_trace(
-                       *domain, rng, "w" + std::to_string(w) + "t" + std::to_string(i)))
+                       domain, rng, "w" + std::to_string(w) + "t" + std::to_string(i)))
                 << "\n";
     }
     int failed_rounds = 0;

@@ -6,6 +6,7 @@
 #include "kb/trace_json.hpp"
 #include "tests/support/process.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/read_models.hpp"
 
 #include <doctest/doctest.h>
 
@@ -24,9 +25,7 @@ TEST_CASE("ingest killed at random moments, 20 times") {
         fs::temp_directory_path() / ("rapport-crash-" + std::to_string(::getpid()));
     fs::create_directories(dir);
     const std::string domain_path = RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain";
-    Diagnostics d;
-    const auto domain = grammar::read_domain(*grammar::load_source(domain_path, d), d);
-    REQUIRE(domain);
+    const auto domain = testing::read_domain_file(domain_path);
     // Four files of traces; each ingest is one transaction, so each file lands whole or not.
     std::mt19937_64 rng(42);
     std::map<std::string, std::size_t> obsels_of; // trace id -> obsel count
@@ -37,7 +36,7 @@ TEST_CASE("ingest killed at random moments, 20 times") {
         std::ofstream out(files.back());
         for (int i = 0; i < per_file_traces; ++i) {
             const Trace t = testing::random_trace(
-                *domain, rng, "f" + std::to_string(f) + "t" + std::to_string(i));
+                domain, rng, "f" + std::to_string(f) + "t" + std::to_string(i));
             obsels_of[t.id] = t.obsels.size();
             out << kb::to_json_line(t) << "\n";
         }

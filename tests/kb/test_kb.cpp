@@ -5,6 +5,7 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
@@ -32,10 +33,7 @@ activity watch {
 )";
 
 Domain the_domain() {
-    Diagnostics d;
-    auto domain = grammar::read_domain({"w.domain", world}, d);
-    REQUIRE(domain);
-    return *domain;
+    return testing::read_domain(world);
 }
 
 Trace parse(const std::string& line) {

@@ -8,6 +8,7 @@
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/process.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
@@ -35,10 +36,7 @@ std::string read(const fs::path& p) {
 }
 
 Domain video() {
-    Diagnostics d;
-    const auto domain = grammar::read_domain(*grammar::load_source(domain_path, d), d);
-    REQUIRE(domain);
-    return *domain;
+    return testing::read_domain_file(domain_path);
 }
 
 using testing::Scratch;

@@ -2,11 +2,11 @@
 // traces) as a service keeps them: one committed transaction per obsel, read back after a
 // restart, closed into exactly what add_trace stores; two connections of one process on one
 // file, from two threads.
-#include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
 #include "tests/support/random_traces.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
@@ -26,10 +26,7 @@ namespace {
 const std::string domain_path = RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain";
 
 Domain video() {
-    Diagnostics d;
-    const auto domain = grammar::read_domain(*grammar::load_source(domain_path, d), d);
-    REQUIRE(domain);
-    return *domain;
+    return testing::read_domain_file(domain_path);
 }
 
 using testing::Scratch;

@@ -1,9 +1,9 @@
 // Profiles that are not fully known (issue 21): a trace may give a profile attribute as null or
 // leave it out; the knowledge base stores it as unknown and keeps what was inferred of it.
-#include "grammar/reader.hpp"
 #include "kb/knowledge_base.hpp"
 #include "kb/schema.hpp"
 #include "kb/trace_json.hpp"
+#include "tests/support/read_models.hpp"
 #include "tests/support/scratch.hpp"
 
 #include <doctest/doctest.h>
@@ -13,18 +13,13 @@ using namespace rapport;
 namespace {
 
 Domain two_attributes() {
-    Diagnostics d;
-    auto domain =
-        grammar::read_domain({"w.domain", R"(profile { age: child | adult  gender: female | male }
+    return testing::read_domain(R"(profile { age: child | adult  gender: female | male }
 feedback { yes = +1  no = -1 }
 activity watch {
     context { noise: low | high }
     phase room: kitchen | lounge
 }
-)"},
-                             d);
-    REQUIRE(domain);
-    return *domain;
+)");
 }
 
 std::variant<Trace, TraceError> line_of(const std::string& profile) {

@@ -33,12 +33,8 @@ struct Scratch {
 };
 
 const Domain& example_domain() {
-    static const Domain domain = [] {
-        Diagnostics d;
-        const auto source =
-            grammar::load_source(RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain", d);
-        return *grammar::read_domain(*source, d);
-    }();
+    static const Domain domain =
+        testing::read_domain_file(RAPPORT_SOURCE_DIR "/examples/video_projection/video.domain");
     return domain;
 }
 

@@ -5,26 +5,41 @@
 
 #include <doctest/doctest.h>
 
+#include <optional>
 #include <string>
+#include <utility>
 
 namespace rapport::testing {
 
-inline Domain read_domain(const std::string& text) {
-    Diagnostics d;
-    auto domain = grammar::read_domain({"t.domain", text}, d);
+// What a reader returned, after showing its diagnostics; fails the test if it read nothing.
+template <class T>
+T required(std::optional<T> read, const Diagnostics& d) {
     for (const auto& item : d.items())
         MESSAGE(render(item));
-    REQUIRE(domain);
-    return *domain;
+    REQUIRE(read);
+    return std::move(*read);
+}
+
+inline Domain read_domain(const std::string& text) {
+    Diagnostics d;
+    return required(grammar::read_domain({"t.domain", text}, d), d);
+}
+
+inline Domain read_domain_file(const std::string& path) {
+    Diagnostics d;
+    const auto source = required(grammar::load_source(path, d), d);
+    return required(grammar::read_domain(source, d), d);
 }
 
 inline RuleBase read_rules(const std::string& text, const Domain& domain) {
     Diagnostics d;
-    auto rules = grammar::read_rules({"t.rules", text}, domain, d);
-    for (const auto& item : d.items())
-        MESSAGE(render(item));
-    REQUIRE(rules);
-    return *rules;
+    return required(grammar::read_rules({"t.rules", text}, domain, d), d);
+}
+
+inline RuleBase read_rules_file(const std::string& path, const Domain& domain) {
+    Diagnostics d;
+    const auto source = required(grammar::load_source(path, d), d);
+    return required(grammar::read_rules(source, domain, d), d);
 }
 
 } // namespace rapport::testing
