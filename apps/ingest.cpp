@@ -9,9 +9,16 @@
 #include <cerrno>
 #include <charconv>
 #include <cmath>
+#include <condition_variable>
 #include <cstdio>
 #include <cstring>
+#include <deque>
+#include <exception>
+#include <functional>
 #include <memory>
+#include <mutex>
+#include <thread>
+#include <utility>
 #include <vector>
 
 namespace rapport::cli {
@@ -78,6 +85,152 @@ struct IngestCounts {
     std::size_t skipped = 0;
 };
 
+// What the reading thread makes of one line, for the writing thread to land in order.
+struct ReadLine {
+    std::uint32_t number = 0;       // in its file, from 1
+    std::vector<TraceError> errors; // too long, malformed or invalid: the line is skipped
+    Trace trace;                    // otherwise valid and canonical,
+    std::vector<FeedbackReward> rewards;
+    std::vector<TraceError> unrewarded; // and these said if it is added
+};
+
+struct Batch {
+    explicit Batch(std::size_t file = 0)
+        : file(file) {}
+    std::size_t file;
+    std::size_t lines_read = 0; // blank ones too, for the progress line
+    std::vector<ReadLine> lines;
+    std::size_t bytes = 0; // of its lines, and a share for each line's own parts
+    bool file_ends = false;
+    bool read_failed = false; // with file_ends: the file could not be read to its end,
+    int read_errno = 0;       // for this reason
+};
+
+// Lines read ahead of the writer, in bytes (and `line_bytes` more a line): past this the reader
+// waits, so that memory stays bounded whatever the input. One batch always goes, however large.
+constexpr std::size_t read_ahead_bytes = 2 << 20;
+constexpr std::size_t line_bytes = 256;
+
+// Hands batches from the reading thread to the writing one, and the spent ones back, so that
+// the reading thread frees what it allocated, off the writer's path.
+class BatchQueue {
+public:
+    // False once the writer has stopped: the reader then gives up.
+    bool push(Batch batch) {
+        std::unique_lock lock(mutex_);
+        while (true) {
+            if (!spent_.empty()) { // freed here, unlocked, on the reading thread
+                std::deque<Batch> spent;
+                spent.swap(spent_);
+                lock.unlock();
+                spent.clear();
+                lock.lock();
+                continue;
+            }
+            if (stopped_) return false;
+            if (in_flight_ == 0 || in_flight_ + batch.bytes <= read_ahead_bytes) break;
+            room_.wait(lock);
+        }
+        in_flight_ += batch.bytes;
+        waiting_.push_back(std::move(batch));
+        ready_.notify_one();
+        return true;
+    }
+    // The reading thread stopped on this (out of memory, say): the writer throws it. Copying
+    // an exception_ptr allocates nothing, so this holds where a new batch could not.
+    void fail(std::exception_ptr error) {
+        std::lock_guard lock(mutex_);
+        failure_ = std::move(error);
+        ready_.notify_one();
+    }
+    Batch pop() {
+        std::unique_lock lock(mutex_);
+        ready_.wait(lock, [&] { return !waiting_.empty() || failure_; });
+        if (failure_) std::rethrow_exception(failure_);
+        Batch batch = std::move(waiting_.front());
+        waiting_.pop_front();
+        room_.notify_one();
+        return batch;
+    }
+    void give_back(Batch batch) {
+        std::lock_guard lock(mutex_);
+        in_flight_ -= batch.bytes;
+        spent_.push_back(std::move(batch));
+        room_.notify_one();
+    }
+    void stop() {
+        std::lock_guard lock(mutex_);
+        stopped_ = true;
+        room_.notify_all();
+    }
+
+private:
+    std::mutex mutex_;
+    std::condition_variable room_, ready_;
+    std::deque<Batch> waiting_, spent_;
+    std::exception_ptr failure_;
+    std::size_t in_flight_ = 0; // bytes of the batches pushed and not given back
+    bool stopped_ = false;
+};
+
+// A batch is handed over after this many lines or bytes of them (a longer line goes alone).
+constexpr std::size_t batch_lines = 256;
+constexpr std::size_t batch_bytes = 256 << 10;
+static_assert(batch_bytes <= read_ahead_bytes);
+
+// The reading thread: every line of every input read, parsed, validated, canonicalized and its
+// feedback rewards extracted, which is about half of an ingest's work, beside the writer.
+void read_inputs(const std::vector<std::FILE*>& inputs, const Domain& domain,
+                 const FeedbackOptions& options, BatchQueue& queue) {
+    Batch batch{0};
+    try {
+        std::string line; // one buffer for every line: its capacity is the limit, once
+        for (std::size_t f = 0; f < inputs.size(); ++f) {
+            // A CR ending the line is not counted against the limit: one byte more is kept.
+            LineReader in(inputs[f], kb::max_trace_line_bytes + 1);
+            batch.file = f;
+            std::uint32_t number = 0;
+            for (LineReader::Status status; (status = in.next(line)) != LineReader::Status::end;) {
+                ++number;
+                ++batch.lines_read;
+                ReadLine read;
+                read.number = number;
+                if (status == LineReader::Status::too_long) {
+                    read.errors.push_back({"", kb::line_too_long_message()});
+                } else {
+                    if (!line.empty() && line.back() == '\r') line.pop_back();
+                    if (line.find_first_not_of(" \t") == std::string::npos) continue;
+                    batch.bytes += line.size();
+                    auto parsed = kb::parse_trace_line(line);
+                    if (auto* e = std::get_if<TraceError>(&parsed)) {
+                        read.errors.push_back(std::move(*e));
+                    } else {
+                        read.trace = std::move(std::get<Trace>(parsed));
+                        read.errors = validate_trace(read.trace, domain);
+                        if (read.errors.empty()) {
+                            kb::canonicalize(read.trace, domain);
+                            read.rewards = extract_feedback_rewards(read.trace, domain, options);
+                            read.unrewarded = unrewarded_answers(read.trace, domain, options);
+                        }
+                    }
+                }
+                batch.lines.push_back(std::move(read));
+                batch.bytes += line_bytes;
+                if (batch.lines.size() >= batch_lines || batch.bytes >= batch_bytes)
+                    if (!queue.push(std::exchange(batch, Batch{f}))) return;
+            }
+            batch.file_ends = true;
+            const bool read_failed = in.failed();
+            batch.read_failed = read_failed;
+            batch.read_errno = errno;
+            if (!queue.push(std::exchange(batch, Batch{f + 1}))) return;
+            if (read_failed) return; // not read further: the writer stops there
+        }
+    } catch (...) {
+        queue.fail(std::current_exception());
+    }
+}
+
 int run_ingest(const std::string& kb_path, const std::string& domain_path,
                std::vector<std::string> files, bool keep_going, const FeedbackOptions& options) {
     Diagnostics diagnostics;
@@ -92,80 +245,76 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
         void operator()(std::FILE* f) const { std::fclose(f); }
     };
     std::vector<std::unique_ptr<std::FILE, Close>> streams;
+    std::vector<std::FILE*> inputs;
     for (const auto& path : files) {
         if (path == "-") {
             streams.push_back(nullptr);
+            inputs.push_back(stdin);
             continue;
         }
         streams.emplace_back(std::fopen(path.c_str(), "rb"));
         if (!streams.back()) throw IoError(path + ": cannot open: " + std::strerror(errno));
+        inputs.push_back(streams.back().get());
     }
     kb::KnowledgeBase kb(kb_path, kb::OpenMode::create, upgrade_notice(kb_path));
     kb::Transaction transaction(kb.database());
     IngestCounts counts;
     Progress progress("ingest", "lines");
     bool failed = false; // without --keep-going, the first error stops all writing
-    std::string line;    // one buffer for every line: its capacity is the limit, once
-    for (std::size_t f = 0; f < files.size(); ++f) {
-        const std::string& path = files[f];
-        // A CR ending the line is not counted against the limit: one byte more is kept.
-        LineReader in(streams[f] ? streams[f].get() : stdin, kb::max_trace_line_bytes + 1);
-        const std::string name = path == "-" ? "<stdin>" : path;
-        std::uint32_t number = 0;
-        for (LineReader::Status status; (status = in.next(line)) != LineReader::Status::end;) {
-            ++number;
-            progress.tick();
+    BatchQueue queue;
+    std::thread reader(read_inputs, std::cref(inputs), std::cref(*domain), std::cref(options),
+                       std::ref(queue));
+    // However this thread leaves (a full disk, say), the reader stops and is joined first.
+    struct Join {
+        BatchQueue& queue;
+        std::thread& reader;
+        ~Join() {
+            queue.stop();
+            reader.join();
+        }
+    } join{queue, reader};
+    for (std::size_t ended = 0; ended < files.size();) {
+        Batch batch = queue.pop();
+        const std::string name = files[batch.file] == "-" ? "<stdin>" : files[batch.file];
+        for (ReadLine& line : batch.lines) {
             auto report = [&](const TraceError& e) {
-                diagnostics.add_line(Severity::error, name, number,
+                diagnostics.add_line(Severity::error, name, line.number,
                                      e.field.empty() ? e.message : e.field + ": " + e.message);
             };
-            if (status == LineReader::Status::too_long) {
-                report({"", kb::line_too_long_message()});
-                failed = true;
-                ++counts.skipped;
-                continue;
-            }
-            if (!line.empty() && line.back() == '\r') line.pop_back();
-            if (line.find_first_not_of(" \t") == std::string::npos) continue;
-            auto parsed = kb::parse_trace_line(line);
-            if (auto* e = std::get_if<TraceError>(&parsed)) {
-                report(*e);
-                failed = true;
-                ++counts.skipped;
-                continue;
-            }
-            Trace& trace = std::get<Trace>(parsed);
-            const auto errors = validate_trace(trace, *domain);
-            for (const auto& e : errors)
-                report(e);
-            if (!errors.empty()) {
+            if (!line.errors.empty()) {
+                for (const auto& e : line.errors)
+                    report(e);
                 failed = true;
                 ++counts.skipped;
                 continue;
             }
             if (failed && !keep_going) continue; // keep validating, to report every error
-            kb::canonicalize(trace, *domain);
-            const auto rewards = extract_feedback_rewards(trace, *domain, options);
-            switch (kb.add_trace(trace, rewards, *domain)) {
+            switch (kb.add_trace(line.trace, line.rewards, *domain)) {
             case kb::AddOutcome::added:
                 ++counts.added;
                 // An answer that gives no feedback reward is kept in the trace, but said.
-                for (const auto& e : unrewarded_answers(trace, *domain, options))
-                    diagnostics.add_line(Severity::warning, name, number,
+                for (const auto& e : line.unrewarded)
+                    diagnostics.add_line(Severity::warning, name, line.number,
                                          e.field + ": " + e.message);
                 break;
             case kb::AddOutcome::already_present:
                 ++counts.present;
                 break;
             case kb::AddOutcome::conflict:
-                report({"trace", "a different trace with id '" + trace.id +
+                report({"trace", "a different trace with id '" + line.trace.id +
                                      "' is already in the knowledge base"});
                 failed = true;
                 ++counts.skipped;
                 break;
             }
         }
-        if (in.failed()) throw IoError(name + ": cannot read: " + std::strerror(errno));
+        progress.tick(batch.lines_read);
+        if (batch.file_ends) {
+            ++ended;
+            if (batch.read_failed)
+                throw IoError(name + ": cannot read: " + std::strerror(batch.read_errno));
+        }
+        queue.give_back(std::move(batch));
     }
     progress.done();
     print(diagnostics);
