@@ -6,6 +6,7 @@
 #include "kb/trace_json.hpp"
 #include "rules/error.hpp"
 
+#include <atomic>
 #include <cerrno>
 #include <charconv>
 #include <cmath>
@@ -15,9 +16,16 @@
 #include <deque>
 #include <exception>
 #include <functional>
+#include <malloc.h>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <poll.h>
+#include <stdexcept>
+#include <sys/resource.h>
+#include <system_error>
 #include <thread>
+#include <unistd.h>
 #include <utility>
 #include <vector>
 
@@ -27,28 +35,31 @@ namespace {
 
 // Reads lines, each kept only up to `limit` bytes: the rest of a longer line is skipped in
 // chunks to its newline, never held, so that memory stays bounded whatever the input (a 512 MiB
-// line costs no more than a 16 MiB one).
+// line costs no more than a 16 MiB one). It waits for input in slices of 100 ms and gives up
+// once `stop` is set, so that a pipe a live process keeps open cannot hold a reader whose
+// writer has failed.
 class LineReader {
 public:
     enum class Status { line, too_long, end };
 
-    LineReader(std::FILE* file, std::size_t limit)
-        : file_(file)
+    LineReader(int fd, std::size_t limit, const std::atomic<bool>& stop)
+        : fd_(fd)
         , limit_(limit)
+        , stop_(stop)
         , buffer_(1 << 16) {}
 
     // The next line without its '\n' (a CR before it is the caller's), or too_long (`line`
-    // then empty), or end.
+    // then empty), or end (of the input, or on an error, or once stopped).
     Status next(std::string& line) {
         line.clear();
         if (line.capacity() < limit_) line.reserve(limit_); // once: no doubling past the limit
         bool any = false, too_long = false;
         while (true) {
             if (begin_ == end_) {
-                end_ = std::fread(buffer_.data(), 1, buffer_.size(), file_);
+                end_ = fill();
                 begin_ = 0;
                 if (end_ == 0) {
-                    if (!any) return Status::end;
+                    if (!any || stopped_) return Status::end;
                     return too_long ? Status::too_long : Status::line; // a last line without '\n'
                 }
             }
@@ -70,13 +81,34 @@ public:
         }
     }
 
-    bool failed() const { return std::ferror(file_) != 0; }
+    bool failed() const { return error_ != 0; }
+    int error() const { return error_; }
+    bool stopped() const { return stopped_; }
 
 private:
-    std::FILE* file_;
+    // Bytes read into the buffer; 0 at the end, on an error (error_) or once stopped.
+    std::size_t fill() {
+        while (!stop_.load(std::memory_order_relaxed)) {
+            pollfd wait{fd_, POLLIN, 0};
+            const int ready = ::poll(&wait, 1, 100);
+            if (ready == 0 || (ready < 0 && errno == EINTR)) continue;
+            const ssize_t got = ready < 0 ? -1 : ::read(fd_, buffer_.data(), buffer_.size());
+            if (got >= 0) return static_cast<std::size_t>(got);
+            if (errno == EINTR) continue;
+            error_ = errno;
+            return 0;
+        }
+        stopped_ = true;
+        return 0;
+    }
+
+    int fd_;
     std::size_t limit_;
+    const std::atomic<bool>& stop_;
     std::vector<char> buffer_;
     std::size_t begin_ = 0, end_ = 0;
+    int error_ = 0;
+    bool stopped_ = false;
 };
 
 struct IngestCounts {
@@ -100,16 +132,18 @@ struct Batch {
     std::size_t file;
     std::size_t lines_read = 0; // blank ones too, for the progress line
     std::vector<ReadLine> lines;
-    std::size_t bytes = 0; // of its lines, and a share for each line's own parts
+    std::size_t bytes = 0; // of its lines, and a share for each line's and obsel's own parts
     bool file_ends = false;
     bool read_failed = false; // with file_ends: the file could not be read to its end,
     int read_errno = 0;       // for this reason
 };
 
-// Lines read ahead of the writer, in bytes (and `line_bytes` more a line): past this the reader
-// waits, so that memory stays bounded whatever the input. One batch always goes, however large.
-constexpr std::size_t read_ahead_bytes = 2 << 20;
+// Lines read ahead of the writer, in bytes (and `line_bytes` more a line and `obsel_bytes` an
+// obsel, for what their parsed traces hold): past this the reader waits, so that memory stays
+// bounded whatever the input. One batch always goes, however large.
+constexpr std::size_t read_ahead_bytes = 8 << 20;
 constexpr std::size_t line_bytes = 256;
+constexpr std::size_t obsel_bytes = sizeof(Obsel) + 64;
 
 // Hands batches from the reading thread to the writing one, and the spent ones back, so that
 // the reading thread frees what it allocated, off the writer's path.
@@ -143,10 +177,12 @@ public:
         failure_ = std::move(error);
         ready_.notify_one();
     }
+    // The next batch; the reader's failure once the batches before it are taken, as one thread
+    // would have met them.
     Batch pop() {
         std::unique_lock lock(mutex_);
         ready_.wait(lock, [&] { return !waiting_.empty() || failure_; });
-        if (failure_) std::rethrow_exception(failure_);
+        if (waiting_.empty()) std::rethrow_exception(failure_);
         Batch batch = std::move(waiting_.front());
         waiting_.pop_front();
         room_.notify_one();
@@ -161,8 +197,11 @@ public:
     void stop() {
         std::lock_guard lock(mutex_);
         stopped_ = true;
+        stopping_.store(true, std::memory_order_relaxed);
         room_.notify_all();
     }
+    // For a read that waits on its input to give up.
+    const std::atomic<bool>& stopping() const { return stopping_; }
 
 private:
     std::mutex mutex_;
@@ -171,23 +210,24 @@ private:
     std::exception_ptr failure_;
     std::size_t in_flight_ = 0; // bytes of the batches pushed and not given back
     bool stopped_ = false;
+    std::atomic<bool> stopping_ = false;
 };
 
 // A batch is handed over after this many lines or bytes of them (a longer line goes alone).
 constexpr std::size_t batch_lines = 256;
-constexpr std::size_t batch_bytes = 256 << 10;
+constexpr std::size_t batch_bytes = 1 << 20;
 static_assert(batch_bytes <= read_ahead_bytes);
 
 // The reading thread: every line of every input read, parsed, validated, canonicalized and its
 // feedback rewards extracted, which is about half of an ingest's work, beside the writer.
-void read_inputs(const std::vector<std::FILE*>& inputs, const Domain& domain,
+void read_inputs(const std::vector<int>& inputs, const Domain& domain,
                  const FeedbackOptions& options, BatchQueue& queue) {
     Batch batch{0};
     try {
         std::string line; // one buffer for every line: its capacity is the limit, once
         for (std::size_t f = 0; f < inputs.size(); ++f) {
             // A CR ending the line is not counted against the limit: one byte more is kept.
-            LineReader in(inputs[f], kb::max_trace_line_bytes + 1);
+            LineReader in(inputs[f], kb::max_trace_line_bytes + 1, queue.stopping());
             batch.file = f;
             std::uint32_t number = 0;
             for (LineReader::Status status; (status = in.next(line)) != LineReader::Status::end;) {
@@ -214,17 +254,17 @@ void read_inputs(const std::vector<std::FILE*>& inputs, const Domain& domain,
                         }
                     }
                 }
+                batch.bytes += line_bytes + read.trace.obsels.size() * obsel_bytes;
                 batch.lines.push_back(std::move(read));
-                batch.bytes += line_bytes;
                 if (batch.lines.size() >= batch_lines || batch.bytes >= batch_bytes)
                     if (!queue.push(std::exchange(batch, Batch{f}))) return;
             }
+            if (in.stopped()) return;
             batch.file_ends = true;
-            const bool read_failed = in.failed();
-            batch.read_failed = read_failed;
-            batch.read_errno = errno;
+            batch.read_failed = in.failed();
+            batch.read_errno = in.error();
             if (!queue.push(std::exchange(batch, Batch{f + 1}))) return;
-            if (read_failed) return; // not read further: the writer stops there
+            if (in.failed()) return; // not read further: the writer stops there
         }
     } catch (...) {
         queue.fail(std::current_exception());
@@ -245,16 +285,16 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
         void operator()(std::FILE* f) const { std::fclose(f); }
     };
     std::vector<std::unique_ptr<std::FILE, Close>> streams;
-    std::vector<std::FILE*> inputs;
+    std::vector<int> inputs;
     for (const auto& path : files) {
         if (path == "-") {
             streams.push_back(nullptr);
-            inputs.push_back(stdin);
+            inputs.push_back(STDIN_FILENO);
             continue;
         }
         streams.emplace_back(std::fopen(path.c_str(), "rb"));
         if (!streams.back()) throw IoError(path + ": cannot open: " + std::strerror(errno));
-        inputs.push_back(streams.back().get());
+        inputs.push_back(::fileno(streams.back().get()));
     }
     kb::KnowledgeBase kb(kb_path, kb::OpenMode::create, upgrade_notice(kb_path));
     kb::Transaction transaction(kb.database());
@@ -262,8 +302,23 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
     Progress progress("ingest", "lines");
     bool failed = false; // without --keep-going, the first error stops all writing
     BatchQueue queue;
-    std::thread reader(read_inputs, std::cref(inputs), std::cref(*domain), std::cref(options),
-                       std::ref(queue));
+    // glibc gives the second thread a malloc arena of its own, reserving 64 MiB of address space;
+    // under an address-space limit (ulimit -v) that fails and is tried again at every allocation
+    // (the reader ran 40-60 times slower): there both threads share one arena. Not elsewhere,
+    // where sharing it made ingest 1.14-1.42 times slower.
+    if (rlimit space{}; ::getrlimit(RLIMIT_AS, &space) == 0 && space.rlim_cur != RLIM_INFINITY)
+        ::mallopt(M_ARENA_MAX, 1);
+    std::optional<std::thread> started;
+    try {
+        started.emplace(read_inputs, std::cref(inputs), std::cref(*domain), std::cref(options),
+                        std::ref(queue));
+    } catch (const std::system_error& e) {
+        throw std::runtime_error(std::string("cannot start the thread that reads the traces (") +
+                                 e.what() +
+                                 "): too little memory or too many processes for "
+                                 "this user's limits (ulimit -v, ulimit -u)");
+    }
+    std::thread& reader = *started;
     // However this thread leaves (a full disk, say), the reader stops and is joined first.
     struct Join {
         BatchQueue& queue;
