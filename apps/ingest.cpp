@@ -19,7 +19,6 @@
 #include <malloc.h>
 #include <memory>
 #include <mutex>
-#include <optional>
 #include <poll.h>
 #include <stdexcept>
 #include <sys/resource.h>
@@ -81,8 +80,7 @@ public:
         }
     }
 
-    bool failed() const { return error_ != 0; }
-    int error() const { return error_; }
+    int error() const { return error_; } // errno of a failed read, else 0
     bool stopped() const { return stopped_; }
 
 private:
@@ -134,8 +132,7 @@ struct Batch {
     std::vector<ReadLine> lines;
     std::size_t bytes = 0; // of its lines, and a share for each line's and obsel's own parts
     bool file_ends = false;
-    bool read_failed = false; // with file_ends: the file could not be read to its end,
-    int read_errno = 0;       // for this reason
+    int read_errno = 0; // with file_ends: the file could not be read to its end, for this reason
 };
 
 // Lines read ahead of the writer, in bytes (and `line_bytes` more a line and `obsel_bytes` an
@@ -161,7 +158,7 @@ public:
                 lock.lock();
                 continue;
             }
-            if (stopped_) return false;
+            if (stopping_) return false;
             if (in_flight_ == 0 || in_flight_ + batch.bytes <= read_ahead_bytes) break;
             room_.wait(lock);
         }
@@ -196,11 +193,10 @@ public:
     }
     void stop() {
         std::lock_guard lock(mutex_);
-        stopped_ = true;
-        stopping_.store(true, std::memory_order_relaxed);
+        stopping_ = true;
         room_.notify_all();
     }
-    // For a read that waits on its input to give up.
+    // Read without the lock too, by a read that waits on its input, to give up.
     const std::atomic<bool>& stopping() const { return stopping_; }
 
 private:
@@ -209,7 +205,6 @@ private:
     std::deque<Batch> waiting_, spent_;
     std::exception_ptr failure_;
     std::size_t in_flight_ = 0; // bytes of the batches pushed and not given back
-    bool stopped_ = false;
     std::atomic<bool> stopping_ = false;
 };
 
@@ -261,10 +256,9 @@ void read_inputs(const std::vector<int>& inputs, const Domain& domain,
             }
             if (in.stopped()) return;
             batch.file_ends = true;
-            batch.read_failed = in.failed();
             batch.read_errno = in.error();
             if (!queue.push(std::exchange(batch, Batch{f + 1}))) return;
-            if (in.failed()) return; // not read further: the writer stops there
+            if (in.error() != 0) return; // not read further: the writer stops there
         }
     } catch (...) {
         queue.fail(std::current_exception());
@@ -284,11 +278,10 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
     struct Close {
         void operator()(std::FILE* f) const { std::fclose(f); }
     };
-    std::vector<std::unique_ptr<std::FILE, Close>> streams;
+    std::vector<std::unique_ptr<std::FILE, Close>> streams; // the files opened, kept open
     std::vector<int> inputs;
     for (const auto& path : files) {
         if (path == "-") {
-            streams.push_back(nullptr);
             inputs.push_back(STDIN_FILENO);
             continue;
         }
@@ -308,17 +301,16 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
     // where sharing it made ingest 1.14-1.42 times slower.
     if (rlimit space{}; ::getrlimit(RLIMIT_AS, &space) == 0 && space.rlim_cur != RLIM_INFINITY)
         ::mallopt(M_ARENA_MAX, 1);
-    std::optional<std::thread> started;
+    std::thread reader;
     try {
-        started.emplace(read_inputs, std::cref(inputs), std::cref(*domain), std::cref(options),
-                        std::ref(queue));
+        reader = std::thread(read_inputs, std::cref(inputs), std::cref(*domain), std::cref(options),
+                             std::ref(queue));
     } catch (const std::system_error& e) {
         throw std::runtime_error(std::string("cannot start the thread that reads the traces (") +
                                  e.what() +
                                  "): too little memory or too many processes for "
                                  "this user's limits (ulimit -v, ulimit -u)");
     }
-    std::thread& reader = *started;
     // However this thread leaves (a full disk, say), the reader stops and is joined first.
     struct Join {
         BatchQueue& queue;
@@ -366,7 +358,7 @@ int run_ingest(const std::string& kb_path, const std::string& domain_path,
         progress.tick(batch.lines_read);
         if (batch.file_ends) {
             ++ended;
-            if (batch.read_failed)
+            if (batch.read_errno != 0)
                 throw IoError(name + ": cannot read: " + std::strerror(batch.read_errno));
         }
         queue.give_back(std::move(batch));
